@@ -1,0 +1,35 @@
+# The simulated Pioneer 3-DX, single-object arena (thesis Ch.4), with perception and the
+# exploring learner. ROS 2 parameter-file form: used by --params-file, the launch files and
+# the core (smc_ros.config.load_node_params). Every parameter is described by
+# 'ros2 param describe <node> <name>' and in README.md.
+/**:
+  ros__parameters:
+    use_sim_time: true          # the sim node publishes /clock; its own timer is steady-clock
+
+sim_node:
+  ros__parameters:
+    control_rate: 50.0
+    camera_rate: 15.0
+    cmd_timeout: 0.5
+    real_time_factor: 1.0
+    seed: 0
+    world:
+      arena: single_object
+      image_width: 160
+      image_height: 120
+      hfov_deg: 60.0
+
+perception_node:
+  ros__parameters:
+    colour:
+      hue_bins: 12
+      min_saturation: 0.45
+      min_area: 0.001
+
+learner_node:
+  ros__parameters:
+    rate: 10.0
+    input_timeout: 1.0
+    hold_min: 1.0
+    hold_max: 3.0
+    seed: 0

@@ -1,0 +1,88 @@
+"""Colour observations <-> sensor_msgs/PointCloud2 on ``smc/observation``.
+
+There is no standard detection message among the common interfaces (vision_msgs has no pip
+wheel), so the observation is a PointCloud2 whose "points" are the image's colour
+components, one per point, with self-describing named fields (all little-endian):
+
+=========== ======= ==============================================================
+field       type    meaning
+=========== ======= ==============================================================
+u           float32 centroid across the image, 0 = left edge, 1 = right edge
+v           float32 centroid down the image, 0 = top, 1 = bottom
+area        float32 fraction of the image the component covers
+hue         float32 mean hue, degrees [0, 360)
+saturation  float32 mean saturation [0, 1]
+value       float32 mean brightness [0, 1]
+bbox_w      float32 bounding-box width, fraction of the image width
+bbox_h      float32 bounding-box height, fraction of the image height
+label       uint32  hue class (0 .. hue_bins-1, class 0 centred on red)
+=========== ======= ==============================================================
+
+``header`` is the source image's header (its stamp and optical frame); ``height`` is 1 and
+``width`` the number of components (0 when nothing coloured is in view), largest first.
+"""
+
+import array
+
+import numpy as np
+from sensor_msgs.msg import PointCloud2, PointField
+
+from smc_ros.observation import ColourComponent, ColourObservation
+
+FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np.float32),
+          ('saturation', np.float32), ('value', np.float32), ('bbox_w', np.float32),
+          ('bbox_h', np.float32), ('label', np.uint32))
+DTYPE = np.dtype([(n, np.dtype(t).newbyteorder('<')) for n, t in FIELDS])
+_ROS_TYPE = {np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.uint32): PointField.UINT32}
+_NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOAT64: '<f8',
+            PointField.INT32: '<i4', PointField.UINT8: 'u1', PointField.INT8: 'i1',
+            PointField.UINT16: '<u2', PointField.INT16: '<i2'}
+
+
+def observation_to_cloud(obs: ColourObservation, header) -> PointCloud2:
+    rec = np.zeros(len(obs.components), dtype=DTYPE)
+    for i, c in enumerate(obs.components):
+        rec[i] = tuple(getattr(c, n) for n, _ in FIELDS)
+    msg = PointCloud2()
+    msg.header = header
+    msg.height, msg.width = 1, len(rec)
+    msg.fields = [PointField(name=n, offset=DTYPE.fields[n][1],
+                             datatype=_ROS_TYPE[np.dtype(t)], count=1) for n, t in FIELDS]
+    msg.is_bigendian = False
+    msg.point_step = DTYPE.itemsize
+    msg.row_step = DTYPE.itemsize * len(rec)
+    msg.is_dense = True
+    msg.data = array.array('B', rec.tobytes())
+    return msg
+
+
+def cloud_to_observation(msg: PointCloud2) -> ColourObservation:
+    """Parse a cloud written by :func:`observation_to_cloud` (or any with the same fields)."""
+    if msg.is_bigendian:
+        raise ValueError('big-endian observation clouds are not supported')
+    by_name = {f.name: f for f in msg.fields}
+    missing = [n for n, _ in FIELDS if n not in by_name]
+    if missing:
+        raise ValueError(f'observation cloud lacks field(s) {missing}')
+    for n, _ in FIELDS:
+        if by_name[n].datatype not in _NP_TYPE or by_name[n].count != 1:
+            raise ValueError(f'observation field {n!r} has unsupported datatype/count')
+    n_points = int(msg.width) * int(msg.height)
+    step = int(msg.point_step)
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    if n_points and data.size < n_points * step:
+        raise ValueError(f'observation cloud holds {data.size} B, {n_points} points of '
+                         f'{step} B need {n_points * step} B')
+    dtype = np.dtype({'names': [n for n, _ in FIELDS],
+                      'formats': [_NP_TYPE[by_name[n].datatype] for n, _ in FIELDS],
+                      'offsets': [by_name[n].offset for n, _ in FIELDS], 'itemsize': step})
+    rec = np.frombuffer(data[:n_points * step].tobytes(), dtype=dtype) if n_points else []
+    comps = []
+    for r in rec:
+        values = {n: float(r[n]) for n, _ in FIELDS}
+        if not all(np.isfinite(list(values.values()))):
+            raise ValueError(f'observation cloud has a non-finite value: {values}')
+        values['label'] = int(values['label'])
+        comps.append(ColourComponent(**values))
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return ColourObservation(stamp=stamp, components=tuple(comps))

@@ -1,0 +1,36 @@
+"""Build for both pip (``pip install .``) and colcon (ament_python on a ROS 2 install).
+
+Metadata and dependencies are in pyproject.toml. Here: the three import packages mapped
+from their folders (``sim/`` installs as ``smc_sim``, ``msg_bridge/`` as ``smc_msg_bridge``,
+so neither can shadow another package), and the data files that make ``ros2 run smc_ros
+<node>`` work: the ament index marker, package.xml, config, launch files, and one
+executable per node in ``lib/smc_ros``. Paths are relative to this file, since colcon
+builds out of tree.
+"""
+
+from glob import glob
+import os
+
+from setuptools import setup
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PKG = 'smc_ros'
+
+
+def rel(pattern):
+    return sorted(os.path.relpath(p, HERE) for p in glob(os.path.join(HERE, pattern)))
+
+
+setup(
+    packages=['smc_ros', 'smc_ros.nodes', 'smc_sim', 'smc_msg_bridge'],
+    package_dir={'smc_ros': 'smc_ros', 'smc_ros.nodes': 'smc_ros/nodes', 'smc_sim': 'sim',
+                 'smc_msg_bridge': 'msg_bridge'},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PKG]),
+        ('share/' + PKG, ['package.xml']),
+        ('share/' + PKG + '/config', rel('config/*.yaml')),
+        ('share/' + PKG + '/launch', rel('launch/*.launch.py')),
+        ('lib/' + PKG, rel('scripts/*')),
+    ],
+    zip_safe=False,
+)

@@ -1,0 +1,331 @@
+"""A pybullet world with a Pioneer 3-DX, in the shape of a Gymnasium environment.
+
+``reset(seed=...) -> (obs, info)`` and ``step(action) -> (obs, reward, terminated, truncated,
+info)``, where ``action`` is a (v [m/s], omega [rad/s]) command held for ``control_dt``
+seconds. ``obs`` is a dict of what the robot senses: ``image`` (H x W x 3 uint8, RGB),
+``beam`` (bool, True = IR beam broken) and ``odom`` (x, y, yaw, v, omega dead-reckoned from
+the wheels). The world has no task, so ``reward`` is always 0.0 and ``terminated`` False;
+tasks are the learner's business (goal conditions on the senses). ``truncated`` becomes True
+after ``max_episode_time`` if one is set.
+
+``info`` carries ground truth for evaluation only (the learner never sees it): ``sim_time``,
+``robot_pose`` (x, y, yaw in the arena frame), ``objects`` ({name: (x, y)}), ``in_view``
+(names of objects covering at least ``view_min_pixels`` pixels), ``beam_broken_by`` (the
+name of the body across the beam, or None) and ``contacts`` (objects touching the robot).
+
+The same seed gives the same run: ``reset`` rebuilds the simulation from nothing, so no
+solver state survives from an earlier episode. No ROS here: ``sim/node.py`` wraps the world.
+"""
+
+from dataclasses import dataclass, field, fields
+import math
+import tempfile
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from . import arenas, pioneer
+
+
+def spec(default, description, lo=None, hi=None, choices=None):
+    """A config field whose metadata documents and bounds it (read by the ROS parameter layer)."""
+    return field(default=default, metadata={'description': description, 'range': (lo, hi),
+                                            'choices': choices})
+
+
+def validate_fields(obj) -> None:
+    """Check every field of a dataclass built with :func:`spec` against its range or choices.
+
+    The error names the parameter, its value and what is accepted.
+    """
+    for f in fields(obj):
+        value, meta = getattr(obj, f.name), f.metadata
+        choices = meta.get('choices')
+        lo, hi = meta.get('range', (None, None))
+        if choices is not None and value not in choices:
+            raise ValueError(f'{f.name} must be one of {list(choices)}, got {value!r}')
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        if not math.isfinite(value):
+            raise ValueError(f'{f.name} must be finite, got {value!r}')
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ValueError(f'{f.name} must be in [{lo}, {hi}], got {value!r}')
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything that shapes the world; every value is range-checked on construction."""
+
+    arena: str = spec('single_object', 'arena to build', choices=arenas.ARENAS)
+    arena_size: float = spec(4.0, 'distance between opposite walls (m)', 2.0, 20.0)
+    image_width: int = spec(160, 'camera image width (px); 160x120 renders in ~5 ms', 16, 1920)
+    image_height: int = spec(120, 'camera image height (px)', 12, 1080)
+    hfov_deg: float = spec(60.0, 'camera horizontal field of view (deg)', 10.0, 170.0)
+    camera_x: float = spec(0.12, 'camera position ahead of the wheel axle (m)', -0.3, 0.3)
+    camera_z: float = spec(0.30, 'camera height above the floor (m)', 0.05, 1.0)
+    camera_pitch_deg: float = spec(12.0, 'camera tilt below horizontal (deg)', -45.0, 80.0)
+    physics_hz: float = spec(240.0, 'physics steps per simulated second', 60.0, 2000.0)
+    control_dt: float = spec(0.1, 'duration of one step(action) (s)', 0.001, 5.0)
+    spawn_half_extent: float = spec(1.4, 'robot and objects start within +-this (m)', 0.0, 9.7)
+    min_object_distance: float = spec(0.7, 'minimum start distance robot-object (m)', 0.0, 20.0)
+    max_episode_time: float = spec(0.0, 'truncate episodes after this (s); 0 = never', 0.0, 1e6)
+    view_min_pixels: int = spec(4, 'pixels an object must cover to count as in view', 1, 10 ** 6)
+
+    def __post_init__(self):
+        validate_fields(self)
+        if self.spawn_half_extent > self.arena_size / 2 - 0.3:
+            raise ValueError(f'spawn_half_extent must be at most arena_size/2 - 0.3 = '
+                             f'{self.arena_size / 2 - 0.3}, got {self.spawn_half_extent}')
+        if self.control_dt * self.physics_hz < 1.0:
+            raise ValueError(f'control_dt must be at least one physics step (1/physics_hz = '
+                             f'{1 / self.physics_hz:.4g} s), got {self.control_dt}')
+
+    @property
+    def vfov_deg(self) -> float:
+        half = math.radians(self.hfov_deg) / 2.0
+        return math.degrees(2.0 * math.atan(math.tan(half) * self.image_height / self.image_width))
+
+    def intrinsics(self) -> tuple:
+        """Pinhole (fx, fy, cx, cy) in pixels of the rendered camera."""
+        fx = self.image_width / 2.0 / math.tan(math.radians(self.hfov_deg) / 2.0)
+        return fx, fx, self.image_width / 2.0, self.image_height / 2.0
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'WorldConfig':
+        """Build from a mapping, refusing unknown keys by name."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown world parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(**values)
+
+
+class PioneerWorld:
+    """The simulated robot in its arena. Hold one per test or process; several may coexist."""
+
+    def __init__(self, config: WorldConfig = WorldConfig()):
+        self.config = config
+        self.layout = arenas.layout(config.arena, config.arena_size)
+        self._texture_dir = tempfile.TemporaryDirectory(prefix='smc_sim_tex_')
+        self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._dt = 1.0 / config.physics_hz
+        self._steps_per_control = max(1, round(config.control_dt / self._dt))
+        self._projection = self._client.computeProjectionMatrixFOV(
+            fov=config.vfov_deg, aspect=config.image_width / config.image_height,
+            nearVal=0.02, farVal=3.0 * config.arena_size)
+        self._command = (0.0, 0.0)
+        self._bodies = {}
+        self._names = {}
+        self._robot = None
+        self.sim_time = 0.0
+        self.odometry = pioneer.Odometry()
+        self._wheel_angles = (0.0, 0.0)
+        self._last_mask = None
+        self._rng = np.random.default_rng()
+
+    # --- Gymnasium-shaped contract ---------------------------------------------------------
+
+    def reset(self, seed=None, options=None):
+        """Rebuild the world and place robot and objects at random within the bounds.
+
+        ``options`` may give ``robot_pose`` (x, y, yaw) and ``objects`` ({name: (x, y)}) to
+        place things exactly instead.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = options or {}
+        p = self._client
+        p.resetSimulation()
+        p.setGravity(0, 0, -9.81)
+        p.setTimeStep(self._dt)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        self._bodies = arenas.build(p, self.layout, self._texture_dir.name)
+        self._robot = p.loadURDF(self._urdf_path(), [0, 0, pioneer.WHEEL_RADIUS + 0.002],
+                                 flags=p.URDF_USE_INERTIA_FROM_FILE)
+        self._bodies['robot'] = self._robot
+        self._names = {v: k for k, v in self._bodies.items()}
+        self._joints = {p.getJointInfo(self._robot, j)[1].decode(): j
+                        for j in range(p.getNumJoints(self._robot))}
+        self._wheels = [self._joints['left_wheel_joint'], self._joints['right_wheel_joint']]
+        for link in range(-1, p.getNumJoints(self._robot)):
+            p.changeDynamics(self._robot, link, lateralFriction=0.0, rollingFriction=0.0,
+                             spinningFriction=0.0)
+        for j in self._wheels:
+            p.changeDynamics(self._robot, j, lateralFriction=1.0)
+        p.changeDynamics(self._robot, self._joints['left_paddle_joint'], lateralFriction=0.3)
+        p.changeDynamics(self._robot, self._joints['right_paddle_joint'], lateralFriction=0.3)
+
+        x, y, yaw = options.get('robot_pose') or self._random_pose()
+        self._place_robot(x, y, yaw)
+        placed = [(x, y, 0.35)]
+        for obj in self.layout.objects:
+            r = arenas.footprint_radius(obj)
+            xy = (options.get('objects') or {}).get(obj.name)
+            if xy is None:
+                xy = self._random_free_xy(r, placed)
+            z = obj.size[1] / 2.0 if obj.shape == 'cylinder' else obj.size[2]
+            p.resetBasePositionAndOrientation(self._bodies[obj.name], [xy[0], xy[1], z],
+                                              p.getQuaternionFromEuler([0, 0, 0]))
+            placed.append((xy[0], xy[1], r))
+        self.sim_time = 0.0
+        self._command = (0.0, 0.0)
+        self.odometry = pioneer.Odometry()
+        self._apply_command()
+        for _ in range(int(0.2 * self.config.physics_hz)):      # let contacts settle
+            p.stepSimulation()
+        self._wheel_angles = self._read_wheel_angles()
+        return self._observe(), self._info()
+
+    def step(self, action):
+        """Hold ``action`` = (v, omega) for ``control_dt`` s; see the module doc for returns."""
+        v, omega = (float(a) for a in action)
+        self.set_command(v, omega)
+        self.advance(self.config.control_dt)
+        obs = self._observe()
+        limit = self.config.max_episode_time
+        truncated = bool(limit > 0.0 and self.sim_time >= limit - 1e-9)
+        return obs, 0.0, False, truncated, self._info()
+
+    def close(self):
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+        self._texture_dir.cleanup()
+
+    # --- lower-level interface, for the ROS node -------------------------------------------
+
+    def set_command(self, v: float, omega: float) -> tuple:
+        """Set the held (v, omega) command, clamped to the Pioneer's limits; returns it."""
+        self._command = pioneer.clamp_command(v, omega)
+        self._apply_command()
+        return self._command
+
+    @property
+    def command(self) -> tuple:
+        return self._command
+
+    def advance(self, duration: float) -> int:
+        """Step physics for ``duration`` seconds (whole physics steps); return steps taken."""
+        n = max(0, round(duration / self._dt))
+        for _ in range(n):
+            self._client.stepSimulation()
+        self.sim_time += n * self._dt
+        if n:
+            angles = self._read_wheel_angles()
+            self.odometry.integrate(angles[0] - self._wheel_angles[0],
+                                    angles[1] - self._wheel_angles[1], n * self._dt)
+            self._wheel_angles = angles
+        return n
+
+    def render(self) -> np.ndarray:
+        """The forward camera's RGB image, H x W x 3 uint8."""
+        p = self._client
+        pos, orn = p.getBasePositionAndOrientation(self._robot)
+        rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        cfg = self.config
+        eye = np.array(pos) + rot @ [cfg.camera_x, 0.0, cfg.camera_z - pioneer.WHEEL_RADIUS]
+        pitch = math.radians(cfg.camera_pitch_deg)
+        forward = rot @ [math.cos(pitch), 0.0, -math.sin(pitch)]
+        up = rot @ [math.sin(pitch), 0.0, math.cos(pitch)]
+        view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+        w, h, rgba, _, mask = p.getCameraImage(
+            cfg.image_width, cfg.image_height, view, self._projection,
+            renderer=p.ER_TINY_RENDERER, shadow=0, lightDirection=[0.4, 0.3, 1.0])
+        self._last_mask = np.asarray(mask, dtype=np.int32).reshape(h, w)
+        return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
+
+    def beam_broken_by(self):
+        """Name of the body across the gripper's IR beam, or None when the beam is clear."""
+        p = self._client
+        pos, orn = p.getBasePositionAndOrientation(self._robot)
+        rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        half = pioneer.GRIPPER_OPENING / 2.0
+        z = pioneer.BEAM_Z - pioneer.WHEEL_RADIUS
+        a = np.array(pos) + rot @ [pioneer.BEAM_X, half, z]
+        b = np.array(pos) + rot @ [pioneer.BEAM_X, -half, z]
+        hit = p.rayTest(a.tolist(), b.tolist())[0]
+        body = hit[0]
+        if body < 0 or body == self._robot:
+            return None
+        return self._names.get(body, f'body_{body}')
+
+    def beam(self) -> bool:
+        return self.beam_broken_by() is not None
+
+    def robot_pose(self) -> tuple:
+        """Ground-truth (x, y, yaw) of the axle centre in the arena frame."""
+        pos, orn = self._client.getBasePositionAndOrientation(self._robot)
+        return pos[0], pos[1], self._client.getEulerFromQuaternion(orn)[2]
+
+    def object_positions(self) -> dict:
+        out = {}
+        for obj in self.layout.objects:
+            pos, _ = self._client.getBasePositionAndOrientation(self._bodies[obj.name])
+            out[obj.name] = (pos[0], pos[1])
+        return out
+
+    def contacts(self) -> list:
+        """Names of the arena's objects (not walls or floor) touching the robot."""
+        names = set()
+        for obj in self.layout.objects:
+            if self._client.getContactPoints(self._robot, self._bodies[obj.name]):
+                names.add(obj.name)
+        return sorted(names)
+
+    def in_view(self) -> list:
+        """Objects visible in the last rendered image (from its segmentation mask)."""
+        if self._last_mask is None:
+            return []
+        ids, counts = np.unique(self._last_mask & ((1 << 24) - 1), return_counts=True)
+        seen = {self._names.get(int(i)): c for i, c in zip(ids, counts) if i >= 0}
+        return sorted(o.name for o in self.layout.objects
+                      if seen.get(o.name, 0) >= self.config.view_min_pixels)
+
+    # --- internals -------------------------------------------------------------------------
+
+    def _observe(self) -> dict:
+        return {'image': self.render(), 'beam': self.beam(), 'odom': self.odometry.as_array()}
+
+    def _info(self) -> dict:
+        return {'sim_time': self.sim_time, 'robot_pose': self.robot_pose(),
+                'objects': self.object_positions(), 'in_view': self.in_view(),
+                'beam_broken_by': self.beam_broken_by(), 'contacts': self.contacts(),
+                'command': self._command}
+
+    def _apply_command(self):
+        left, right = pioneer.wheel_speeds(*self._command)
+        self._client.setJointMotorControlArray(
+            self._robot, self._wheels, self._client.VELOCITY_CONTROL,
+            targetVelocities=[left, right], forces=[pioneer.WHEEL_MAX_TORQUE] * 2)
+
+    def _read_wheel_angles(self):
+        states = self._client.getJointStates(self._robot, self._wheels)
+        return states[0][0], states[1][0]
+
+    def _place_robot(self, x, y, yaw):
+        p = self._client
+        p.resetBasePositionAndOrientation(self._robot, [x, y, pioneer.WHEEL_RADIUS + 0.002],
+                                          p.getQuaternionFromEuler([0, 0, yaw]))
+
+    def _random_pose(self):
+        e = self.config.spawn_half_extent
+        x, y = self._rng.uniform(-e, e, 2)
+        return float(x), float(y), float(self._rng.uniform(-math.pi, math.pi))
+
+    def _random_free_xy(self, radius, placed):
+        e = self.config.spawn_half_extent
+        for _ in range(1000):
+            x, y = self._rng.uniform(-e, e, 2)
+            if all(math.hypot(x - px, y - py) >= max(self.config.min_object_distance,
+                                                      radius + pr + 0.05)
+                   for px, py, pr in placed):
+                return float(x), float(y)
+        raise RuntimeError('could not place the objects apart within spawn_half_extent; '
+                           'lower min_object_distance or enlarge the arena')
+
+    def _urdf_path(self):
+        path = f'{self._texture_dir.name}/pioneer3dx.urdf'
+        with open(path, 'w') as f:
+            f.write(pioneer.urdf())
+        return path

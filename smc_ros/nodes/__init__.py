@@ -1,0 +1,1 @@
+"""rclpy nodes: declare parameters, wire topics, convert with smc_msg_bridge, call the core."""

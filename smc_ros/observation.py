@@ -1,0 +1,43 @@
+"""The plain types that cross from perception to the learner (and through msg_bridge).
+
+Image positions are normalised: ``u`` across (0 = left edge, 1 = right), ``v`` down
+(0 = top, 1 = bottom), so the model does not depend on the camera's resolution.
+"""
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ColourComponent:
+    """A connected region of one hue class in the image (thesis Ch.4/5 colour features).
+
+    ``label`` is the hue class (0..hue_bins-1; class 0 is centred on red), ``hue`` the mean
+    hue in degrees, ``saturation``/``value`` means in [0, 1], ``u``/``v`` the centroid,
+    ``area`` the fraction of the image it covers, ``bbox_w``/``bbox_h`` its bounding box as
+    fractions of the image width/height.
+    """
+
+    label: int
+    hue: float
+    saturation: float
+    value: float
+    u: float
+    v: float
+    area: float
+    bbox_w: float
+    bbox_h: float
+
+
+@dataclass(frozen=True)
+class ColourObservation:
+    """All components of one image, largest first, stamped with the image's time (s)."""
+
+    stamp: float
+    components: tuple = ()
+
+    def largest(self, label=None):
+        """The largest component (of hue class ``label`` if given), or None."""
+        for c in self.components:
+            if label is None or c.label == label:
+                return c
+        return None
