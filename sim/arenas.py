@@ -80,12 +80,12 @@ def make_texture(seed: int, size: int = 256) -> np.ndarray:
     """
     import cv2
     rng = np.random.default_rng(seed)
-    img = (rng.integers(90, 170, 3) + rng.normal(0, 12, (size, size, 3))).clip(0, 255)
-    img = img.astype(np.uint8)
-    for _ in range(int(rng.integers(25, 45))):
+    img = np.empty((size, size, 3), np.uint8)
+    img[:] = rng.integers(60, 200, 3)
+    for _ in range(int(rng.integers(18, 30))):
         colour = tuple(int(c) for c in rng.integers(0, 256, 3))
         x, y = (int(v) for v in rng.integers(0, size, 2))
-        s = int(rng.integers(size // 32, size // 5))
+        s = int(rng.integers(size // 16, size // 4))
         if rng.random() < 0.5:
             cv2.rectangle(img, (x, y), (x + s, y + int(rng.integers(s // 2, 2 * s))), colour, -1)
         else:
@@ -122,11 +122,25 @@ def build(client, spec: ArenaLayout, texture_dir: str) -> dict:
              ([0, -h - t], [h + 2 * t, t, WALL_HEIGHT / 2]))
     for i, ((x, y), half_ext) in enumerate(walls):
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half_ext)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half_ext, rgbaColor=spec.wall_rgba[i])
-        body = p.createMultiBody(0, col, vis, [x, y, WALL_HEIGHT / 2])
+        vis = -1 if spec.textured_walls else p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half_ext, rgbaColor=spec.wall_rgba[i])
+        bodies[f'wall_{i}'] = p.createMultiBody(0, col, vis, [x, y, WALL_HEIGHT / 2])
         if spec.textured_walls:
-            p.changeVisualShape(body, -1, textureUniqueId=texture(100 + i))
-        bodies[f'wall_{i}'] = body
+            # a texture maps once onto a box face: tile the wall with ~0.5 m panels, each
+            # textured, so the texture's scale on screen stays that of a poster, not a blur
+            along = 1 if half_ext[1] > half_ext[0] else 0
+            n = max(1, int(round(2 * half_ext[along] / 0.5)))
+            seg = list(half_ext)
+            seg[along] = half_ext[along] / n
+            seg[1 - along] = t * 0.5
+            inward = -1.0 if (x + y) > 0 else 1.0
+            for j in range(n):
+                pos = [x, y, WALL_HEIGHT / 2]
+                pos[along] = -half_ext[along] + (2 * j + 1) * seg[along]
+                pos[1 - along] += inward * t * 1.01
+                v = p.createVisualShape(p.GEOM_BOX, halfExtents=seg, rgbaColor=(1, 1, 1, 1))
+                panel = p.createMultiBody(0, -1, v, pos)
+                p.changeVisualShape(panel, -1, textureUniqueId=texture(100 + (7 * i + j) % 12))
 
     for k, obj in enumerate(spec.objects):
         if obj.shape == 'cylinder':

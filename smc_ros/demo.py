@@ -142,9 +142,9 @@ def main(argv=None):
             'primitive_switches': learner.policy.switches,
             'distance_m': round(float(np.sum(np.hypot(*np.diff(np.array(
                 [r[1:3] for r in rows]), axis=0).T))) if len(rows) > 1 else 0.0, 3),
-            'beam_broken_fraction': round(float(np.mean([r[10] for r in rows])), 4)
+            'beam_broken_fraction': round(float(np.mean([r[9] for r in rows])), 4)
             if rows else 0.0,
-            'marker_in_view_fraction': round(float(np.mean([r[11] for r in rows])), 4)
+            'marker_in_view_fraction': round(float(np.mean([r[10] for r in rows])), 4)
             if rows else 0.0,
             'odometry_drift_m': None,
         }

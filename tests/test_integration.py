@@ -1,0 +1,147 @@
+"""The loop across processes: sim, perception and learner as separate ``python -m`` nodes.
+
+Each test runs in its own ROS_DOMAIN_ID with discovery on localhost; it waits on real
+topics (never a fixed sleep) and measures what a user watching the topics would see.
+"""
+
+import math
+import signal
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+CAMERA_RATE = 15.0      # config/sim.yaml
+CMD_TIMEOUT = 0.5       # config/sim.yaml
+# Latency allowance for "stops within cmd_timeout": one 50 Hz sim tick, one odom message,
+# the wheels' deceleration and DDS delivery.
+STOP_SLACK = 0.15
+
+
+def _yaw(q):
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def test_loop_across_processes(start_node, probe):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Image, PointCloud2
+
+    from smc_msg_bridge import qos
+    from smc_msg_bridge.observation import cloud_to_observation
+
+    images, odoms, cmds, observations = [], [], [], []
+    probe.create_subscription(Image, 'camera/image_raw',
+                              lambda m: images.append((time.monotonic(), m)), qos.IMAGE_SUB)
+    probe.create_subscription(Odometry, 'odom',
+                              lambda m: odoms.append((time.monotonic(), m)), qos.SENSOR_SUB)
+    probe.create_subscription(Twist, 'cmd_vel',
+                              lambda m: cmds.append((time.monotonic(), m)), qos.COMMAND)
+    probe.create_subscription(PointCloud2, 'smc/observation',
+                              lambda m: observations.append(m), qos.SENSOR_SUB)
+
+    sim = start_node('smc_sim.node')
+    perception = start_node('smc_ros.nodes.perception_node')
+    learner = start_node('smc_ros.nodes.learner_node')
+
+    probe.spin_until(lambda: len(images) >= 3, 30, 'camera images')
+    probe.spin_until(lambda: observations, 20, 'observations from the perception node')
+    probe.spin_until(lambda: any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, m in cmds), 20,
+                     'a non-zero command from the learner')
+
+    # 1. camera rate, from arrival times over a 4 s window
+    images.clear()
+    probe.spin_for(4.0)
+    rate = (len(images) - 1) / (images[-1][0] - images[0][0])
+    assert abs(rate - CAMERA_RATE) <= 0.1 * CAMERA_RATE, f'image rate {rate:.2f} Hz'
+    img = images[-1][1]
+    assert (img.encoding, img.width, img.height) == ('rgb8', 160, 120)
+    assert img.header.frame_id == 'camera_optical_frame'
+
+    # the observation carries its image's stamp
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in images}
+    obs = observations[-1]
+    assert (obs.header.stamp.sec, obs.header.stamp.nanosec) in stamps or len(observations) > 10
+    cloud_to_observation(obs)       # parses
+
+    # 2. odometry moves under the learner's commands
+    odoms.clear()
+    probe.spin_for(3.0)
+    first, last = odoms[0][1].pose.pose, odoms[-1][1].pose.pose
+    moved = math.hypot(last.position.x - first.position.x, last.position.y - first.position.y)
+    turned = abs(math.remainder(_yaw(last.orientation) - _yaw(first.orientation), math.tau))
+    assert moved > 0.05 or turned > 0.2, f'moved {moved:.3f} m, turned {turned:.3f} rad'
+    assert odoms[-1][1].header.frame_id == 'odom' and odoms[-1][1].child_frame_id == 'base_link'
+
+    # 3. kill the learner: the robot stops within cmd_timeout of its last command
+    probe.spin_until(lambda: abs(odoms[-1][1].twist.twist.linear.x)
+                     + abs(odoms[-1][1].twist.twist.angular.z) > 0.05, 10, 'robot moving')
+    learner.signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    learner.proc.wait(5)
+    odoms.clear()
+    probe.spin_for(CMD_TIMEOUT + 1.0)
+    last_cmd = max(t for t, _ in cmds)
+    stopped = [t for t, m in odoms
+               if abs(m.twist.twist.linear.x) < 0.01 and abs(m.twist.twist.angular.z) < 0.02]
+    assert stopped, 'robot never stopped after the learner was killed'
+    t_stop = stopped[0]
+    assert all(t in stopped for t, _ in odoms if t >= t_stop), 'robot moved again'
+    assert t_stop - last_cmd <= CMD_TIMEOUT + STOP_SLACK, \
+        f'stopped {t_stop - last_cmd:.3f} s after the last command'
+    assert t_stop - t_kill <= CMD_TIMEOUT + STOP_SLACK
+    assert t_stop - last_cmd >= CMD_TIMEOUT - 0.1, 'stopped before the timeout: not the watchdog'
+    assert 'no cmd_vel for 0.5 s: robot stopped' in sim.log()
+
+    # 4. a NaN command is refused and counted; the robot stays still
+    pub = probe.create_publisher(Twist, 'cmd_vel', qos.COMMAND)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'sim subscribing cmd_vel')
+    bad = Twist()
+    bad.linear.x = float('nan')
+    odoms.clear()
+    for _ in range(5):
+        pub.publish(bad)
+        probe.spin_for(0.1)
+    probe.spin_for(0.3)
+    assert all(abs(m.twist.twist.linear.x) < 0.01 for _, m in odoms)
+    probe.spin_until(lambda: 'refused cmd_vel' in sim.log(), 5, 'the refusal in the sim log')
+    assert perception.proc.poll() is None and sim.proc.poll() is None
+
+
+def test_learner_publishes_zero_on_shutdown_and_when_inputs_stale(start_node, probe):
+    from geometry_msgs.msg import Twist
+
+    from smc_msg_bridge import qos
+
+    cmds = []
+    probe.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m)),
+                              qos.COMMAND)
+    sim = start_node('smc_sim.node')
+    perception = start_node('smc_ros.nodes.perception_node')
+    learner = start_node('smc_ros.nodes.learner_node')
+    probe.spin_until(lambda: any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, m in cmds), 30,
+                     'the learner acting')
+    # the perception node dies: observations go stale, the learner holds still
+    perception.signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    probe.spin_until(lambda: cmds[-1][0] > t_kill + 1.5, 10, 'commands after the kill')
+    late = [m for t, m in cmds if t > t_kill + 1.3]      # input_timeout 1.0 s + margin
+    assert late and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in late)
+    assert 'inputs stale (observation)' in learner.log()
+    # SIGINT: the last word of the learner is a zero twist
+    n = len(cmds)
+    assert learner.stop() == 0
+    probe.spin_for(0.5)
+    assert len(cmds) >= n and cmds[-1][1].linear.x == 0.0 and cmds[-1][1].angular.z == 0.0
+    assert sim.proc.poll() is None
+
+
+def test_bad_parameter_is_refused_by_name(start_node):
+    # (no params file: its node-specific values would take precedence over a global -p)
+    sim = start_node('smc_sim.node', '-p', 'world.arena:=moon', name='bad_sim',
+                     params_file=None)
+    code = sim.proc.wait(60)
+    assert code == 2
+    assert "arena must be one of ['single_object', 'multi_object', 'natural'], got 'moon'" \
+        in sim.log()

@@ -1,0 +1,177 @@
+"""The simulated world's contract: Gymnasium shape, determinism, kinematics, sensors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from smc_sim import PioneerWorld, WorldConfig
+from smc_sim import pioneer
+
+
+@pytest.fixture
+def world():
+    w = PioneerWorld(WorldConfig())
+    yield w
+    w.close()
+
+
+def test_reset_and_step_follow_the_gymnasium_contract(world):
+    obs, info = world.reset(seed=3)
+    assert set(obs) == {'image', 'beam', 'odom'}
+    assert obs['image'].shape == (120, 160, 3) and obs['image'].dtype == np.uint8
+    assert isinstance(obs['beam'], bool)
+    assert obs['odom'].shape == (5,)
+    out = world.step((0.2, 0.0))
+    assert len(out) == 5
+    obs, reward, terminated, truncated, info = out
+    assert reward == 0.0 and terminated is False and truncated is False
+    assert math.isclose(info['sim_time'], 0.1)
+    for key in ('robot_pose', 'objects', 'in_view', 'beam_broken_by', 'contacts'):
+        assert key in info
+
+
+def test_same_seed_same_run_other_seed_other_start():
+    def run(seed):
+        w = PioneerWorld(WorldConfig())
+        try:
+            obs, info = w.reset(seed=seed)
+            poses = [info['robot_pose']]
+            for a in [(0.3, 0.0)] * 10 + [(0.0, 1.0)] * 5 + [(-0.2, 0.3)] * 5:
+                obs, *_, info = w.step(a)
+                poses.append(info['robot_pose'])
+            return np.array(poses), obs['image'], info['objects']
+        finally:
+            w.close()
+
+    a, b, c = run(11), run(11), run(12)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert a[2] == b[2]
+    assert not np.allclose(a[0][0], c[0][0])
+
+
+def test_truncated_after_max_episode_time():
+    w = PioneerWorld(WorldConfig(max_episode_time=0.3))
+    try:
+        w.reset(seed=0)
+        flags = [w.step((0.0, 0.0))[3] for _ in range(3)]
+        assert flags == [False, False, True]
+    finally:
+        w.close()
+
+
+def test_drives_differentially_at_the_commanded_speed(world):
+    world.reset(seed=1, options={'robot_pose': (0.0, 0.0, 0.0), 'objects': {'marker': (1.5, 1.5)}})
+    for _ in range(20):                      # 2 s at 0.3 m/s
+        *_, info = world.step((0.3, 0.0))
+    x, y, yaw = info['robot_pose']
+    assert 0.5 < x < 0.62 and abs(y) < 0.03 and abs(yaw) < 0.05
+    odom = world.odometry
+    assert abs(odom.x - x) < 0.03 and abs(odom.v - 0.3) < 0.03
+    for _ in range(10):                      # 1 s at 1 rad/s, counter-clockwise
+        *_, info = world.step((0.0, 1.0))
+    assert 0.85 < info['robot_pose'][2] < 1.1
+    assert abs(world.odometry.omega - 1.0) < 0.1
+
+
+def test_commands_are_clamped_and_non_finite_refused(world):
+    world.reset(seed=0)
+    assert world.set_command(5.0, -20.0) == (pioneer.MAX_LINEAR, -pioneer.MAX_ANGULAR)
+    assert math.isclose(pioneer.MAX_ANGULAR, math.radians(300))
+    with pytest.raises(ValueError, match='finite'):
+        world.set_command(float('nan'), 0.0)
+    with pytest.raises(ValueError, match='finite'):
+        world.step((0.0, float('inf')))
+
+
+def test_beam_breaks_when_the_marker_sits_in_the_gripper(world):
+    grasp_x = pioneer.BEAM_X
+    obs, info = world.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
+                                             'objects': {'marker': (grasp_x, 0.0)}})
+    assert obs['beam'] is True and info['beam_broken_by'] == 'marker'
+    obs, info = world.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
+                                             'objects': {'marker': (1.0, 0.0)}})
+    assert obs['beam'] is False and info['beam_broken_by'] is None
+    assert info['in_view'] == ['marker']
+    # driving at it pushes it into the grasp position and breaks the beam
+    for _ in range(60):
+        obs, *_, info = world.step((0.15, 0.0))
+        if obs['beam']:
+            break
+    assert obs['beam'] and info['beam_broken_by'] == 'marker'
+
+
+def test_marker_behind_is_not_in_view(world):
+    _, info = world.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
+                                           'objects': {'marker': (-1.0, 0.0)}})
+    assert info['in_view'] == []
+
+
+def test_the_camera_sees_the_red_marker_where_it_is(world):
+    obs, _ = world.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
+                                          'objects': {'marker': (1.0, 0.3)}})
+    img = obs['image'].astype(int)
+    red = (img[:, :, 0] > 150) & (img[:, :, 1] < 80) & (img[:, :, 2] < 80)
+    assert red.sum() > 20
+    cols = np.nonzero(red)[1]
+    assert cols.mean() < 80          # marker to the left (y > 0) appears left of centre
+
+
+@pytest.mark.parametrize('arena', ['single_object', 'multi_object', 'natural'])
+def test_every_arena_builds_and_renders(arena):
+    w = PioneerWorld(WorldConfig(arena=arena))
+    try:
+        obs, info = w.reset(seed=5)
+        assert obs['image'].std() > 1.0
+        assert 'marker' in info['objects']
+        h = w.layout.half_size
+        for x, y in info['objects'].values():
+            assert abs(x) < h and abs(y) < h
+    finally:
+        w.close()
+
+
+def test_natural_arena_has_texture_for_feature_detectors():
+    import cv2
+    counts = {}
+    for arena in ('single_object', 'natural'):
+        w = PioneerWorld(WorldConfig(arena=arena, image_width=320, image_height=240))
+        try:
+            n = []
+            for seed in range(3):
+                obs, _ = w.reset(seed=seed)
+                gray = cv2.cvtColor(obs['image'], cv2.COLOR_RGB2GRAY)
+                n.append(len(cv2.ORB_create(500).detect(gray, None)))
+            counts[arena] = np.mean(n)
+        finally:
+            w.close()
+    assert counts['natural'] > 100 and counts['natural'] > 5 * max(counts['single_object'], 1)
+
+
+@pytest.mark.parametrize('bad, message', [
+    ({'arena': 'moon'}, 'arena must be one of'),
+    ({'image_width': 0}, 'image_width must be in'),
+    ({'hfov_deg': float('nan')}, 'hfov_deg must be finite'),
+    ({'spawn_half_extent': 1.9}, 'spawn_half_extent must be at most'),
+])
+def test_bad_world_config_is_refused_by_name(bad, message):
+    with pytest.raises(ValueError, match=message):
+        WorldConfig(**bad)
+
+
+def test_unknown_world_parameter_is_refused():
+    with pytest.raises(ValueError, match='unknown world parameter'):
+        WorldConfig.from_dict({'arena': 'natural', 'gravity': 3})
+
+
+def test_two_worlds_coexist():
+    a, b = PioneerWorld(WorldConfig()), PioneerWorld(WorldConfig(arena='natural'))
+    try:
+        a.reset(seed=1)
+        b.reset(seed=1)
+        a.step((0.3, 0.0))
+        assert a.sim_time > b.sim_time
+    finally:
+        a.close()
+        b.close()
