@@ -1,11 +1,13 @@
 """``smc-ros``: the command-line front end.
 
     smc-ros demo [--duration S] [--out DIR] ...   the one-process ROS loop with its run dir
+    smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
+                                                  a Ch.4 study on the fast path
 """
 
 import sys
 
-COMMANDS = ('demo',)
+COMMANDS = ('demo', 'experiment')
 
 
 def main(argv=None):
@@ -18,8 +20,36 @@ def main(argv=None):
         from smc_ros import demo
         demo.main(rest)
         return 0
+    if cmd == 'experiment':
+        return experiment(rest)
     print(f'smc-ros: unknown command {cmd!r}; commands: {", ".join(COMMANDS)}', file=sys.stderr)
     return 2
+
+
+def experiment(argv) -> int:
+    import argparse
+    import json
+
+    from smc_ros.experiments import STUDIES, StudyConfig, run_study
+    ap = argparse.ArgumentParser(prog='smc-ros experiment',
+                                 description='run a thesis Ch.4 study in simulation')
+    ap.add_argument('study', choices=STUDIES)
+    ap.add_argument('--seeds', type=int, default=10, help='whole studies, one per seed (10)')
+    ap.add_argument('--first-seed', type=int, default=0)
+    ap.add_argument('--out', required=True, help='output directory')
+    ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
+    ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
+    ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    args = ap.parse_args(argv)
+    try:
+        study = StudyConfig(runs=args.runs, time_limit=args.time_limit)
+        if args.seeds < 1:
+            raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
+    except ValueError as exc:
+        ap.error(str(exc))
+    summary = run_study(args.study, args.seeds, args.out, study, args.workers, args.first_seed)
+    print(json.dumps(summary.get('criteria', summary), indent=2))
+    return 0
 
 
 if __name__ == '__main__':

@@ -1,0 +1,232 @@
+"""The online learners: the generative SMDP agent (thesis Ch.4) and its baselines.
+
+Every agent has one interface: ``step(t, observation, beam) -> MotorPrimitive`` called at
+camera rate with the observation's stamp ``t`` (seconds), and ``reset_episode()`` between
+runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md 1.3/1.4):
+
+* the observation is o = (v, x, y, h): v = 1 when any coloured component is in view
+  (none is named in advance), (x, y) the largest one's centroid, h the IR beam;
+* an epoch happens when the generated state changes, or when ``d_max`` seconds passed in
+  the same state (a self-link, which teaches the model that the action was slow there);
+* at an epoch the link (s_k, a_k, s) is updated with tau = d, the goal is checked, and a
+  new action is chosen; between epochs the action is held.
+
+:class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.planner``) after every
+epoch (warm-started), explores with optimism for untried actions fed through the iteration
+plus epsilon-greedy, or optionally "random until the first success"; ``policy='random'``
+makes it the random baseline on the same epochs. :class:`QLearningAgent` is tabular
+Q-learning on the same states and epochs (the SMDP form of the update, discount gamma^tau).
+
+An optional ``store`` (``smc_ros.model_store.ModelStore``) receives every epoch in one
+transaction, so a crash loses nothing learned before it.
+"""
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .actions import STOP
+from .config import spec, validate_fields
+from .experience_graph import ExperienceGraph
+from .planner import Goal, value_iteration
+
+POLICIES = ('smdp', 'random', 'qlearning')
+EXPLORATION = ('optimistic', 'random_until_success')
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    policy: str = spec('smdp', 'smdp, or a baseline: random, qlearning', choices=POLICIES)
+    exploration: str = spec('optimistic', 'optimistic (+ epsilon-greedy) or '
+                            'random_until_success', choices=EXPLORATION)
+    r_state: float = spec(0.05, 'state radius in normalised image units', 0.001, 1.0)
+    d_max: float = spec(6.0, 'longest sojourn before a forced epoch (s)', 0.1, 600.0)
+    gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
+    q_untried: float = spec(0.5, 'optimistic value of an untried action', -100.0, 100.0)
+    epsilon: float = spec(0.05, 'probability of a random action at an epoch', 0.0, 1.0)
+    tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)
+    max_sweeps: int = spec(500, 'value iteration sweep limit', 1, 100000)
+    alpha: float = spec(0.2, 'qlearning: learning rate', 0.0001, 1.0)
+    seed: int = spec(0, 'seed of the action choices', 0, 2 ** 31 - 1)
+
+    def __post_init__(self):
+        validate_fields(self)
+
+
+def sense(observation, beam: bool) -> tuple:
+    """(v, x, y, h) from a ColourObservation and the beam state."""
+    c = observation.largest() if observation is not None else None
+    if c is None:
+        return 0, math.nan, math.nan, int(bool(beam))
+    return 1, float(c.u), float(c.v), int(bool(beam))
+
+
+class _EpochAgent(ABC):
+    """State generation and decision epochs shared by every learner."""
+
+    def __init__(self, primitives, config: LearnerConfig, goal: Goal, graph=None, store=None):
+        if not primitives:
+            raise ValueError('need at least one motor primitive')
+        self.primitives = tuple(primitives)
+        self.cfg = config
+        self.goal = goal
+        names = tuple(p.name for p in self.primitives)
+        if graph is None:
+            graph = ExperienceGraph(names, config.r_state)
+        elif graph.actions != names:
+            raise ValueError(f'the model was learned with actions {list(graph.actions)}, '
+                             f'this learner has {list(names)}')
+        self.graph = graph
+        self.store = store
+        self.rng = np.random.default_rng(config.seed)
+        self.epochs = 0 if store is None else store.num_epochs()
+        self.goals_reached = 0
+        self.episode = 0
+        self.reset_episode()
+
+    def reset_episode(self):
+        """Forget the current state (the robot was moved); the model is kept."""
+        self.s_k = None
+        self.a_k = None
+        self.t_k = None
+        self.at_goal = False
+        self.current_state = None
+        self.last_observation = None
+        self.episode += 1
+
+    def step(self, t: float, observation, beam: bool):
+        """The primitive to execute now, given the observation stamped ``t`` (s)."""
+        if not math.isfinite(t):
+            raise ValueError(f'observation time must be finite, got {t}')
+        if self.at_goal:
+            return STOP
+        o = sense(observation, beam)
+        self.last_observation = o
+        s, created = self.graph.state_for(*o)
+        self.current_state = s
+        if self.s_k is None:
+            if created and self.store is not None:
+                self.store.commit_epoch(self.graph, None, self.epochs, t, self.episode)
+            self.s_k, self.t_k = s, t
+            self.a_k = self._choose(s)
+            return self.primitives[self.a_k]
+        if t < self.t_k:
+            raise ValueError(f'observation time went backwards ({t} < {self.t_k})')
+        d = t - self.t_k
+        if s == self.s_k and d < self.cfg.d_max:
+            return self.primitives[self.a_k]
+        # a decision epoch
+        link = self.graph.record(self.s_k, self.a_k, s, d)
+        self.epochs += 1
+        self._learn(self.s_k, self.a_k, s, d)
+        if self.store is not None:
+            self.store.commit_epoch(self.graph, link, self.epochs, t, self.episode, d)
+        if self.goal.reached(*o):
+            self.goals_reached += 1
+            self.at_goal = True
+            self.s_k = s
+            return STOP
+        self.s_k, self.t_k = s, t
+        self.a_k = self._choose(s)
+        return self.primitives[self.a_k]
+
+    @property
+    def action(self):
+        return None if self.a_k is None or self.at_goal else self.primitives[self.a_k]
+
+    def _random_action(self) -> int:
+        return int(self.rng.integers(len(self.primitives)))
+
+    def _greedy(self, q) -> int:
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+
+    def _learn(self, s, a, s2, tau):
+        pass
+
+    @abstractmethod
+    def _choose(self, s) -> int:
+        """The action index to take from state ``s`` at an epoch."""
+
+    def values(self) -> np.ndarray:
+        return np.zeros(self.graph.num_states)
+
+
+class SMDPAgent(_EpochAgent):
+    """The generative SMDP learner (or, with ``policy='random'``, the random baseline)."""
+
+    def __init__(self, *args, **kwargs):
+        self.plan = None
+        self._planned_version = -1
+        super().__init__(*args, **kwargs)
+
+    def replan(self):
+        """Value iteration on the current graph, warm-started from the last values."""
+        g = self.graph
+        if self.plan is not None and self._planned_version == g.version:
+            return self.plan
+        R, terminal = self.goal.rewards(*g.prototype_arrays())
+        V0 = self.plan.V if self.plan is not None else None
+        self.plan = value_iteration(*g.links(), g.num_states, len(g.actions), R, terminal,
+                                    self.cfg.gamma, self.cfg.q_untried, V0, self.cfg.tol,
+                                    self.cfg.max_sweeps)
+        self._planned_version = g.version
+        return self.plan
+
+    def _choose(self, s) -> int:
+        c = self.cfg
+        if c.policy == 'random':
+            return self._random_action()
+        if c.exploration == 'random_until_success' and self.goals_reached == 0 \
+                and self.goal.terminal:
+            return self._random_action()
+        plan = self.replan()        # plan every epoch, so values and status stay current
+        if self.rng.random() < c.epsilon:
+            return self._random_action()
+        return self._greedy(plan.Q[s])
+
+    def values(self) -> np.ndarray:
+        if self.cfg.policy == 'random':
+            return np.zeros(self.graph.num_states)
+        return self.replan().V
+
+
+class QLearningAgent(_EpochAgent):
+    """Tabular Q-learning on the generated states, updated at the same epochs:
+    Q(s,a) += alpha * (R(s') + gamma^tau * max_a' Q(s',a') [non-terminal s'] - Q(s,a))."""
+
+    def __init__(self, *args, **kwargs):
+        self.Q = np.zeros((0, 0))
+        super().__init__(*args, **kwargs)
+
+    def _grow(self):
+        m, a = self.graph.num_states, len(self.primitives)
+        if self.Q.shape[0] < m:
+            Q = np.full((max(m, 2 * self.Q.shape[0]), a), self.cfg.q_untried)
+            Q[:self.Q.shape[0], :self.Q.shape[1]] = self.Q
+            self.Q = Q
+
+    def _learn(self, s, a, s2, tau):
+        self._grow()
+        p = self.graph.prototypes[s2]
+        r, terminal = self.goal.rewards([p.v], [p.x], [p.y], [p.h])
+        future = 0.0 if terminal[0] else self.Q[s2].max()
+        target = r[0] + self.cfg.gamma ** tau * future
+        self.Q[s, a] += self.cfg.alpha * (target - self.Q[s, a])
+
+    def _choose(self, s) -> int:
+        self._grow()
+        if self.rng.random() < self.cfg.epsilon:
+            return self._random_action()
+        return self._greedy(self.Q[s])
+
+    def values(self) -> np.ndarray:
+        self._grow()
+        return self.Q[:self.graph.num_states].max(axis=1)
+
+
+def make_agent(primitives, config: LearnerConfig, goal: Goal, graph=None, store=None):
+    cls = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
+    return cls(primitives, config, goal, graph=graph, store=store)

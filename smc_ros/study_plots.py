@@ -1,0 +1,96 @@
+"""Plots of the Ch.4 studies, in the manner of the thesis's Figures 4.9-4.19."""
+
+import math
+import os
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
+           'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue'}
+
+
+def _by_run(rows, policy, key, runs):
+    return [[r[key] for r in rows if r['policy'] == policy and r['run'] == k]
+            for k in range(1, runs + 1)]
+
+
+def plot_study(study_name, rows, snapshots, out_dir, study):
+    policies = list(dict.fromkeys(r['policy'] for r in rows))
+    runs = study.runs
+    x = np.arange(1, runs + 1)
+    key = 'time_in_view_s' if study_name == 'ch4-study3' else 'time_to_goal_s'
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for p in policies:
+        vals = _by_run(rows, p, key, runs)
+        med = [np.median(v) for v in vals]
+        lo = [np.percentile(v, 25) for v in vals]
+        hi = [np.percentile(v, 75) for v in vals]
+        c = COLOURS.get(p)
+        axes[0].plot(x, med, '-o', ms=3, color=c, label=p)
+        axes[0].fill_between(x, lo, hi, color=c, alpha=0.15)
+        if study_name == 'ch4-study3':
+            coll = [np.mean(v) for v in _by_run(rows, p, 'collisions', runs)]
+            axes[1].plot(x, coll, '-o', ms=3, color=c, label=p)
+        else:
+            axes[1].plot(x, [np.mean(v) for v in _by_run(rows, p, 'reached', runs)], '-o',
+                         ms=3, color=c, label=p)
+        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'states', runs)], '-', color=c,
+                     label=f'{p} states')
+        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'links', runs)], '--',
+                     color=c, label=f'{p} links')
+    seeds = len({r['seed'] for r in rows})
+    axes[0].set_ylabel('time marker in view (s)' if study_name == 'ch4-study3'
+                       else 'time to goal (s)')
+    axes[0].set_title(f'{study_name}: median and IQR over {seeds} seeds')
+    axes[1].set_ylabel('collisions per run (mean)' if study_name == 'ch4-study3'
+                       else 'fraction of runs reaching the goal')
+    axes[1].set_title('collisions with the marker' if study_name == 'ch4-study3'
+                      else 'runs to goal')
+    axes[2].set_ylabel('count (median over seeds)')
+    axes[2].set_title('model size after each run')
+    for ax in axes:
+        ax.set_xlabel('run')
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, 'learning_curves.png'), dpi=100)
+    plt.close(fig)
+    for name, snap in snapshots.items():
+        graph_figure(snap, os.path.join(out_dir, f'graph_{name}.png'), f'{study_name} seed 0: '
+                     f'{name.replace("_run", " after run ")}')
+
+
+def graph_figure(snap, path, title):
+    """States at their prototype image position (beam-broken states ringed; unseen-marker
+    states in a column at the left), links as lines, coloured by value."""
+    v, x, y, h = (np.asarray(snap[k]) for k in ('v', 'x', 'y', 'h'))
+    value = np.asarray(snap['value'])
+    px, py = x.astype(float).copy(), y.astype(float).copy()
+    hidden = v == 0
+    px[hidden] = -0.15
+    py[hidden] = np.where(h[hidden] == 1, 0.9, 0.5)
+    fig, ax = plt.subplots(figsize=(6.2, 5))
+    for s, d in zip(snap['src'], snap['dst']):
+        if s != d:
+            ax.plot([px[s], px[d]], [py[s], py[d]], color='0.7', lw=0.4, zorder=1)
+    sc = ax.scatter(px, py, c=value, cmap='viridis', s=18, zorder=2)
+    ax.scatter(px[h == 1], py[h == 1], facecolors='none', edgecolors='red', s=60,
+               label='beam broken', zorder=3)
+    ax.axvline(-0.05, color='0.5', lw=0.5)
+    ax.text(-0.15, 0.05, 'marker\nnot seen', ha='center', fontsize=7)
+    ax.set_xlim(-0.25, 1.02)
+    ax.set_ylim(1.02, -0.02)
+    ax.set_xlabel('marker x in image (prototype)')
+    ax.set_ylabel('marker y in image (prototype)')
+    n_links = len(snap['src'])
+    ax.set_title(f'{title}\n{len(v)} states, {n_links} links', fontsize=9)
+    fig.colorbar(sc, ax=ax, label='V(s)')
+    ax.legend(fontsize=7, loc='lower right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
