@@ -30,6 +30,15 @@ learner_node:
   ros__parameters:
     rate: 10.0
     input_timeout: 1.0
-    hold_min: 1.0
-    hold_max: 3.0
-    seed: 0
+    model_path: ''              # set to a .sqlite file to keep (and continue) the model
+    goal_pause: 5.0
+    learner:
+      policy: smdp              # smdp | random | qlearning | explore
+      r_state: 0.05
+      d_max: 6.0
+      gamma: 0.96
+      q_untried: 0.5
+      epsilon: 0.05
+      seed: 0
+    goal:
+      kind: beam                # beam | marker_at | avoid

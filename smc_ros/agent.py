@@ -32,13 +32,14 @@ from .config import spec, validate_fields
 from .experience_graph import ExperienceGraph
 from .planner import Goal, value_iteration
 
-POLICIES = ('smdp', 'random', 'qlearning')
+POLICIES = ('smdp', 'random', 'qlearning', 'explore')
 EXPLORATION = ('optimistic', 'random_until_success')
 
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    policy: str = spec('smdp', 'smdp, or a baseline: random, qlearning', choices=POLICIES)
+    policy: str = spec('smdp', 'smdp; baselines random, qlearning; explore = model-free held '
+                       'random primitives (no learning)', choices=POLICIES)
     exploration: str = spec('optimistic', 'optimistic (+ epsilon-greedy) or '
                             'random_until_success', choices=EXPLORATION)
     r_state: float = spec(0.05, 'state radius in normalised image units', 0.001, 1.0)
@@ -228,5 +229,7 @@ class QLearningAgent(_EpochAgent):
 
 
 def make_agent(primitives, config: LearnerConfig, goal: Goal, graph=None, store=None):
+    if config.policy == 'explore':
+        raise ValueError("policy 'explore' has no model: use exploration.HoldRandomPrimitive")
     cls = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
     return cls(primitives, config, goal, graph=graph, store=store)

@@ -8,6 +8,7 @@ for ``--duration`` simulated seconds, then writes a run directory::
     RUN/trajectory.png   the path in the arena (true and dead-reckoned), objects, beam breaks
     RUN/camera.png       camera frames over the run with the colour components found
     RUN/summary.json     counts and rates (frames, observations, commands, distance, ...)
+    RUN/model.sqlite     the learned model (every decision epoch committed as it happened)
 """
 
 import argparse
@@ -80,10 +81,12 @@ def main(argv=None):
     rclpy.init(args=ros_args)
     overrides = [Parameter('real_time_factor', value=float(args.real_time_factor))]
     seeds = [] if args.seed is None else [Parameter('seed', value=int(args.seed))]
+    learner_seed = [] if args.seed is None else [Parameter('learner.seed', value=int(args.seed))]
     log.info(f'run directory {run}; parameters {params}; {args.duration:.0f} s simulated')
     sim = SimNode(parameter_overrides=overrides + seeds)
     perception = PerceptionNode()
-    learner = LearnerNode(parameter_overrides=seeds)
+    model = [Parameter('model_path', value=os.path.join(run, 'model.sqlite'))]
+    learner = LearnerNode(parameter_overrides=learner_seed + model)
     executor = SingleThreadedExecutor()
     for n in (sim, perception, learner):
         executor.add_node(n)
@@ -139,7 +142,11 @@ def main(argv=None):
             'observations': perception.frames,
             'images_dropped': perception.dropped,
             'commands_refused': sim.bad_commands,
-            'primitive_switches': learner.policy.switches,
+            'decisions': learner.decisions,
+            'epochs': learner.agent.epochs if learner.agent else None,
+            'states': learner.agent.graph.num_states if learner.agent else None,
+            'links': learner.agent.graph.num_links if learner.agent else None,
+            'goals_reached': learner.agent.goals_reached if learner.agent else None,
             'distance_m': round(float(np.sum(np.hypot(*np.diff(np.array(
                 [r[1:3] for r in rows]), axis=0).T))) if len(rows) > 1 else 0.0, 3),
             'beam_broken_fraction': round(float(np.mean([r[9] for r in rows])), 4)
@@ -160,7 +167,8 @@ def main(argv=None):
             plots.trajectory_figure(
                 os.path.join(run, 'trajectory.png'), world.layout.half_size, true_xy, odom,
                 objects_start, objects_end, beam_xy,
-                title=f'{sim.world_cfg.arena}: {summary["simulated_s"]:.0f} s of exploration')
+                title=f'{sim.world_cfg.arena}: {summary["simulated_s"]:.0f} s, '
+                f'{learner.lcfg.policy} learner')
             plots.camera_sheet(os.path.join(run, 'camera.png'), frames, captions)
         with open(os.path.join(run, 'summary.json'), 'w') as f:
             json.dump(summary, f, indent=2)

@@ -165,3 +165,22 @@ class ExperienceGraph:
         m = self.num_states
         return (self._vh[:m, 0].astype(int), self._xy[:m, 0].copy(), self._xy[:m, 1].copy(),
                 self._vh[:m, 1].astype(int))
+
+
+def layout(graph: ExperienceGraph) -> np.ndarray:
+    """Positions (S x 3, metres) to draw the graph: each state where its marker appears.
+
+    A state with the marker in view sits at its prototype's image position on a 2 m x 1.5 m
+    plane seen from above (image top = far, image left = left: x = 1.5 (1 - y_img),
+    y = 1 - 2 x_img); states with the beam broken are lifted 0.3 m; states without the
+    marker in view stand in a row behind the plane (x = -0.5).
+    """
+    v, x, y, h = graph.prototype_arrays()
+    pos = np.zeros((graph.num_states, 3))
+    seen = v == 1
+    pos[seen, 0] = 1.5 * (1.0 - y[seen])
+    pos[seen, 1] = 1.0 - 2.0 * x[seen]
+    pos[~seen, 0] = -0.5
+    pos[~seen, 1] = np.where(h[~seen] == 1, -0.3, 0.3)
+    pos[:, 2] = 0.3 * h
+    return pos

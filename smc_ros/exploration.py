@@ -57,13 +57,13 @@ class InputWatchdog:
 
 @dataclass(frozen=True)
 class ExplorerConfig:
-    """Parameters of the exploring learner (the foundation loop's policy)."""
+    """The learner node's loop: command rate, input timeout, motor primitives, and the
+    hold times of the model-free exploring policy (``learner.policy: explore``)."""
 
     rate: float = spec(10.0, 'cmd_vel publication rate (Hz)', 1.0, 200.0)
     input_timeout: float = spec(1.0, 'stop when an input is older than this (s)', 0.05, 60.0)
     hold_min: float = spec(1.0, 'shortest hold of a primitive (s)', 0.01, 600.0)
     hold_max: float = spec(3.0, 'longest hold of a primitive (s)', 0.01, 600.0)
-    seed: int = spec(0, 'seed of the exploration', 0, 2 ** 31 - 1)
     primitive_names: tuple = spec(('forward', 'backward', 'rotate_left', 'rotate_right'),
                                   'names of the motor primitives')
     primitive_v: tuple = spec((0.15, -0.15, 0.0, 0.0), 'linear velocity of each (m/s)',

@@ -27,7 +27,7 @@ KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
 
 
-class ModelFileError(RuntimeError):
+class ModelFileError(ValueError):
     """The model file cannot be used; it has been left untouched."""
 
 
@@ -50,14 +50,14 @@ class ModelStore:
                                          f'database); refusing to use or overwrite it')
         try:
             conn = sqlite3.connect(path, isolation_level=None)
-            conn.execute('PRAGMA journal_mode=WAL')
-            conn.execute('PRAGMA synchronous=NORMAL')
-            if exists:
+            if exists:      # check everything before anything could write to the file
                 ok = conn.execute('PRAGMA quick_check').fetchone()[0]
                 if ok != 'ok':
                     raise ModelFileError(f'{path} is corrupt ({ok}); refusing to use it')
                 graph = cls._load(path, conn, tuple(actions))
-            else:
+            conn.execute('PRAGMA journal_mode=WAL')
+            conn.execute('PRAGMA synchronous=NORMAL')
+            if not exists:
                 cls._create(conn, tuple(actions), r_state)
                 graph = ExperienceGraph(tuple(actions), r_state)
         except sqlite3.DatabaseError as exc:

@@ -1,45 +1,115 @@
-"""Learner node: observations + IR beam -> ``cmd_vel`` at a fixed rate.
+"""Learner node: observations + IR beam -> the online SMDP -> ``cmd_vel`` at a fixed rate.
 
-This is the loop's controller. Its policy here is exploration (random motor primitives held
-for a while, ``smc_ros.exploration``). It republishes the current primitive at ``rate`` Hz
-(drivers time out without a steady stream), and publishes a zero twist when an input
-(``smc/observation`` or ``ir_bump``) is older than ``input_timeout`` and on shutdown.
-Malformed inputs are dropped, counted and logged.
+Each observation on ``smc/observation`` is paired with the beam reading of its own time
+(``smc_ros.sync.BeamSync``) and given to the learner (``smc_ros.agent``; the time is the
+message stamp, so a replay learns what the live run learned). The chosen motor primitive
+is republished on ``cmd_vel`` at ``rate`` Hz; a zero twist goes out when an input is older
+than ``input_timeout``, while the goal is held (``goal_pause`` s, then a new episode), and
+on shutdown. With ``model_path`` set, every decision epoch is committed to that SQLite
+file, and an existing file is opened to continue (or, with another ``goal.*``, to plan for
+a new goal).
+
+Also published: ``smc/status`` (``diagnostic_msgs/DiagnosticStatus`` per decision, its
+``message`` a one-line summary), ``smc/graph`` (``visualization_msgs/MarkerArray`` at
+``graph_rate``) and ``/diagnostics`` at 1 Hz. Malformed inputs are dropped, counted, logged.
 """
 
-from rclpy.node import Node
+from dataclasses import dataclass
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, Range
+from visualization_msgs.msg import MarkerArray
 
 from smc_msg_bridge import qos
 from smc_msg_bridge.beam import range_to_beam
+from smc_msg_bridge.graph import graph_markers, status_message
 from smc_msg_bridge.observation import cloud_to_observation
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
+from smc_ros.agent import LearnerConfig, make_agent
+from smc_ros.config import spec, validate_fields
+from smc_ros.experience_graph import layout
 from smc_ros.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
+from smc_ros.model_store import ModelStore
+from smc_ros.planner import Goal
+from smc_ros.sync import BeamSync
+
+GRAPH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass(frozen=True)
+class LearnerNodeConfig:
+    model_path: str = spec('', 'SQLite model file to continue and commit to ("" = none)')
+    goal_pause: float = spec(5.0, 'hold still this long after reaching the goal (s)', 0.0,
+                             3600.0)
+    graph_rate: float = spec(1.0, 'smc/graph publication rate (Hz)', 0.01, 50.0)
+    graph_frame: str = spec('odom', 'frame id of the smc/graph markers')
+    beam_slop: float = spec(0.2, 'longest wait for the beam reading of an image (s)', 0.0,
+                            5.0)
+
+    def __post_init__(self):
+        validate_fields(self)
 
 
 class LearnerNode(Node):
     def __init__(self, name: str = 'learner_node', **kwargs):
         super().__init__(name, **kwargs)
         self.cfg = declare_config(self, ExplorerConfig)
+        self.lcfg = declare_config(self, LearnerConfig, prefix='learner.')
+        self.goal = declare_config(self, Goal, prefix='goal.')
+        self.ncfg = declare_config(self, LearnerNodeConfig)
         c = self.cfg
-        self.policy = HoldRandomPrimitive(c.primitives(), c.hold_min, c.hold_max, c.seed)
+        primitives = c.primitives()
+        self.store = None
+        self.agent = None
+        self.policy = None
+        if self.lcfg.policy == 'explore':
+            self.policy = HoldRandomPrimitive(primitives, c.hold_min, c.hold_max,
+                                              self.lcfg.seed)
+        else:
+            graph = None
+            if self.ncfg.model_path:
+                self.store, graph = ModelStore.open(self.ncfg.model_path,
+                                                    [p.name for p in primitives],
+                                                    self.lcfg.r_state)
+            self.agent = make_agent(primitives, self.lcfg, self.goal, graph=graph,
+                                    store=self.store)
         self.watchdog = InputWatchdog(('observation', 'ir_bump'), c.input_timeout)
+        self.sync = BeamSync(self.ncfg.beam_slop)
         self.pub = self.create_publisher(Twist, 'cmd_vel', qos.COMMAND)
+        self.pub_status = self.create_publisher(DiagnosticStatus, 'smc/status', qos.SENSOR_PUB)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_graph = self.create_publisher(MarkerArray, 'smc/graph', GRAPH_QOS)
         self.create_subscription(PointCloud2, 'smc/observation', self._on_observation,
                                  qos.SENSOR_SUB)
         self.create_subscription(Range, 'ir_bump', self._on_beam, qos.SENSOR_SUB)
         self.create_timer(1.0 / c.rate, self._tick)
-        self.observation = None
-        self.beam = None
-        self.dropped = 0
+        self.create_timer(1.0 / self.ncfg.graph_rate, self._publish_graph)
+        self.create_timer(1.0, self._publish_diagnostics)
         self.action = None
+        self.dropped = 0
+        self.decisions = 0
+        self.decision_ms = 0.0
+        self._goal_time = None
         self._stale = None
-        names = ', '.join(p.name for p in self.policy.primitives)
-        self.get_logger().info(f'exploring with primitives [{names}] held '
-                               f'{c.hold_min}-{c.hold_max} s; cmd_vel at {c.rate} Hz')
+        names = ', '.join(p.name for p in primitives)
+        if self.agent is None:
+            self.get_logger().info(f'exploring (no model) with [{names}] held '
+                                   f'{c.hold_min}-{c.hold_max} s; cmd_vel at {c.rate} Hz')
+        else:
+            g = self.agent.graph
+            where = (f'model {self.ncfg.model_path} ({g.num_states} states, {g.num_links} '
+                     f'links, {self.agent.epochs} epochs)' if self.store else 'no model file')
+            self.get_logger().info(f'{self.lcfg.policy} learner, goal {self.goal.kind}, '
+                                   f'primitives [{names}], {where}; cmd_vel at {c.rate} Hz')
+
+    # --- inputs ----------------------------------------------------------------------------
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -51,36 +121,100 @@ class LearnerNode(Node):
 
     def _on_observation(self, msg: PointCloud2):
         try:
-            self.observation = cloud_to_observation(msg)
+            obs = cloud_to_observation(msg)
         except ValueError as exc:
             return self._drop('observation', exc)
         self.watchdog.seen('observation', self._now())
+        for t, o, beam in self.sync.add_observation(obs.stamp, obs):
+            self._decide(t, o, beam)
 
     def _on_beam(self, msg: Range):
         try:
-            self.beam = range_to_beam(msg)
+            broken = range_to_beam(msg)
         except ValueError as exc:
             return self._drop('ir_bump reading', exc)
         self.watchdog.seen('ir_bump', self._now())
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        for t_obs, o, beam in self.sync.add_beam(t, broken):
+            self._decide(t_obs, o, beam)
+
+    # --- deciding --------------------------------------------------------------------------
+
+    def _decide(self, t, obs, beam):
+        t0 = time.perf_counter()
+        if self.agent is None:
+            self.action = self.policy.act(t)
+        else:
+            a = self.agent
+            if a.at_goal and self._goal_time is not None and \
+                    t - self._goal_time >= self.ncfg.goal_pause:
+                a.reset_episode()
+                self._goal_time = None
+                self.get_logger().info(f'episode {a.episode}: acting again')
+            try:
+                self.action = a.step(t, obs, beam)
+            except ValueError as exc:       # e.g. stamps going backwards in a replay
+                return self._drop('observation at an impossible time', exc)
+            if a.at_goal and self._goal_time is None:
+                self._goal_time = t
+                self.get_logger().info(f'goal {self.goal.kind} reached ({a.goals_reached} '
+                                       f'so far) after {a.epochs} epochs; holding still')
+        self.decision_ms = (time.perf_counter() - t0) * 1e3
+        self.decisions += 1
+        self.pub_status.publish(self.status(t))
+
+    def status(self, t=None) -> DiagnosticStatus:
+        fields = {'stamp': f'{t:.3f}' if t is not None else '-',
+                  'action': self.action.name if self.action else 'none'}
+        a = self.agent
+        if a is not None:
+            s = a.current_state
+            values = a.values()
+            fields.update(state=s if s is not None else '-', states=a.graph.num_states,
+                          links=a.graph.num_links, epochs=a.epochs,
+                          value=f'{values[s]:.4f}' if s is not None else '-',
+                          goals=a.goals_reached, episode=a.episode)
+        fields.update(decision_ms=f'{self.decision_ms:.3f}', dropped=self.dropped)
+        level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
+        return status_message(f'{self.get_name()}: learner', fields, level)
 
     def _tick(self):
-        t = self._now()
-        stale = self.watchdog.stale(t)
+        stale = self.watchdog.stale(self._now())
         if stale != self._stale:
             if stale:
                 self.get_logger().warning(f'inputs stale ({", ".join(stale)}): holding still')
             else:
                 self.get_logger().info('inputs fresh: acting')
             self._stale = stale
-        if stale:
-            self.action = None
+        if stale or self.action is None or self.action.name == 'stop':
             self.pub.publish(zero_twist())
             return
-        self.action = self.policy.act(t)
         self.pub.publish(action_to_twist(self.action))
+
+    def _publish_graph(self):
+        if self.agent is None or self.agent.graph.num_states == 0:
+            return
+        g = self.agent.graph
+        src, _, dst, _, _ = g.links()
+        self.pub_graph.publish(graph_markers(layout(g), self.agent.values(), src, dst,
+                                             self.agent.current_state,
+                                             self.get_clock().now().to_msg(),
+                                             self.ncfg.graph_frame))
+
+    def _publish_diagnostics(self):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.status()]
+        self.pub_diag.publish(arr)
 
     def on_shutdown(self):
         self.pub.publish(zero_twist())
+
+    def destroy_node(self):
+        if self.store is not None:
+            self.store.close()
+            self.store = None
+        return super().destroy_node()
 
 
 main = main_for(LearnerNode)

@@ -1,0 +1,181 @@
+"""Experience graph, agents and the SQLite model store."""
+
+import math
+import os
+import sqlite3
+
+import numpy as np
+import pytest
+
+from smc_ros.agent import LearnerConfig, QLearningAgent, SMDPAgent, make_agent, sense
+from smc_ros.experience_graph import ExperienceGraph
+from smc_ros.experiments import default_primitives
+from smc_ros.model_store import ModelFileError, ModelStore, read_links
+from smc_ros.observation import ColourComponent, ColourObservation
+from smc_ros.planner import Goal
+
+ACTIONS = ('forward', 'backward', 'rotate_left', 'rotate_right')
+
+
+def comp(u, v):
+    return ColourComponent(0, 0.0, 1.0, 1.0, u, v, 0.01, 0.05, 0.1)
+
+
+def seen(u, v):
+    return ColourObservation(0.0, (comp(u, v),))
+
+
+def test_states_are_generated_by_nearest_prototype_per_visibility_and_beam():
+    g = ExperienceGraph(ACTIONS, r_state=0.05)
+    a, new_a = g.state_for(1, 0.5, 0.5, 0)
+    b, new_b = g.state_for(1, 0.53, 0.5, 0)       # within r_state
+    c, new_c = g.state_for(1, 0.6, 0.5, 0)        # beyond
+    d, _ = g.state_for(1, 0.5, 0.5, 1)            # same place, beam broken: another state
+    e, new_e = g.state_for(0, math.nan, math.nan, 0)
+    f, new_f = g.state_for(0, math.nan, math.nan, 0)
+    assert (new_a, new_b, new_c, new_e, new_f) == (True, False, True, True, False)
+    assert a == b and len({a, c, d, e}) == 4 and e == f
+    assert g.prototypes[a].x == 0.5                  # prototypes stay as created
+
+
+def test_links_count_traversals_and_average_their_durations():
+    g = ExperienceGraph(ACTIONS)
+    s0, _ = g.state_for(0, math.nan, math.nan, 0)
+    s1, _ = g.state_for(1, 0.5, 0.5, 0)
+    for tau in (1.0, 2.0, 6.0):
+        g.record(s0, 2, s1, tau)
+    g.record(s0, 2, s0, 4.0)
+    assert g.link(s0, 2, s1) == (3, pytest.approx(3.0))
+    assert g.transition(s0, 2) == {s1: 0.75, s0: 0.25}
+    assert g.counts()[s0, 2] == 4 and g.transition(s0, 0) == {}
+    with pytest.raises(ValueError, match='transition time'):
+        g.record(s0, 0, s1, math.nan)
+
+
+def test_sense_takes_the_largest_component_whatever_its_colour():
+    obs = ColourObservation(0.0, (comp(0.2, 0.3), comp(0.8, 0.8)))
+    assert sense(obs, True) == (1, 0.2, 0.3, 1)
+    assert sense(ColourObservation(0.0), False)[0] == 0
+
+
+def script(agent, stream):
+    """Feed (t, observation, beam) and collect the primitives chosen."""
+    return [agent.step(t, o, b).name for t, o, b in stream]
+
+
+def test_epochs_on_state_change_and_after_d_max():
+    cfg = LearnerConfig(d_max=2.0, epsilon=0.0)
+    agent = SMDPAgent(default_primitives(), cfg, Goal('beam'))
+    hidden = ColourObservation(0.0)
+    script(agent, [(0.0, hidden, False), (1.0, hidden, False)])
+    assert agent.epochs == 0
+    script(agent, [(2.0, hidden, False)])                  # d_max: a self-link
+    assert agent.epochs == 1 and agent.graph.num_links == 1
+    s0 = agent.current_state
+    script(agent, [(2.5, seen(0.5, 0.5), False)])          # state change
+    assert agent.epochs == 2
+    (link,) = [k for k in range(agent.graph.num_links) if agent.graph.dst[k] != s0]
+    assert agent.graph.y[link] == pytest.approx(0.5)
+    assert script(agent, [(3.0, seen(0.5, 0.9), True)]) == ['stop']
+    assert agent.at_goal and agent.goals_reached == 1
+    agent.reset_episode()
+    assert not agent.at_goal and agent.s_k is None
+
+
+def test_the_smdp_agent_exploits_what_it_learned():
+    """After the goal was reached once by one action, the agent chooses it again."""
+    cfg = LearnerConfig(epsilon=0.0, q_untried=0.0)
+    agent = SMDPAgent(default_primitives(), cfg, Goal('beam'))
+    near = seen(0.5, 0.9)
+    first = agent.step(0.0, near, False).name
+    agent.step(1.0, near, True)                            # that action reached the goal
+    agent.reset_episode()
+    assert agent.step(5.0, near, False).name == first
+    assert agent.values()[agent.current_state] == pytest.approx(0.96)
+
+
+def test_same_seed_same_decisions_and_qlearning_update():
+    stream = [(0.1 * k, seen(0.3 + 0.01 * (k % 40), 0.5), False) for k in range(300)]
+    a = script(make_agent(default_primitives(), LearnerConfig(seed=3), Goal('beam')), stream)
+    b = script(make_agent(default_primitives(), LearnerConfig(seed=3), Goal('beam')), stream)
+    assert a == b
+    q = QLearningAgent(default_primitives(), LearnerConfig(alpha=0.5, epsilon=0.0,
+                                                           q_untried=0.0), Goal('beam'))
+    q.step(0.0, seen(0.5, 0.9), False)
+    s, a0 = q.s_k, q.a_k
+    q.step(2.0, seen(0.5, 0.9), True)                      # goal after 2 s: reward 1
+    assert q.Q[s, a0] == pytest.approx(0.5 * 1.0)
+
+
+def test_model_store_round_trip_and_continue(tmp_path):
+    path = str(tmp_path / 'model.sqlite')
+    prims = default_primitives()
+    store, graph = ModelStore.open(path, [p.name for p in prims], 0.05)
+    agent = SMDPAgent(prims, LearnerConfig(seed=1), Goal('beam'), graph=graph, store=store)
+    rng = np.random.default_rng(0)
+    for k in range(400):
+        obs = seen(*rng.uniform(0, 1, 2)) if k % 7 else ColourObservation(0.0)
+        agent.step(0.1 * k, obs, False)
+    store.close()
+    saved = read_links(path)
+    assert len(saved) == agent.graph.num_links
+    assert sum(n for n, _ in saved.values()) == agent.epochs
+    store2, graph2 = ModelStore.open(path, [p.name for p in prims], 0.05)
+    assert graph2.num_states == agent.graph.num_states
+    for (s, a, d), (n, y) in saved.items():
+        assert graph2.link(s, a, d) == (n, pytest.approx(y))
+    again = SMDPAgent(prims, LearnerConfig(), Goal('marker_at'), graph=graph2, store=store2)
+    assert again.epochs == agent.epochs
+    for k in range(100):
+        again.step(100.0 + 0.1 * k, seen(*rng.uniform(0, 1, 2)), False)
+    store2.close()
+    assert sum(n for n, _ in read_links(path).values()) == again.epochs > agent.epochs
+
+
+def _bytes(path):
+    with open(path, 'rb') as f:
+        return f.read()
+
+
+def test_a_corrupt_or_foreign_file_is_refused_and_left_untouched(tmp_path):
+    junk = tmp_path / 'junk.sqlite'
+    junk.write_bytes(b'not a database at all' * 100)
+    with pytest.raises(ModelFileError, match='not an SQLite database'):
+        ModelStore.open(str(junk), ACTIONS, 0.05)
+    assert junk.read_bytes() == b'not a database at all' * 100
+    foreign = tmp_path / 'foreign.sqlite'
+    c = sqlite3.connect(foreign)
+    c.execute('CREATE TABLE t(x)')
+    c.commit()
+    c.close()
+    before = _bytes(foreign)
+    with pytest.raises(ModelFileError, match='not an smc_ros model'):
+        ModelStore.open(str(foreign), ACTIONS, 0.05)
+    assert _bytes(foreign) == before
+    # a model truncated half-way through its pages
+    good = str(tmp_path / 'good.sqlite')
+    store, graph = ModelStore.open(good, ACTIONS, 0.05)
+    agent = SMDPAgent(default_primitives(), LearnerConfig(), Goal('beam'), graph=graph,
+                      store=store)
+    for k in range(3000):
+        agent.step(0.1 * k, seen((k * 0.137) % 1, (k * 0.311) % 1), False)
+    store.close()
+    data = _bytes(good)
+    broken = tmp_path / 'broken.sqlite'
+    broken.write_bytes(data[:len(data) // 2] + bytes(len(data) - len(data) // 2))
+    with pytest.raises(ModelFileError):
+        ModelStore.open(str(broken), ACTIONS, 0.05)
+
+
+def test_incompatible_models_are_refused(tmp_path):
+    path = str(tmp_path / 'm.sqlite')
+    ModelStore.open(path, ACTIONS, 0.05)[0].close()
+    with pytest.raises(ModelFileError, match='learned with actions'):
+        ModelStore.open(path, ('forward', 'jump'), 0.05)
+    c = sqlite3.connect(path)
+    c.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+    c.commit()
+    c.close()
+    with pytest.raises(ModelFileError, match='schema version 99'):
+        ModelStore.open(path, ACTIONS, 0.05)
+    assert os.path.getsize(path) > 0

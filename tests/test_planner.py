@@ -1,0 +1,98 @@
+"""Semi-Markov value iteration pinned on small SMDPs solved by hand."""
+
+import numpy as np
+import pytest
+
+from smc_ros.planner import Goal, value_iteration
+
+G = 0.9
+
+
+def vi(links, S, A, goal_states=(), R=None, terminal=None, **kw):
+    src, act, dst, n, y = (np.array(c) for c in zip(*links)) if links else ([],) * 5
+    if R is None:
+        R = np.zeros(S)
+        R[list(goal_states)] = 1.0
+    if terminal is None:
+        terminal = np.zeros(S, bool)
+        terminal[list(goal_states)] = True
+    kw.setdefault('q_untried', 0.0)
+    return value_iteration(src, act, dst, n, y, S, A, R, terminal, G, **kw)
+
+
+def test_one_link_to_the_goal_is_discounted_by_its_duration():
+    p = vi([(0, 0, 1, 1, 2.0)], S=2, A=2, goal_states=[1])
+    assert p.V[0] == pytest.approx(G ** 2)       # 0.81
+    assert p.V[1] == 0.0 and p.converged
+
+
+def test_branching_link_counts_weight_the_outcomes():
+    # s0 -a0-> s1 (goal) 3 times in 1 s, -> s2 once in 4 s; s2 -a0-> s1 in 1 s
+    p = vi([(0, 0, 1, 3, 1.0), (0, 0, 2, 1, 4.0), (2, 0, 1, 1, 1.0)], S=3, A=1,
+           goal_states=[1])
+    assert p.V[2] == pytest.approx(0.9)
+    assert p.V[0] == pytest.approx(0.75 * 0.9 + 0.25 * 0.9 ** 4 * 0.9)
+
+
+def test_a_fast_gamble_beats_a_slow_sure_thing_when_it_should():
+    # a0: goal surely, 5 s. a1: goal in 1 s half the time, else back to s0 in 1 s.
+    # V = max(0.9^5, 0.45 + 0.45 V) = 0.45 / 0.55
+    p = vi([(0, 0, 1, 1, 5.0), (0, 1, 1, 1, 1.0), (0, 1, 0, 1, 1.0)], S=2, A=2,
+           goal_states=[1], tol=1e-10, max_sweeps=10000)
+    assert p.V[0] == pytest.approx(0.45 / 0.55, abs=1e-8)
+    assert int(np.argmax(p.Q[0])) == 1
+    assert p.Q[0, 0] == pytest.approx(0.9 ** 5)
+
+
+def test_untried_actions_are_optimistic_and_the_optimism_propagates():
+    p = vi([(0, 0, 1, 1, 1.0)], S=2, A=2, q_untried=0.5)
+    assert p.Q[1].tolist() == [0.5, 0.5]         # s1: nothing tried
+    assert p.Q[0, 0] == pytest.approx(0.9 * 0.5)  # through the iteration
+    assert p.Q[0, 1] == 0.5
+
+
+def test_avoidance_is_non_terminal_and_prefers_the_safe_loop():
+    goal = Goal('avoid', reward=-1.0)
+    R, terminal = goal.rewards([0, 1], [np.nan, 0.5], [np.nan, 0.5], [0, 0])
+    assert R.tolist() == [0.0, -1.0] and not terminal.any()
+    p = vi([(0, 0, 1, 1, 1.0), (1, 0, 0, 1, 1.0), (0, 1, 0, 1, 1.0)], S=2, A=2, R=R,
+           terminal=terminal, tol=1e-10, max_sweeps=10000)
+    assert int(np.argmax(p.Q[0])) == 1 and p.V[0] == pytest.approx(0.0, abs=1e-8)
+    assert p.V[1] == pytest.approx(0.9 * 0.0, abs=1e-8)
+    assert p.Q[0, 0] == pytest.approx(0.9 * (-1.0 + p.V[1]))
+
+
+def test_stopping_rule_and_warm_start():
+    links = [(0, 0, 1, 1, 1.0), (1, 0, 0, 1, 1.0), (1, 1, 2, 1, 1.0)]
+    cold = vi(links, S=3, A=2, goal_states=[2], tol=1e-9, max_sweeps=1000)
+    warm = vi(links, S=3, A=2, goal_states=[2], tol=1e-9, V0=cold.V)
+    assert warm.sweeps == 1 and np.allclose(warm.V, cold.V)
+    capped = vi(links, S=3, A=2, goal_states=[2], tol=1e-12, max_sweeps=1)
+    assert capped.sweeps == 1 and not capped.converged
+
+
+@pytest.mark.parametrize('kwargs, message', [
+    ({'gamma': 1.0}, 'gamma must be in'),
+    ({'y': [-1.0]}, 'finite y >= 0'),
+    ({'dst': [5]}, 'outside 0..num_states-1'),
+    ({'n': [0]}, 'n > 0'),
+])
+def test_bad_inputs_are_refused(kwargs, message):
+    args = dict(src=[0], act=[0], dst=[1], n=[1], y=[1.0], num_states=2, num_actions=1,
+                R=np.zeros(2), terminal=np.zeros(2, bool), gamma=0.9)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        value_iteration(**args)
+
+
+def test_goal_conditions():
+    beam = Goal('beam')
+    assert beam.reached(0, np.nan, np.nan, 1) and not beam.reached(1, 0.5, 0.5, 0)
+    pre = Goal('marker_at', x=0.5, y=0.85, radius=0.1)
+    assert pre.reached(1, 0.52, 0.9, 0) and not pre.reached(1, 0.2, 0.9, 0)
+    assert not pre.reached(0, np.nan, np.nan, 0)
+    assert not Goal('avoid', reward=-1).reached(1, 0.5, 0.5, 1)
+    with pytest.raises(ValueError, match='negative reward'):
+        Goal('avoid', reward=1.0)
+    with pytest.raises(ValueError, match='kind must be one of'):
+        Goal('fly')
