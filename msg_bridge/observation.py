@@ -27,7 +27,7 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from smc_ros.observation import ColourComponent, ColourObservation
+from smc_ros.observation import ColourComponent, ColourObservation, stamp_seconds
 
 FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np.float32),
           ('saturation', np.float32), ('value', np.float32), ('bbox_w', np.float32),
@@ -84,5 +84,5 @@ def cloud_to_observation(msg: PointCloud2) -> ColourObservation:
             raise ValueError(f'observation cloud has a non-finite value: {values}')
         values['label'] = int(values['label'])
         comps.append(ColourComponent(**values))
-    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
     return ColourObservation(stamp=stamp, components=tuple(comps))

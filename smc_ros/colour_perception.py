@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from .config import spec, validate_fields
-from .observation import ColourComponent, ColourObservation
+from .observation import ColourComponent, ColourObservation, f32
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,10 @@ class ColourConfig:
 
 def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
                     stamp: float = 0.0) -> ColourObservation:
-    """Every saturated connected region of ``rgb`` (H x W x 3 uint8), largest first."""
+    """Every saturated connected region of ``rgb`` (H x W x 3 uint8), largest first.
+
+    Values are rounded to float32, the precision of ``smc/observation``.
+    """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f'expected an H x W x 3 uint8 RGB image, got {rgb.dtype} {rgb.shape}')
     h, w = rgb.shape[:2]
@@ -58,12 +61,12 @@ def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
             hues = np.deg2rad(hue_deg[pix])
             mean_hue = float(np.rad2deg(np.arctan2(np.sin(hues).mean(), np.cos(hues).mean())))
             found.append(ColourComponent(
-                label=int(label), hue=mean_hue % 360.0,
-                saturation=float(hsv[:, :, 1][pix].mean() / 255.0),
-                value=float(hsv[:, :, 2][pix].mean() / 255.0),
-                u=float((centroids[i, 0] + 0.5) / w), v=float((centroids[i, 1] + 0.5) / h),
-                area=area / float(h * w),
-                bbox_w=float(stats[i, cv2.CC_STAT_WIDTH]) / w,
-                bbox_h=float(stats[i, cv2.CC_STAT_HEIGHT]) / h))
+                label=int(label), hue=f32(mean_hue % 360.0),
+                saturation=f32(hsv[:, :, 1][pix].mean() / 255.0),
+                value=f32(hsv[:, :, 2][pix].mean() / 255.0),
+                u=f32((centroids[i, 0] + 0.5) / w), v=f32((centroids[i, 1] + 0.5) / h),
+                area=f32(area / float(h * w)),
+                bbox_w=f32(float(stats[i, cv2.CC_STAT_WIDTH]) / w),
+                bbox_h=f32(float(stats[i, cv2.CC_STAT_HEIGHT]) / h)))
     found.sort(key=lambda c: -c.area)
     return ColourObservation(stamp=stamp, components=tuple(found[:config.max_components]))

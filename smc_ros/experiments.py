@@ -35,6 +35,7 @@ from .colour_perception import ColourConfig, find_components
 from .config import spec, validate_fields
 from .exploration import ExplorerConfig
 from .model_store import ModelStore
+from .observation import ros_time, stamp_seconds
 from .planner import Goal
 
 STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3')
@@ -76,7 +77,7 @@ def run_episode(world, agent, world_seed, study: StudyConfig, colour: ColourConf
             reached = True
             break
         obs, _, _, _, info = world.step((prim.v, prim.omega))
-        t = info['sim_time']
+        t = stamp_seconds(*ros_time(info['sim_time']))     # as a ROS stamp would carry it
         if 'marker' in info['in_view']:
             in_view += dt
         now = 'marker' in info['contacts']

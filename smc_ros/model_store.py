@@ -149,8 +149,11 @@ class ModelStore:
 
 
 def read_links(path: str) -> dict:
-    """{(src, action, dst): (n, y)} of a model file, opened read-only (for tests and tools)."""
-    conn = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
+    """{(src, action, dst): (n, y)} of a model file (for tests and tools). Opening replays a
+    WAL left by a killed writer, as any reader would; nothing else is written."""
+    if not os.path.exists(path):
+        raise ModelFileError(f'no model file at {path}')
+    conn = sqlite3.connect(path)
     try:
         return {(s, a, d): (n, y) for s, a, d, n, y in
                 conn.execute('SELECT src, action, dst, n, y FROM links')}

@@ -6,6 +6,8 @@ Image positions are normalised: ``u`` across (0 = left edge, 1 = right), ``v`` d
 
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class ColourComponent:
@@ -41,3 +43,20 @@ class ColourObservation:
             if label is None or c.label == label:
                 return c
         return None
+
+
+def f32(x: float) -> float:
+    """``x`` rounded to float32, the precision of the observation topic's fields: offline
+    runs then see exactly the numbers a ROS run sees."""
+    return float(np.float32(x))
+
+
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """A ROS time stamp in seconds, computed one way everywhere (bridge and fast path)."""
+    return sec + nanosec * 1e-9
+
+
+def ros_time(t: float) -> tuple:
+    """(sec, nanosec) of a time in seconds, as a stamp carries it."""
+    ns = int(round(t * 1e9))
+    return ns // 1_000_000_000, ns % 1_000_000_000

@@ -36,6 +36,7 @@ from smc_ros.config import spec, validate_fields
 from smc_ros.experience_graph import layout
 from smc_ros.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
 from smc_ros.model_store import ModelStore
+from smc_ros.observation import stamp_seconds
 from smc_ros.planner import Goal
 from smc_ros.sync import BeamSync
 
@@ -134,7 +135,7 @@ class LearnerNode(Node):
         except ValueError as exc:
             return self._drop('ir_bump reading', exc)
         self.watchdog.seen('ir_bump', self._now())
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        t = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
         for t_obs, o, beam in self.sync.add_beam(t, broken):
             self._decide(t_obs, o, beam)
 

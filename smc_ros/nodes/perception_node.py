@@ -14,6 +14,7 @@ from smc_msg_bridge.observation import observation_to_cloud
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_ros.colour_perception import ColourConfig, find_components
+from smc_ros.observation import stamp_seconds
 
 
 class PerceptionNode(Node):
@@ -35,7 +36,7 @@ class PerceptionNode(Node):
             self.get_logger().warning(f'dropped image ({self.dropped} so far): {exc}',
                                       throttle_duration_sec=2.0)
             return
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
         obs = find_components(rgb, self.cfg, stamp)
         self.pub.publish(observation_to_cloud(obs, msg.header))
         self.frames += 1

@@ -1,0 +1,119 @@
+"""The SMDP learner node across processes: crash safety, and the same decisions as the
+fast path for the same observation stream."""
+
+import signal
+
+import pytest
+
+from smc_ros.model_store import read_links
+
+pytestmark = pytest.mark.ros
+
+
+def _fields(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_sigkill_mid_study_keeps_every_committed_link_and_learning_resumes(
+        start_node, probe, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from visualization_msgs.msg import MarkerArray
+
+    from smc_msg_bridge import qos
+    model = str(tmp_path / 'model.sqlite')
+    statuses, graphs = [], []
+    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append, qos.SENSOR_SUB)
+    probe.create_subscription(MarkerArray, 'smc/graph', graphs.append, 1)
+    start_node('smc_sim.node', '-p', 'sim_node:real_time_factor:=3.0')
+    start_node('smc_ros.nodes.perception_node')
+    learner = start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:model_path:={model}',
+                         name='learner_first')
+
+    def epochs():
+        return int(_fields(statuses[-1]).get('epochs', 0)) if statuses else 0
+
+    probe.spin_until(lambda: epochs() >= 20, 90, '20 decision epochs')
+    status = statuses[-1]
+    f = _fields(status)
+    # legible at a glance: one line with the state, action, model size, epochs, value, goals
+    for key in ('state', 'action', 'states', 'links', 'epochs', 'value', 'goals'):
+        assert f'{key} ' in status.message and key in f
+    probe.spin_until(lambda: graphs, 10, 'the graph markers')
+    ns = {m.ns for m in graphs[-1].markers}
+    assert {'states', 'links'} <= ns
+
+    learner.signal(signal.SIGKILL)
+    learner.proc.wait(10)
+    reported = max(int(_fields(s)['epochs']) for s in statuses)
+    links = read_links(model)
+    committed = sum(n for n, _ in links.values())
+    # every epoch the learner reported had been committed before the report went out
+    assert committed >= reported >= 20
+
+    statuses.clear()
+    again = start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:model_path:={model}',
+                       name='learner_second')
+    probe.spin_until(lambda: epochs() >= committed + 5, 90, 'learning to resume')
+    assert f'{committed} epochs)' in again.log()
+    after = read_links(model)
+    for key, (n, _) in links.items():
+        assert key in after and after[key][0] >= n
+    assert sum(n for n, _ in after.values()) > committed
+
+
+def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from sensor_msgs.msg import PointCloud2, Range
+    from std_msgs.msg import Header
+
+    from smc_msg_bridge import qos
+    from smc_msg_bridge.beam import beam_to_range
+    from smc_msg_bridge.observation import observation_to_cloud
+    from smc_ros.agent import LearnerConfig, make_agent
+    from smc_ros.colour_perception import ColourConfig, find_components
+    from smc_ros.experiments import default_primitives
+    from smc_ros.observation import ros_time, stamp_seconds
+    from smc_ros.planner import Goal
+    from smc_sim import PioneerWorld, WorldConfig
+
+    # the fast path: world and learner in lock-step
+    world = PioneerWorld(WorldConfig(control_dt=0.1))
+    agent = make_agent(default_primitives(), LearnerConfig(seed=7), Goal('beam'))
+    stream = []
+    try:
+        obs, info = world.reset(seed=1234)
+        t = 0.0
+        for _ in range(400):
+            o = find_components(obs['image'], ColourConfig(), stamp=t)
+            prim = agent.step(t, o, obs['beam'])
+            stream.append((t, o, obs['beam'], prim.name))
+            if agent.at_goal:
+                break
+            obs, _, _, _, info = world.step((prim.v, prim.omega))
+            t = stamp_seconds(*ros_time(info['sim_time']))
+    finally:
+        world.close()
+    assert agent.epochs >= 10 and len({a for *_, a in stream}) >= 3, agent.epochs
+
+    # the ROS path: the same observations and beam readings, as messages, to the node
+    statuses = {}
+    probe.create_subscription(DiagnosticStatus, 'smc/status',
+                              lambda m: statuses.__setitem__(_fields(m)['stamp'], m),
+                              qos.SENSOR_SUB)
+    pub_obs = probe.create_publisher(PointCloud2, 'smc/observation', qos.SENSOR_PUB)
+    pub_beam = probe.create_publisher(Range, 'ir_bump', qos.SENSOR_PUB)
+    start_node('smc_ros.nodes.learner_node', '-p', 'learner_node:learner.seed:=7')
+    probe.spin_until(lambda: pub_obs.get_subscription_count() > 0
+                     and pub_beam.get_subscription_count() > 0, 30, 'the learner subscribing')
+    probe.spin_until(lambda: probe.count_publishers('smc/status') > 0, 10, 'status publisher')
+    ros_actions = []
+    for t, o, beam, _ in stream:
+        sec, nsec = ros_time(t)
+        header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera_optical_frame')
+        pub_beam.publish(beam_to_range(beam, header.stamp))
+        pub_obs.publish(observation_to_cloud(o, header))
+        key = f'{t:.3f}'
+        probe.spin_until(lambda: key in statuses, 10, f'the decision at t={key}')
+        ros_actions.append(_fields(statuses[key])['action'])
+    assert ros_actions == [a for *_, a in stream]
