@@ -28,8 +28,11 @@ $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 
 venv: $(VENV)/.installed
 
+# The ROS loop (three nodes, one process) with the SMDP learner for 30 s, then Ch.4 study 1
+# on the fast path for one seed (20 runs each of smdp, qlearning, random): ~4 minutes.
 demo: $(VENV)/.installed
-	$(VENV)/bin/smc-ros demo --duration 60 --out runs
+	$(VENV)/bin/smc-ros demo --duration 30 --out runs
+	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 1 --out runs/study1-seed0
 
 test: $(VENV)/.installed
 	$(PYTEST) -q
@@ -37,8 +40,12 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(PY) bench/run.py
 
+# The three Ch.4 studies as the issue measures them: 10 seeds, 20 runs, 120 s (~1.5 h on
+# 2 cores). Results in results/<study>/ (runs.csv, summary.json, plots).
 experiments: $(VENV)/.installed
-	$(PYTEST) -q -m slow
+	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 10 --out results/study1
+	$(VENV)/bin/smc-ros experiment ch4-study2 --seeds 10 --out results/study2
+	$(VENV)/bin/smc-ros experiment ch4-study3 --seeds 10 --out results/study3
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -114,9 +114,111 @@ def bench_transport(seconds=5.0, rate=30.0):
         row(f'image latency {width}x{height} p95', lat[int(0.95 * (len(lat) - 1))], 'ms')
 
 
+def random_graph(num_states, num_links, seed=0):
+    """A synthetic experience graph: prototypes over the image, links mostly between
+    nearby states (as driving makes them), 4 actions."""
+    from smc_ros.experience_graph import ExperienceGraph, Prototype
+    rng = np.random.default_rng(seed)
+    g = ExperienceGraph(('forward', 'backward', 'rotate_left', 'rotate_right'), 0.01)
+    for s in range(num_states):
+        g.add_state(Prototype(1, *rng.uniform(0, 1, 2), int(s % 97 == 0)))
+    src = rng.integers(0, num_states, num_links)
+    dst = (src + rng.integers(-20, 21, num_links)) % num_states
+    for s, a, d, n, y in zip(src, rng.integers(0, 4, num_links), dst,
+                             rng.integers(1, 6, num_links), rng.uniform(0.2, 6.0, num_links)):
+        g.set_link(int(s), int(a), int(d), int(n), float(y))
+    return g
+
+
+def bench_planner():
+    from smc_ros.planner import Goal, value_iteration
+    g = random_graph(10_000, 50_000)
+    R, terminal = Goal('beam').rewards(*g.prototype_arrays())
+    args = (g.num_states, 4, R, terminal, 0.96, 0.5)
+    cold_plan = [None]
+
+    def cold():
+        cold_plan[0] = value_iteration(*g.links(), *args, tol=1e-4, max_sweeps=5000)
+
+    t_cold = best_of(cold, 3)
+    # warm: one more traversal of one link, then re-solve from the previous values
+    i = g.num_links // 2
+    g.record(int(g.src[i]), int(g.act[i]), int(g.dst[i]), 1.0)
+    warm_plan = [None]
+
+    def warm():
+        warm_plan[0] = value_iteration(*g.links(), *args, V0=cold_plan[0].V, tol=1e-4,
+                                       max_sweeps=5000)
+
+    t_warm = best_of(warm, 5)
+    row(f'value iteration 10k states, 50k links, cold ({cold_plan[0].sweeps} sweeps)',
+        t_cold * 1e3, 'ms')
+    row(f'value iteration 10k states, 50k links, warm ({warm_plan[0].sweeps} sweeps)',
+        t_warm * 1e3, 'ms', 'cold', t_cold / t_warm)
+
+
+def bench_decision():
+    import tempfile
+
+    from smc_ros.agent import LearnerConfig, SMDPAgent
+    from smc_ros.experiments import default_primitives
+    from smc_ros.model_store import ModelStore
+    from smc_ros.observation import ColourComponent, ColourObservation
+    from smc_ros.planner import Goal
+
+    rng = np.random.default_rng(1)
+
+    def observation(u, v):
+        return ColourObservation(0.0, (ColourComponent(0, 0.0, 1.0, 1.0, float(u), float(v),
+                                                       0.01, 0.1, 0.1),))
+
+    base = random_graph(1000, 5000, seed=2)
+    protos = base.prototype_arrays()
+    streams = {
+        # worst case: every observation is somewhere new, so every step is an epoch that
+        # adds a state with untried (optimistic) actions
+        'new state every step': [observation(*rng.uniform(0, 1, 2)) for _ in range(600)],
+        # the running case: observations near known prototypes, an epoch whenever the
+        # state changes
+        'known states': [observation(protos[1][k], protos[2][k])
+                         for k in rng.integers(0, 1000, 600)],
+    }
+    for label, obs in streams.items():
+        for persist in (False, True):
+            g = random_graph(1000, 5000, seed=2)
+            store = None
+            with tempfile.TemporaryDirectory() as tmp:
+                if persist:
+                    store, g2 = ModelStore.open(f'{tmp}/bench.sqlite', g.actions, g.r_state)
+                    for p in g.prototypes:
+                        g2.add_state(p)
+                    src, act, dst, n, y = g.links()
+                    for k in range(g.num_links):
+                        g2.set_link(int(src[k]), int(act[k]), int(dst[k]), int(n[k]),
+                                    float(y[k]))
+                    store.commit_epoch(g2, None, 0, 0.0, 0)
+                    g = g2
+                agent = SMDPAgent(default_primitives(), LearnerConfig(epsilon=0.0),
+                                  Goal('beam'), graph=g, store=store)
+                agent.step(0.0, obs[0], False)
+                agent.replan()
+                times = []
+                for k, o in enumerate(obs[1:], 1):
+                    t0 = time.perf_counter()
+                    agent.step(0.1 * k, o, False)
+                    times.append((time.perf_counter() - t0) * 1e3)
+                if store is not None:
+                    store.close()
+            times.sort()
+            p50, p99 = times[len(times) // 2], times[int(0.99 * (len(times) - 1))]
+            where = 'SQLite commit per epoch' if persist else 'in memory'
+            row(f'decision latency, 1,000 states, {label}, {where}, p50', p50, 'ms')
+            row(f'decision latency, 1,000 states, {label}, {where}, p99', p99, 'ms')
+
+
 def main():
-    print('smc_ros bench: foundation (world, bridge, transport)', flush=True)
-    for part in (bench_world, bench_bridge, bench_transport):
+    print('smc_ros bench: world, bridge, transport, planner, decisions', flush=True)
+    for part in (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision):
         print(f'  running {part.__name__} ...', flush=True)
         part()
     width = max(len(r[0]) for r in ROWS)

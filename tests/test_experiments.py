@@ -1,0 +1,50 @@
+"""The Ch.4 study runner end to end on tiny budgets (the real studies: make experiments)."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from smc_ros.experiments import COLUMNS, StudyConfig, run_study
+
+
+@pytest.mark.parametrize('study, policies', [
+    ('ch4-study1', {'smdp', 'qlearning', 'random'}),
+    ('ch4-study2', {'smdp_fresh', 'smdp_reused'}),
+    ('ch4-study3', {'smdp', 'random'}),
+])
+def test_each_study_writes_runs_plots_and_summary(tmp_path, study, policies):
+    out = tmp_path / study
+    summary = run_study(study, 1, str(out), StudyConfig(runs=5, time_limit=4.0), workers=2)
+    with open(out / 'runs.csv') as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        assert tuple(reader.fieldnames) == COLUMNS
+    assert {r['policy'] for r in rows} == policies
+    assert len(rows) == 5 * len(policies)
+    for r in rows:
+        assert 0 < float(r['time_to_goal_s']) <= 4.0 + 1e-6 and int(r['states']) >= 1
+    assert json.loads((out / 'summary.json').read_text())['study'] == study
+    assert set(summary['policies']) == policies and 'criteria' in summary
+    assert (out / 'learning_curves.png').stat().st_size > 10_000
+    assert any(p.startswith('graph_') for p in os.listdir(out))
+
+
+def test_same_seed_same_study(tmp_path):
+    a = run_study('ch4-study1', 1, str(tmp_path / 'a'), StudyConfig(runs=2, time_limit=3.0))
+    b = run_study('ch4-study1', 1, str(tmp_path / 'b'), StudyConfig(runs=2, time_limit=3.0))
+    assert (tmp_path / 'a' / 'runs.csv').read_text() == (tmp_path / 'b' / 'runs.csv').read_text()
+    assert a['policies'] == b['policies']
+
+
+def test_cli_refuses_bad_arguments(tmp_path):
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    out = subprocess.run([smc, 'experiment', 'ch9', '--out', str(tmp_path)],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "invalid choice: 'ch9'" in out.stderr
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '0', '--out',
+                          str(tmp_path)], capture_output=True, text=True)
+    assert out.returncode == 2 and '--seeds must be at least 1' in out.stderr
