@@ -11,7 +11,9 @@ builds out of tree.
 from glob import glob
 import os
 
-from setuptools import setup
+import platform
+
+from setuptools import Extension, setup
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 PKG = 'smc_ros'
@@ -21,7 +23,13 @@ def rel(pattern):
     return sorted(os.path.relpath(p, HERE) for p in glob(os.path.join(HERE, pattern)))
 
 
+FLAGS = ['-O3', '-Wall', '-Wextra', '-std=c11']
+if platform.machine() in ('x86_64', 'AMD64'):
+    FLAGS.append('-mpopcnt')      # hardware popcount for the Hamming distances
+
 setup(
+    ext_modules=[Extension('smc_ros._bow', sources=[os.path.relpath(
+        os.path.join(HERE, 'smc_ros', '_bow.c'), os.getcwd())], extra_compile_args=FLAGS)],
     packages=['smc_ros', 'smc_ros.nodes', 'smc_sim', 'smc_msg_bridge'],
     package_dir={'smc_ros': 'smc_ros', 'smc_ros.nodes': 'smc_ros/nodes', 'smc_sim': 'sim',
                  'smc_msg_bridge': 'msg_bridge'},

@@ -164,9 +164,15 @@ class SMDPAgent(_EpochAgent):
         super().__init__(*args, **kwargs)
 
     def replan(self):
-        """Value iteration on the current graph, warm-started from the last values."""
+        """Value iteration on the current graph, warm-started from the last values.
+
+        At most ``max_sweeps`` sweeps per call: a plan cut short is continued (warm) at the
+        next call even when the graph has not changed, so planning is anytime and bounded
+        per decision.
+        """
         g = self.graph
-        if self.plan is not None and self._planned_version == g.version:
+        if self.plan is not None and self._planned_version == g.version and \
+                self.plan.converged:
             return self.plan
         R, terminal = self.goal.rewards(*g.prototype_arrays())
         V0 = self.plan.V if self.plan is not None else None

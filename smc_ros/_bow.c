@@ -1,0 +1,413 @@
+/*
+ * smc_ros._bow: the bag-of-words hot loops (nearest-word quantisation, FAB-MAP likelihoods).
+ *
+ * Every function takes C-contiguous buffers (numpy arrays) whose element type is checked
+ * here against the buffer's format, and whose sizes are checked against each other before
+ * any loop runs; the loops run with the GIL released. The Python wrappers in
+ * smc_ros/bag_of_words.py and smc_ros/fabmap.py validate shapes first and hold a numpy
+ * reference implementation that the tests hold these functions equal to.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <limits.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* --- buffer helpers ------------------------------------------------------------------- */
+
+static int
+get_buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writable,
+        const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) {
+        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    const char *fmt = view->format ? view->format : "B";
+    char last = fmt[strlen(fmt) - 1];
+    int ok = view->itemsize == itemsize &&
+             (last == code || (code == 'q' && last == 'l' && itemsize == 8) ||
+              (code == 'i' && last == 'l' && itemsize == 4));
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "%s has element format '%s' (%zd B), expected '%c' (%zd B)",
+                     name, fmt, view->itemsize, code, itemsize);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+
+typedef struct {
+    PyObject *obj;
+    Py_buffer *view;
+    char code;
+    Py_ssize_t itemsize;
+    int writable;
+    const char *name;
+} BufSpec;
+
+/* Acquire every buffer of specs, or none (releasing those already taken) and fail. */
+static int
+get_all(BufSpec *specs, int n)
+{
+    for (int k = 0; k < n; k++) {
+        if (get_buf(specs[k].obj, specs[k].view, specs[k].code, specs[k].itemsize,
+                    specs[k].writable, specs[k].name) < 0) {
+            while (k-- > 0)
+                PyBuffer_Release(specs[k].view);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static void
+release_all(BufSpec *specs, int n)
+{
+    for (int k = 0; k < n; k++)
+        PyBuffer_Release(specs[k].view);
+}
+
+static inline int
+hamming(const uint8_t *a, const uint8_t *b, Py_ssize_t nbytes)
+{
+    int d = 0;
+    Py_ssize_t k = 0;
+    for (; k + 8 <= nbytes; k += 8) {
+        uint64_t x, y;
+        memcpy(&x, a + k, 8);
+        memcpy(&y, b + k, 8);
+        d += __builtin_popcountll(x ^ y);
+    }
+    for (; k < nbytes; k++)
+        d += __builtin_popcount((unsigned)(a[k] ^ b[k]));
+    return d;
+}
+
+/* --- hamming_nearest(desc u8[N*B], words u8[V*B], nbytes, out_idx i32[N], out_dist i32[N]) */
+
+static PyObject *
+hamming_nearest(PyObject *self, PyObject *args)
+{
+    PyObject *o_desc, *o_words, *o_idx, *o_dist;
+    Py_ssize_t nbytes;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOnOO", &o_desc, &o_words, &nbytes, &o_idx, &o_dist))
+        return NULL;
+    if (nbytes <= 0) {
+        PyErr_SetString(PyExc_ValueError, "nbytes must be positive");
+        return NULL;
+    }
+    Py_buffer d, w, oi, od;
+    BufSpec specs[] = {{o_desc, &d, 'B', 1, 0, "descriptors"}, {o_words, &w, 'B', 1, 0, "words"},
+                       {o_idx, &oi, 'i', 4, 1, "out_index"},
+                       {o_dist, &od, 'i', 4, 1, "out_distance"}};
+    if (get_all(specs, 4) < 0)
+        return NULL;
+    Py_ssize_t n = d.len / nbytes, v = w.len / nbytes;
+    PyObject *ret = NULL;
+    if (d.len % nbytes || w.len % nbytes || v == 0 || oi.len / 4 != n || od.len / 4 != n) {
+        PyErr_SetString(PyExc_ValueError, "descriptor, word and output sizes disagree");
+        goto done;
+    }
+    const uint8_t *dp = d.buf, *wp = w.buf;
+    int32_t *ip = oi.buf, *dist = od.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int best = INT_MAX, arg = 0;
+        const uint8_t *q = dp + i * nbytes;
+        for (Py_ssize_t j = 0; j < v; j++) {
+            int h = hamming(q, wp + j * nbytes, nbytes);
+            if (h < best) { best = h; arg = (int)j; }
+        }
+        ip[i] = arg;
+        dist[i] = best;
+    }
+    Py_END_ALLOW_THREADS
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    release_all(specs, 4);
+    return ret;
+}
+
+/* --- hamming_nearest_ivf: search only the word lists of the nprobe nearest coarse centres
+ * coarse u8[C*B]; offsets i32[C+1] into members i32[...] (word ids); words u8[V*B] */
+
+static PyObject *
+hamming_nearest_ivf(PyObject *self, PyObject *args)
+{
+    PyObject *o_desc, *o_coarse, *o_off, *o_mem, *o_words, *o_idx, *o_dist;
+    Py_ssize_t nbytes, nprobe;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOOOOnnOO", &o_desc, &o_coarse, &o_off, &o_mem, &o_words,
+                          &nbytes, &nprobe, &o_idx, &o_dist))
+        return NULL;
+    if (nbytes <= 0 || nprobe <= 0 || nprobe > 64) {
+        PyErr_SetString(PyExc_ValueError, "need nbytes > 0 and 0 < nprobe <= 64");
+        return NULL;
+    }
+    Py_buffer d, c, off, mem, w, oi, od;
+    BufSpec specs[] = {{o_desc, &d, 'B', 1, 0, "descriptors"}, {o_coarse, &c, 'B', 1, 0, "coarse"},
+                       {o_off, &off, 'i', 4, 0, "offsets"}, {o_mem, &mem, 'i', 4, 0, "members"},
+                       {o_words, &w, 'B', 1, 0, "words"}, {o_idx, &oi, 'i', 4, 1, "out_index"},
+                       {o_dist, &od, 'i', 4, 1, "out_distance"}};
+    if (get_all(specs, 7) < 0)
+        return NULL;
+    Py_ssize_t n = d.len / nbytes, nc = c.len / nbytes, v = w.len / nbytes;
+    Py_ssize_t nmem = mem.len / 4;
+    const int32_t *offs = off.buf, *members = mem.buf;
+    if (d.len % nbytes || c.len % nbytes || w.len % nbytes || nc == 0 ||
+        off.len / 4 != nc + 1 || oi.len / 4 != n || od.len / 4 != n) {
+        PyErr_SetString(PyExc_ValueError, "ivf buffer sizes disagree");
+        goto fail;
+    }
+    if (offs[0] != 0 || offs[nc] != nmem) {
+        PyErr_SetString(PyExc_ValueError, "ivf offsets must start at 0 and end at len(members)");
+        goto fail;
+    }
+    for (Py_ssize_t k = 0; k < nc; k++)
+        if (offs[k + 1] < offs[k]) {
+            PyErr_SetString(PyExc_ValueError, "ivf offsets must not decrease");
+            goto fail;
+        }
+    for (Py_ssize_t k = 0; k < nmem; k++)
+        if (members[k] < 0 || members[k] >= v) {
+            PyErr_SetString(PyExc_ValueError, "ivf member out of range");
+            goto fail;
+        }
+    if (nprobe > nc) nprobe = nc;
+    const uint8_t *dp = d.buf, *cp = c.buf, *wp = w.buf;
+    int32_t *ip = oi.buf, *dist = od.buf;
+    Py_BEGIN_ALLOW_THREADS
+    int pd[64], pc[64];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const uint8_t *q = dp + i * nbytes;
+        int np = 0;
+        for (Py_ssize_t k = 0; k < nc; k++) {      /* keep the nprobe nearest centres */
+            int h = hamming(q, cp + k * nbytes, nbytes);
+            if (np < nprobe || h < pd[np - 1]) {
+                int pos = np < nprobe ? np++ : np - 1;
+                while (pos > 0 && pd[pos - 1] > h) { pd[pos] = pd[pos - 1]; pc[pos] = pc[pos - 1]; pos--; }
+                pd[pos] = h;
+                pc[pos] = (int)k;
+            }
+        }
+        int best = INT_MAX, arg = 0;
+        for (int p = 0; p < np; p++)
+            for (int32_t m = offs[pc[p]]; m < offs[pc[p] + 1]; m++) {
+                int h = hamming(q, wp + (Py_ssize_t)members[m] * nbytes, nbytes);
+                if (h < best || (h == best && members[m] < arg)) { best = h; arg = members[m]; }
+            }
+        ip[i] = best == INT_MAX ? -1 : arg;
+        dist[i] = best;
+    }
+    Py_END_ALLOW_THREADS
+    release_all(specs, 7);
+    Py_RETURN_NONE;
+fail:
+    release_all(specs, 7);
+    return NULL;
+}
+
+/* --- l2_nearest(desc f32[N*D], words f32[V*D], dim, out_idx i32[N], out_dist f32[N]) ---- */
+
+static PyObject *
+l2_nearest(PyObject *self, PyObject *args)
+{
+    PyObject *o_desc, *o_words, *o_idx, *o_dist;
+    Py_ssize_t dim;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOnOO", &o_desc, &o_words, &dim, &o_idx, &o_dist))
+        return NULL;
+    if (dim <= 0) {
+        PyErr_SetString(PyExc_ValueError, "dim must be positive");
+        return NULL;
+    }
+    Py_buffer d, w, oi, od;
+    BufSpec specs[] = {{o_desc, &d, 'f', 4, 0, "descriptors"}, {o_words, &w, 'f', 4, 0, "words"},
+                       {o_idx, &oi, 'i', 4, 1, "out_index"},
+                       {o_dist, &od, 'f', 4, 1, "out_distance"}};
+    if (get_all(specs, 4) < 0)
+        return NULL;
+    Py_ssize_t n = d.len / 4 / dim, v = w.len / 4 / dim;
+    PyObject *ret = NULL;
+    if ((d.len / 4) % dim || (w.len / 4) % dim || v == 0 || oi.len / 4 != n ||
+        od.len / 4 != n) {
+        PyErr_SetString(PyExc_ValueError, "descriptor, word and output sizes disagree");
+        goto done;
+    }
+    const float *dp = d.buf, *wp = w.buf;
+    int32_t *ip = oi.buf;
+    float *dist = od.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double best = INFINITY;
+        int arg = 0;
+        const float *q = dp + i * dim;
+        for (Py_ssize_t j = 0; j < v; j++) {
+            const float *r = wp + j * dim;
+            double s = 0.0;
+            for (Py_ssize_t k = 0; k < dim; k++) {
+                double t = (double)q[k] - (double)r[k];
+                s += t * t;
+            }
+            if (s < best) { best = s; arg = (int)j; }
+        }
+        ip[i] = arg;
+        dist[i] = (float)sqrt(best);
+    }
+    Py_END_ALLOW_THREADS
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    release_all(specs, 4);
+    return ret;
+}
+
+/* --- fabmap_dense(t0 f64[V], t1 f64[V], gen f64[M*V], out f64[M])
+ * log p(Z | L) = sum_q log(t0[q] + g[L,q] * (t1[q] - t0[q])), where t_e[q] is
+ * p(z_q | e_q = e, z_p(q)) for the query Z (computed per query, O(V), by the caller). */
+
+static PyObject *
+fabmap_dense(PyObject *self, PyObject *args)
+{
+    PyObject *o_t0, *o_t1, *o_g, *o_out;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOOO", &o_t0, &o_t1, &o_g, &o_out))
+        return NULL;
+    Py_buffer t0, t1, g, out;
+    BufSpec specs[] = {{o_t0, &t0, 'd', 8, 0, "t0"}, {o_t1, &t1, 'd', 8, 0, "t1"},
+                       {o_g, &g, 'd', 8, 0, "generators"}, {o_out, &out, 'd', 8, 1, "out"}};
+    if (get_all(specs, 4) < 0)
+        return NULL;
+    Py_ssize_t v = t0.len / 8, m = out.len / 8;
+    PyObject *ret = NULL;
+    if (v == 0 || t1.len / 8 != v || g.len / 8 != m * v) {
+        PyErr_SetString(PyExc_ValueError, "t0, t1, generators and out sizes disagree");
+        goto done;
+    }
+    const double *a = t0.buf, *b = t1.buf, *gp = g.buf;
+    double *op = out.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t l = 0; l < m; l++) {
+        const double *row = gp + l * v;
+        double s = 0.0;
+        for (Py_ssize_t q = 0; q < v; q++)
+            s += log(a[q] + row[q] * (b[q] - a[q]));
+        op[l] = s;
+    }
+    Py_END_ALLOW_THREADS
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    release_all(specs, 4);
+    return ret;
+}
+
+/* --- fabmap_sparse(base f64[K], delta_dense f64[V] or empty, place_base i32[M],
+ *                   indptr i64[M+1], words i32[nnz], values f64[nnz] or empty,
+ *                   t0 f64[V], t1 f64[V], gdef f64[K*V] or empty, out f64[M])
+ * Exact log-likelihoods of places stored sparsely: place L has a default generator row
+ * gdef[k_L] (one of K defaults, e.g. by number of observations) except at its listed
+ * words, where its generator is values[j] (continuous), or, when values is empty, the
+ * single-observation "present" value whose log-ratio is delta_dense[q].
+ *   out[L] = base[k_L] + sum_{j in L} ( values empty ? delta_dense[q_j]
+ *            : log(t0+values[j](t1-t0)) - log(t0+gdef[k_L,q](t1-t0)) ) */
+
+static PyObject *
+fabmap_sparse(PyObject *self, PyObject *args)
+{
+    PyObject *o_base, *o_delta, *o_pb, *o_ptr, *o_words, *o_vals, *o_t0, *o_t1, *o_gdef, *o_out;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOO", &o_base, &o_delta, &o_pb, &o_ptr, &o_words,
+                          &o_vals, &o_t0, &o_t1, &o_gdef, &o_out))
+        return NULL;
+    Py_buffer base, delta, pb, ptr, words, vals, t0, t1, gdef, out;
+    BufSpec specs[] = {{o_base, &base, 'd', 8, 0, "base"}, {o_delta, &delta, 'd', 8, 0, "delta"},
+                       {o_pb, &pb, 'i', 4, 0, "place_default"}, {o_ptr, &ptr, 'q', 8, 0, "indptr"},
+                       {o_words, &words, 'i', 4, 0, "words"}, {o_vals, &vals, 'd', 8, 0, "values"},
+                       {o_t0, &t0, 'd', 8, 0, "t0"}, {o_t1, &t1, 'd', 8, 0, "t1"},
+                       {o_gdef, &gdef, 'd', 8, 0, "defaults"}, {o_out, &out, 'd', 8, 1, "out"}};
+    if (get_all(specs, 10) < 0)
+        return NULL;
+    Py_ssize_t nk = base.len / 8, m = out.len / 8, v = t0.len / 8, nnz = words.len / 4;
+    int continuous = vals.len > 0;
+    const int64_t *ip = ptr.buf;
+    const int32_t *wp = words.buf, *kp = pb.buf;
+    if (v == 0 || t1.len / 8 != v || pb.len / 4 != m || ptr.len / 8 != m + 1 || nk == 0 ||
+        (continuous ? (vals.len / 8 != nnz || gdef.len / 8 != nk * v) : delta.len / 8 != v)) {
+        PyErr_SetString(PyExc_ValueError, "sparse fabmap buffer sizes disagree");
+        goto fail;
+    }
+    if (ip[0] != 0 || ip[m] != nnz) {
+        PyErr_SetString(PyExc_ValueError, "indptr must start at 0 and end at len(words)");
+        goto fail;
+    }
+    for (Py_ssize_t l = 0; l < m; l++)
+        if (ip[l + 1] < ip[l] || kp[l] < 0 || kp[l] >= nk) {
+            PyErr_SetString(PyExc_ValueError, "indptr decreases or a place default is out of range");
+            goto fail;
+        }
+    for (Py_ssize_t j = 0; j < nnz; j++)
+        if (wp[j] < 0 || wp[j] >= v) {
+            PyErr_SetString(PyExc_ValueError, "a word index is out of range");
+            goto fail;
+        }
+    const double *bp = base.buf, *dp = delta.buf, *vp = vals.buf, *a = t0.buf, *b = t1.buf;
+    const double *gd = gdef.buf;
+    double *op = out.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t l = 0; l < m; l++) {
+        double s = bp[kp[l]];
+        if (continuous) {
+            const double *row = gd + (Py_ssize_t)kp[l] * v;
+            for (int64_t j = ip[l]; j < ip[l + 1]; j++) {
+                int32_t q = wp[j];
+                double diff = b[q] - a[q];
+                s += log(a[q] + vp[j] * diff) - log(a[q] + row[q] * diff);
+            }
+        } else {
+            for (int64_t j = ip[l]; j < ip[l + 1]; j++)
+                s += dp[wp[j]];
+        }
+        op[l] = s;
+    }
+    Py_END_ALLOW_THREADS
+    release_all(specs, 10);
+    Py_RETURN_NONE;
+fail:
+    release_all(specs, 10);
+    return NULL;
+}
+
+static PyMethodDef methods[] = {
+    {"hamming_nearest", hamming_nearest, METH_VARARGS,
+     "hamming_nearest(desc, words, nbytes, out_index, out_distance): brute-force nearest word"},
+    {"hamming_nearest_ivf", hamming_nearest_ivf, METH_VARARGS,
+     "hamming_nearest_ivf(desc, coarse, offsets, members, words, nbytes, nprobe, out_index, "
+     "out_distance): nearest word among the lists of the nprobe nearest coarse centres"},
+    {"l2_nearest", l2_nearest, METH_VARARGS,
+     "l2_nearest(desc, words, dim, out_index, out_distance): brute-force nearest word (L2)"},
+    {"fabmap_dense", fabmap_dense, METH_VARARGS,
+     "fabmap_dense(t0, t1, generators, out): log p(Z|L) for every row of generators"},
+    {"fabmap_sparse", fabmap_sparse, METH_VARARGS,
+     "fabmap_sparse(base, delta, place_default, indptr, words, values, t0, t1, defaults, out)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_bow",
+    "Bag-of-words hot loops in C (see smc_ros.bag_of_words and smc_ros.fabmap).", -1, methods,
+    NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC
+PyInit__bow(void)
+{
+    return PyModule_Create(&module);
+}

@@ -1,0 +1,229 @@
+"""The C bag-of-words matcher and FAB-MAP against their numpy references and by hand."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from smc_ros import _bow
+from smc_ros import bag_of_words as bow
+from smc_ros import fabmap as fm
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_hamming_nearest_c_equals_numpy(seed):
+    rng = np.random.default_rng(seed)
+    nbytes = [32, 8, 13, 1, 61][seed]
+    words = rng.integers(0, 256, (rng.integers(1, 400), nbytes), dtype=np.uint8)
+    desc = rng.integers(0, 256, (rng.integers(1, 120), nbytes), dtype=np.uint8)
+    desc[:5 if len(desc) > 5 else 0] = words[:5 if len(desc) > 5 else 0] if len(words) >= 5 \
+        else desc[:0]
+    ci, cd = bow.hamming_nearest(desc, words)
+    ni, nd = bow.hamming_nearest_numpy(desc, words)
+    assert np.array_equal(ci, ni) and np.array_equal(cd, nd)
+
+
+def test_l2_nearest_c_equals_numpy():
+    rng = np.random.default_rng(3)
+    words = rng.normal(size=(300, 64)).astype(np.float32)
+    desc = rng.normal(size=(50, 64)).astype(np.float32)
+    ci, cd = bow.l2_nearest(desc, words)
+    ni, nd = bow.l2_nearest_numpy(desc, words)
+    assert np.array_equal(ci, ni)
+    np.testing.assert_allclose(cd, nd, rtol=1e-5)
+
+
+def clustered(rng, n_centres, per, nbytes=32, flips=20):
+    centres = rng.integers(0, 256, (n_centres, nbytes), dtype=np.uint8)
+    bits = np.unpackbits(np.repeat(centres, per, axis=0), axis=1)
+    noise = np.zeros_like(bits)
+    for row in noise:
+        row[rng.choice(bits.shape[1], flips, replace=False)] = 1
+    return np.packbits(bits ^ noise, axis=1)
+
+
+def test_inverted_file_index_c_equals_numpy_and_converges_to_brute_force():
+    rng = np.random.default_rng(0)
+    words = bow.k_majority(clustered(rng, 200, 10), 1000, iterations=3)
+    desc = clustered(rng, 200, 1, flips=24)
+    bi, bd = bow.hamming_nearest(desc, words)
+    agreement = []
+    for nprobe in (2, 8, 40):
+        index = bow.HammingIndex.build(words, n_coarse=40, nprobe=nprobe)
+        ci, cd = index.nearest(desc)
+        ni, nd = index.nearest_numpy(desc)
+        assert np.array_equal(ci, ni) and np.array_equal(cd, nd)
+        assert (cd >= bd).all()                   # never better than the exact answer
+        agreement.append(np.mean(cd == bd))
+    assert agreement[0] <= agreement[1] <= agreement[2] == 1.0   # all lists probed: exact
+    assert np.array_equal(ci, bi)
+
+
+def test_training_recovers_clusters():
+    rng = np.random.default_rng(1)
+    data = clustered(rng, 8, 50, flips=10)
+    centres = bow.k_majority(data, 8, seed=2)
+    assign, dist = bow.hamming_nearest(data, centres)
+    assert np.mean(dist) < 16 and len(np.unique(assign)) >= 7
+    pts = np.concatenate([rng.normal(c, 0.05, (40, 4)) for c in np.eye(4)]).astype(np.float32)
+    words = bow.modified_sequential_clustering(pts, 0.5)
+    assert len(words) == 4
+    np.testing.assert_allclose(np.sort(words.max(axis=1)), 1.0, atol=0.05)
+    km = bow.kmeans(pts, 4, seed=0)
+    assert len(np.unique(bow.l2_nearest(pts, km)[0])) == 4
+
+
+def test_vocabulary_files_round_trip_without_pickle(tmp_path):
+    words = np.arange(64, dtype=np.uint8).reshape(2, 32)
+    path = str(tmp_path / 'vocab.npz')
+    bow.save_vocabulary(path, words, cl_parent=np.array([0, 0]))
+    data = bow.load_vocabulary(path)
+    assert np.array_equal(data['words'], words)
+    (tmp_path / 'bad.npz').write_bytes(b'nonsense')
+    with pytest.raises(ValueError, match='not a vocabulary file'):
+        bow.load_vocabulary(str(tmp_path / 'bad.npz'))
+
+
+def test_c_boundary_checks_types_and_sizes():
+    words = np.zeros((4, 32), np.uint8)
+    with pytest.raises(ValueError, match='uint8'):
+        bow.hamming_nearest(np.zeros((2, 32), np.float32), words)
+    with pytest.raises(TypeError, match='element format'):
+        _bow.hamming_nearest(np.zeros(64, np.float32), words, 32, np.zeros(2, np.int32),
+                             np.zeros(2, np.int32))
+    with pytest.raises(ValueError, match='sizes disagree'):
+        _bow.hamming_nearest(np.zeros(64, np.uint8), words, 32, np.zeros(3, np.int32),
+                             np.zeros(2, np.int32))
+    with pytest.raises(ValueError, match='member out of range'):
+        _bow.hamming_nearest_ivf(np.zeros(32, np.uint8), words[:1], np.array([0, 1], np.int32),
+                                 np.array([9], np.int32), words, 32, 1, np.zeros(1, np.int32),
+                                 np.zeros(1, np.int32))
+    with pytest.raises(ValueError, match='out of range'):
+        _bow.fabmap_sparse(np.zeros(1), np.zeros(2), np.zeros(1, np.int32),
+                           np.array([0, 1], np.int64), np.array([5], np.int32), np.empty(0),
+                           np.full(2, 0.5), np.full(2, 0.5), np.empty(0), np.zeros(1))
+
+
+# --- FAB-MAP -----------------------------------------------------------------------------
+
+def sample_tree_data(rng, v, n, flip=0.1):
+    """Binary data from a random tree: each word copies its parent, flipped with p=flip."""
+    parent = np.array([0] + [int(rng.integers(0, q)) for q in range(1, v)])
+    Z = np.zeros((n, v), bool)
+    Z[:, 0] = rng.random(n) < 0.4
+    for q in range(1, v):
+        Z[:, q] = Z[:, parent[q]] ^ (rng.random(n) < flip)
+    return Z, parent
+
+
+def test_chow_liu_recovers_the_generating_tree():
+    rng = np.random.default_rng(0)
+    Z, parent = sample_tree_data(rng, 12, 4000)
+    tree = fm.train_chow_liu(Z)
+    edges = {frozenset((q, int(p))) for q, p in enumerate(tree.parent) if q != p}
+    truth = {frozenset((q, int(p))) for q, p in enumerate(parent) if q != p}
+    assert edges == truth and len(edges) == 11
+    assert (tree.marginal >= 0.01).all() and (tree.marginal <= 0.99).all()
+
+
+def test_mutual_information_matches_its_definition():
+    rng = np.random.default_rng(1)
+    Z = rng.random((300, 5)) < 0.3
+    Z[:, 1] = Z[:, 0] ^ (rng.random(300) < 0.2)
+    mi = fm.mutual_information(Z)
+    a, b = Z[:, 0], Z[:, 1]
+    ref = 0.0
+    for i, j in itertools.product((0, 1), repeat=2):
+        pij = np.mean((a == i) & (b == j))
+        if pij:
+            ref += pij * math.log(pij / (np.mean(a == i) * np.mean(b == j)))
+    assert mi[0, 1] == pytest.approx(ref, rel=1e-5) and mi[1, 0] == pytest.approx(ref, rel=1e-5)
+
+
+def tiny_tree():
+    # 5 words: 0 is the root; 1, 2 hang from 0; 3 from 1; 4 from 3
+    return fm.ChowLiuTree(parent=np.array([0, 0, 0, 1, 3]),
+                          marginal=np.array([0.3, 0.4, 0.2, 0.5, 0.25]),
+                          cond1=np.array([0.3, 0.8, 0.6, 0.7, 0.9]),
+                          cond0=np.array([0.3, 0.2, 0.05, 0.3, 0.1]))
+
+
+def test_tiny_case_by_brute_force_enumeration_over_the_generators():
+    tree = tiny_tree()
+    g = np.array([0.9, 0.2, 0.5, 0.05, 0.7])
+    pzge, pzgne = 0.39, 0.02
+    total = 0.0
+    for z in itertools.product((0, 1), repeat=5):
+        z = np.array(z, bool)
+        t0, t1 = fm.query_terms(z, tree, pzge, pzgne)
+        ll = fm.loglik_dense(t0, t1, g[None, :])[0]
+        # brute force: sum over all 2^5 generator states e of p(e | L) p(Z | e)
+        p = 0.0
+        for e in itertools.product((0, 1), repeat=5):
+            pe = np.prod([g[q] if e[q] else 1 - g[q] for q in range(5)])
+            pz = 1.0
+            for q in range(5):
+                s, zp = z[q], z[tree.parent[q]]
+                rate = pzge if e[q] else pzgne
+                pse = rate if s else 1 - rate
+                pqp = tree.cond1[q] if zp else tree.cond0[q]
+                pzs_p = pqp if s else 1 - pqp
+                pz_s = tree.marginal[q] if s else 1 - tree.marginal[q]
+                # the root's conditionals equal its marginal, so this is its detector term
+                beta = (1 - pz_s) * pse * pzs_p
+                alpha = pz_s * (1 - pse) * (1 - pzs_p)
+                pz *= beta / (alpha + beta)
+            p += pe * pz
+        assert ll == pytest.approx(math.log(p), rel=1e-12)
+        total += p
+    assert total == pytest.approx(1.0, rel=1e-12)       # p(Z|L) is a distribution over Z
+
+
+@pytest.mark.parametrize('density', [0.05, 0.2])
+def test_dense_sparse_and_numpy_likelihoods_agree(density):
+    rng = np.random.default_rng(7)
+    v, m = 400, 60
+    Z, _ = sample_tree_data(rng, v, 500, flip=0.3)
+    Z &= rng.random(Z.shape) < density * 2.5
+    tree = fm.train_chow_liu(Z)
+    places = fm.SparsePlaces.from_observations(rng.random((m, v)) < density, tree)
+    z = rng.random(v) < density
+    t0, t1 = fm.query_terms(z, tree)
+    G = places.dense()
+    ref = fm.loglik_dense_numpy(t0, t1, G)
+    np.testing.assert_allclose(fm.loglik_dense(t0, t1, G), ref, rtol=1e-9)
+    np.testing.assert_allclose(fm.loglik_sparse(t0, t1, places), ref, rtol=1e-9)
+    np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, places), ref, rtol=1e-9)
+    # states seen several times: continuous generators by the recursive update
+    counts = rng.integers(1, 5, m)
+    Gc = np.empty((m, v))
+    for i, k in enumerate(counts):
+        g = tree.marginal.copy()
+        for _ in range(k):
+            g = fm.update_generator(g, rng.random(v) < density)
+        Gc[i] = g
+    cont = fm.SparsePlaces.from_generators(Gc, counts, tree)
+    assert len(cont.words) < 0.6 * m * v
+    ref = fm.loglik_dense_numpy(t0, t1, Gc)
+    np.testing.assert_allclose(fm.loglik_sparse(t0, t1, cont), ref, rtol=1e-9)
+    np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, cont), ref, rtol=1e-9)
+
+
+def test_the_right_place_wins_and_a_new_scene_is_new():
+    rng = np.random.default_rng(11)
+    v = 300
+    Z, _ = sample_tree_data(rng, v, 400, flip=0.35)
+    Z &= rng.random(Z.shape) < 0.25
+    tree = fm.train_chow_liu(Z)
+    places_z = rng.random((20, v)) < 0.08
+    places = fm.SparsePlaces.from_observations(places_z, tree)
+    training = fm.SparsePlaces.from_observations(Z, tree)
+    revisit = places_z[7] & (rng.random(v) < 0.8)          # place 7 again, some words missed
+    t0, t1 = fm.query_terms(revisit, tree)
+    post = fm.posterior(fm.loglik_sparse(t0, t1, places), fm.new_place_sampled(t0, t1, training))
+    assert int(np.argmax(post)) == 8 and post.sum() == pytest.approx(1.0)
+    novel = rng.random(v) < 0.08
+    t0, t1 = fm.query_terms(novel, tree)
+    post = fm.posterior(fm.loglik_sparse(t0, t1, places), fm.new_place_mean_field(t0, t1, tree))
+    assert int(np.argmax(post)) == 0
