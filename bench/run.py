@@ -216,9 +216,97 @@ def bench_decision():
             row(f'decision latency, 1,000 states, {label}, {where}, p99', p99, 'ms')
 
 
+def natural_orb(n_images, per_image=300, seed=0):
+    """ORB descriptors from rendered views of the natural arena (320x240)."""
+    import cv2
+
+    from smc_sim import PioneerWorld, WorldConfig
+    w = PioneerWorld(WorldConfig(arena='natural', image_width=320, image_height=240))
+    orb = cv2.ORB_create(per_image)
+    out = []
+    try:
+        for k in range(n_images):
+            obs, _ = w.reset(seed=seed + k)
+            _, d = orb.detectAndCompute(cv2.cvtColor(obs['image'], cv2.COLOR_RGB2GRAY), None)
+            if d is not None:
+                out.append(d)
+    finally:
+        w.close()
+    return np.concatenate(out)
+
+
+def bench_quantise():
+    import cv2
+
+    from smc_ros import bag_of_words as bow
+    train = natural_orb(120)
+    query = natural_orb(3, seed=5000)[:300]
+    matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+    for v in (1000, 10000):
+        rng = np.random.default_rng(0)
+        if v <= len(train):
+            words = bow.k_majority(train, v, iterations=4)
+        else:   # more words than distinct training descriptors: perturbed copies
+            extra = train[rng.integers(0, len(train), v - len(train))].copy()
+            flips = rng.integers(0, 256, extra.shape, dtype=np.uint8) & \
+                rng.integers(0, 256, extra.shape, dtype=np.uint8) & \
+                rng.integers(0, 256, extra.shape, dtype=np.uint8)
+            words = np.concatenate([train, extra ^ flips])
+        exact_i, exact_d = bow.hamming_nearest(query, words)
+        t_c = best_of(lambda: bow.hamming_nearest(query, words), 5)
+        t_np = best_of(lambda: bow.hamming_nearest_numpy(query, words), 1)
+        t_cv = best_of(lambda: matcher.match(query, words), 5)
+        row(f'quantise 300 ORB -> {v} words: C brute force', t_c * 1e3, 'ms', 'numpy',
+            t_np / t_c)
+        row(f'quantise 300 ORB -> {v} words: cv2.BFMatcher', t_cv * 1e3, 'ms', 'C brute force',
+            t_c / t_cv)
+        for nprobe in (4, 8, 16):
+            index = bow.HammingIndex.build(words, nprobe=nprobe)
+            t_ivf = best_of(lambda: index.nearest(query), 5)
+            _, d = index.nearest(query)
+            agree = float(np.mean(d == exact_d)) * 100
+            row(f'quantise 300 ORB -> {v} words: C index nprobe {nprobe} '
+                f'({agree:.1f}% agree)', t_ivf * 1e3, 'ms', 'C brute force', t_c / t_ivf)
+
+
+def bench_likelihood():
+    from smc_ros import fabmap as fm
+    rng = np.random.default_rng(0)
+    for v in (1000, 10000):
+        Z = rng.random((500, v)) < 0.05
+        tree = fm.train_chow_liu(Z)
+        for density in (0.05, 0.2):
+            for m in (100, 1000, 5000):
+                places = fm.SparsePlaces.from_observations(rng.random((m, v)) < density, tree)
+                z = rng.random(v) < density
+                t0, t1 = fm.query_terms(z, tree)
+                t_s = best_of(lambda: fm.loglik_sparse(t0, t1, places), 5)
+                label = f'likelihood V={v} M={m} {int(density * 100)}% present'
+                if m * v <= 10_000_000:
+                    G = places.dense()
+                    t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)
+                    t_n = best_of(lambda: fm.loglik_dense_numpy(t0, t1, G), 1)
+                    row(f'{label}: C sparse', t_s * 1e3, 'ms', 'C dense', t_d / t_s)
+                    row(f'{label}: C dense', t_d * 1e3, 'ms', 'numpy dense', t_n / t_d)
+                else:
+                    t_n = best_of(lambda: fm.loglik_sparse_numpy(t0, t1, places), 2)
+                    row(f'{label}: C sparse', t_s * 1e3, 'ms', 'numpy sparse', t_n / t_s)
+
+
+def bench_chow_liu():
+    from smc_ros import fabmap as fm
+    rng = np.random.default_rng(0)
+    for v in (1000, 5000, 10000):
+        Z = rng.random((500, v)) < 0.05
+        t = best_of(lambda: fm.train_chow_liu(Z), 1)
+        row(f'Chow-Liu training V={v} from 500 images', t, 's')
+
+
 def main():
-    print('smc_ros bench: world, bridge, transport, planner, decisions', flush=True)
-    for part in (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision):
+    print('smc_ros bench: world, bridge, transport, planner, decisions, bag of words',
+          flush=True)
+    for part in (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
+                 bench_quantise, bench_likelihood, bench_chow_liu):
         print(f'  running {part.__name__} ...', flush=True)
         part()
     width = max(len(r[0]) for r in ROWS)

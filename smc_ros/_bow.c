@@ -385,6 +385,78 @@ fail:
     return NULL;
 }
 
+/* --- mutual_information(n11 f32[V*V] pair counts, counts i32[V], n, out f32[V*V])
+ * I(a,b) = (1/n) [sum_cells T(n_ij) - T(n_a) - T(n - n_a) - T(n_b) - T(n - n_b) + T(n)],
+ * T(k) = k ln k tabulated for k = 0..n; out may be n11 itself (in place). */
+
+static PyObject *
+mutual_information(PyObject *self, PyObject *args)
+{
+    PyObject *o_n11, *o_c, *o_out;
+    Py_ssize_t n;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOnO", &o_n11, &o_c, &n, &o_out))
+        return NULL;
+    if (n <= 0 || n > (1 << 24)) {
+        PyErr_SetString(PyExc_ValueError, "n must be in 1..2^24");
+        return NULL;
+    }
+    Py_buffer b11, bc, bo;
+    BufSpec specs[] = {{o_n11, &b11, 'f', 4, 0, "pair_counts"}, {o_c, &bc, 'i', 4, 0, "counts"},
+                       {o_out, &bo, 'f', 4, 1, "out"}};
+    if (get_all(specs, 3) < 0)
+        return NULL;
+    Py_ssize_t v = bc.len / 4;
+    const float *c11 = b11.buf;
+    const int32_t *c = bc.buf;
+    float *out = bo.buf;
+    double *T = NULL;
+    if (b11.len / 4 != v * v || bo.len / 4 != v * v) {
+        PyErr_SetString(PyExc_ValueError, "pair counts, counts and out sizes disagree");
+        goto fail;
+    }
+    for (Py_ssize_t i = 0; i < v; i++)
+        if (c[i] < 0 || c[i] > n) {
+            PyErr_SetString(PyExc_ValueError, "a word count is outside 0..n");
+            goto fail;
+        }
+    T = PyMem_RawMalloc((size_t)(n + 1) * sizeof(double));
+    if (!T) { PyErr_NoMemory(); goto fail; }
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    T[0] = 0.0;
+    for (Py_ssize_t k = 1; k <= n; k++)
+        T[k] = (double)k * log((double)k);
+    const double inv = 1.0 / (double)n, tn = T[n];
+    for (Py_ssize_t i = 0; i < v && !bad; i++) {
+        const int ci = c[i];
+        const double mi_ = T[ci] + T[n - ci];
+        const float *row = c11 + i * v;
+        float *orow = out + i * v;
+        for (Py_ssize_t j = 0; j < v; j++) {
+            const long n11 = lrintf(row[j]);
+            const int cj = c[j];
+            const long n10 = ci - n11, n01 = cj - n11, n00 = n - n11 - n10 - n01;
+            if (n11 < 0 || n10 < 0 || n01 < 0 || n00 < 0) { bad = 1; break; }
+            double s = T[n11] + T[n10] + T[n01] + T[n00] - mi_ - T[cj] - T[n - cj] + tn;
+            s *= inv;
+            orow[j] = (float)(s > 0.0 && i != j ? s : 0.0);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(T);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "pair counts are inconsistent with the word counts");
+        release_all(specs, 3);
+        return NULL;
+    }
+    release_all(specs, 3);
+    Py_RETURN_NONE;
+fail:
+    release_all(specs, 3);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"hamming_nearest", hamming_nearest, METH_VARARGS,
      "hamming_nearest(desc, words, nbytes, out_index, out_distance): brute-force nearest word"},
@@ -397,6 +469,8 @@ static PyMethodDef methods[] = {
      "fabmap_dense(t0, t1, generators, out): log p(Z|L) for every row of generators"},
     {"fabmap_sparse", fabmap_sparse, METH_VARARGS,
      "fabmap_sparse(base, delta, place_default, indptr, words, values, t0, t1, defaults, out)"},
+    {"mutual_information", mutual_information, METH_VARARGS,
+     "mutual_information(pair_counts, counts, n, out): V x V mutual information from counts"},
     {NULL, NULL, 0, NULL},
 };
 

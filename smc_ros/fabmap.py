@@ -59,26 +59,48 @@ def _bin(Z, name='Z'):
 
 
 def mutual_information(Z) -> np.ndarray:
-    """V x V mutual information (nats) between word presences (diagonal 0)."""
+    """V x V mutual information (nats) between word presences (diagonal 0), in C
+    (:func:`mutual_information_numpy` is the reference)."""
     Z = _bin(Z)
-    n = float(len(Z))
     B = Z.astype(np.float32)
     n11 = B.T @ B
-    c = B.sum(axis=0)
+    _bow.mutual_information(n11, Z.sum(axis=0).astype(np.int32), len(Z), n11)
+    return n11
+
+
+def mutual_information_numpy(Z) -> np.ndarray:
+    """V x V mutual information (nats) between word presences (diagonal 0).
+
+    Counts are integers 0..N, so with T[k] = k log k tabulated once,
+    N * I(a, b) = sum over the four cells of T[n_ij] - T[n_a] - T[N - n_a] - T[n_b]
+    - T[N - n_b] + T[N]: no logarithm per pair, only table look-ups (I = H(a) + H(b) -
+    H(a, b) in counts). The pair counts n_11 come from one matrix product B^T B.
+    """
+    Z = _bin(Z)
+    n = len(Z)
+    B = Z.astype(np.float32)
+    n11 = np.rint(B.T @ B).astype(np.int32)        # exact: counts < 2^24
+    c = Z.sum(axis=0).astype(np.int32)
+    k = np.arange(n + 1, dtype=np.float64)
+    T = np.zeros(n + 1, np.float64)     # float64: the sum cancels terms of size n ln n
+    T[1:] = k[1:] * np.log(k[1:])
+    marg = T[c] + T[n - c]                           # per word
+    acc = T[n11]
     n10 = c[:, None] - n11
+    acc += T[n10]
     n01 = c[None, :] - n11
-    n00 = n - n11 - n10 - n01
-    p1 = c / n
-    p0 = 1.0 - p1
-    mi = np.zeros_like(n11)
-    for nij, pa, pb in ((n11, p1[:, None], p1[None, :]), (n10, p1[:, None], p0[None, :]),
-                        (n01, p0[:, None], p1[None, :]), (n00, p0[:, None], p0[None, :])):
-        pij = np.maximum(nij, 0.0) / n
-        with np.errstate(divide='ignore', invalid='ignore'):
-            term = pij * np.log(pij / (pa * pb))
-        mi += np.where(pij > 0, term, 0.0).astype(np.float32)
-    np.fill_diagonal(mi, 0.0)
-    return mi
+    acc += T[n01]
+    n10 += n01                                       # n00 = n - n11 - n10 - n01
+    np.subtract(n - n11, n10, out=n10)
+    acc += T[n10]
+    del n10, n01
+    acc -= marg[:, None]
+    acc -= marg[None, :]
+    acc += T[n]
+    acc /= n
+    np.maximum(acc, 0.0, out=acc)                    # rounding below zero
+    np.fill_diagonal(acc, 0.0)
+    return acc
 
 
 def maximum_spanning_tree(W) -> np.ndarray:

@@ -132,6 +132,7 @@ def test_mutual_information_matches_its_definition():
     Z = rng.random((300, 5)) < 0.3
     Z[:, 1] = Z[:, 0] ^ (rng.random(300) < 0.2)
     mi = fm.mutual_information(Z)
+    np.testing.assert_allclose(mi, fm.mutual_information_numpy(Z), rtol=1e-5, atol=1e-7)
     a, b = Z[:, 0], Z[:, 1]
     ref = 0.0
     for i, j in itertools.product((0, 1), repeat=2):
