@@ -281,7 +281,10 @@ def bench_likelihood():
                 z = rng.random(v) < density
                 t0, t1 = fm.query_terms(z, tree)
                 t_s = best_of(lambda: fm.loglik_sparse(t0, t1, places), 5)
+                inv = fm.InvertedPlaces(places, tree)
+                t_i = best_of(lambda: inv.loglik(z, t0, t1), 5)
                 label = f'likelihood V={v} M={m} {int(density * 100)}% present'
+                row(f'{label}: C inverted index', t_i * 1e3, 'ms', 'C sparse', t_s / t_i)
                 if m * v <= 10_000_000:
                     G = places.dense()
                     t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)

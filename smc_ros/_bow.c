@@ -457,6 +457,63 @@ fail:
     return NULL;
 }
 
+/* --- fabmap_inverted(out f64[M] (holds base + S_L on entry), affected i32[A], corr f64[A],
+ *                     word_ptr i64[V+1], word_places i32[nnz])
+ * FabMap2-like exact update through the inverted index: out[L] += corr[a] for every place
+ * L holding the affected word affected[a]. */
+
+static PyObject *
+fabmap_inverted(PyObject *self, PyObject *args)
+{
+    PyObject *o_out, *o_aff, *o_corr, *o_ptr, *o_places;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOOOO", &o_out, &o_aff, &o_corr, &o_ptr, &o_places))
+        return NULL;
+    Py_buffer out, aff, corr, ptr, places;
+    BufSpec specs[] = {{o_out, &out, 'd', 8, 1, "out"}, {o_aff, &aff, 'i', 4, 0, "affected"},
+                       {o_corr, &corr, 'd', 8, 0, "corrections"},
+                       {o_ptr, &ptr, 'q', 8, 0, "word_ptr"},
+                       {o_places, &places, 'i', 4, 0, "word_places"}};
+    if (get_all(specs, 5) < 0)
+        return NULL;
+    Py_ssize_t m = out.len / 8, na = aff.len / 4, v = ptr.len / 8 - 1, nnz = places.len / 4;
+    const int32_t *ap = aff.buf, *pp = places.buf;
+    const int64_t *wp = ptr.buf;
+    const double *cp = corr.buf;
+    double *op = out.buf;
+    if (v < 1 || corr.len / 8 != na || wp[0] != 0 || wp[v] != nnz) {
+        PyErr_SetString(PyExc_ValueError, "inverted index buffer sizes disagree");
+        goto fail;
+    }
+    for (Py_ssize_t q = 0; q < v; q++)
+        if (wp[q + 1] < wp[q]) {
+            PyErr_SetString(PyExc_ValueError, "word_ptr must not decrease");
+            goto fail;
+        }
+    for (Py_ssize_t j = 0; j < nnz; j++)
+        if (pp[j] < 0 || pp[j] >= m) {
+            PyErr_SetString(PyExc_ValueError, "a place index is out of range");
+            goto fail;
+        }
+    for (Py_ssize_t a = 0; a < na; a++)
+        if (ap[a] < 0 || ap[a] >= v) {
+            PyErr_SetString(PyExc_ValueError, "an affected word is out of range");
+            goto fail;
+        }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t a = 0; a < na; a++) {
+        const double c = cp[a];
+        for (int64_t j = wp[ap[a]]; j < wp[ap[a] + 1]; j++)
+            op[pp[j]] += c;
+    }
+    Py_END_ALLOW_THREADS
+    release_all(specs, 5);
+    Py_RETURN_NONE;
+fail:
+    release_all(specs, 5);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"hamming_nearest", hamming_nearest, METH_VARARGS,
      "hamming_nearest(desc, words, nbytes, out_index, out_distance): brute-force nearest word"},
@@ -469,6 +526,8 @@ static PyMethodDef methods[] = {
      "fabmap_dense(t0, t1, generators, out): log p(Z|L) for every row of generators"},
     {"fabmap_sparse", fabmap_sparse, METH_VARARGS,
      "fabmap_sparse(base, delta, place_default, indptr, words, values, t0, t1, defaults, out)"},
+    {"fabmap_inverted", fabmap_inverted, METH_VARARGS,
+     "fabmap_inverted(out, affected, corrections, word_ptr, word_places): FabMap2-like update"},
     {"mutual_information", mutual_information, METH_VARARGS,
      "mutual_information(pair_counts, counts, n, out): V x V mutual information from counts"},
     {NULL, NULL, 0, NULL},

@@ -15,8 +15,10 @@ with OpenFABMAP's notation: ``pzge`` = P(z=1|e=1), ``pzgne`` = P(z=1|e=0).
 * Likelihoods of all places: dense (FabMap1, the reference) and sparse, exact: a place
   differs from a default generator row only at its listed words, so
   log p(Z|L) = base[k_L] + sum over its words of a per-word correction.
-  :class:`SparsePlaces` holds places from one observation each (binary, FabMap2-like) or
-  from many (continuous generator values, one default row per observation count).
+  :class:`SparsePlaces` holds places from one observation each (binary) or from many
+  (continuous generator values, one default row per observation count);
+  :class:`InvertedPlaces` indexes binary places by word and touches only the words a query
+  changes (FabMap2-like, still exact).
 * :func:`new_place_mean_field`, :func:`new_place_sampled`, :func:`posterior`.
 
 Every C function has a numpy reference here (``*_numpy``); tests hold them equal.
@@ -309,6 +311,55 @@ def loglik_sparse(t0, t1, places: SparsePlaces) -> np.ndarray:
                        np.ascontiguousarray(places.words, np.int32), values,
                        np.ascontiguousarray(t0), np.ascontiguousarray(t1), defaults, out)
     return out
+
+
+class InvertedPlaces:
+    """Places seen once each, indexed by word (FabMap2-like, exact).
+
+    For the "null" query (nothing seen) every term is fixed, so each place's sum
+    S_L = sum over its words of delta0[q] is computed once, when the place is added. A real
+    query changes the terms only of the words it contains or whose Chow-Liu parent it
+    contains (``affected``); the likelihood of every place is then
+    base(Z) + S_L + sum over affected words q in L of (delta_Z[q] - delta0[q]), visiting
+    only the inverted lists of the affected words.
+    """
+
+    def __init__(self, places: SparsePlaces, tree: ChowLiuTree, pzge=0.39, pzgne=0.0):
+        if places.values is not None and len(places.values):
+            raise ValueError('the inverted index holds single-observation (binary) places')
+        self.places, self.tree, self.pzge, self.pzgne = places, tree, pzge, pzgne
+        v = len(tree.parent)
+        t0, t1 = query_terms(np.zeros(v, bool), tree, pzge, pzgne)
+        self.delta0 = self._delta(t0, t1)
+        rows = np.repeat(np.arange(places.num_places), np.diff(places.indptr))
+        self.S = np.bincount(rows, weights=self.delta0[places.words],
+                             minlength=places.num_places)
+        order = np.argsort(places.words, kind='stable')
+        self.word_places = rows[order].astype(np.int32)
+        self.word_ptr = np.zeros(v + 1, np.int64)
+        self.word_ptr[1:] = np.cumsum(np.bincount(places.words, minlength=v))
+
+    def _delta(self, t0, t1):
+        d = t1 - t0
+        return np.log(t0 + self.places.present * d) - np.log(t0 + self.places.defaults[0] * d)
+
+    def affected(self, z) -> np.ndarray:
+        z = np.asarray(z, bool)
+        return np.flatnonzero(z | z[self.tree.parent]).astype(np.int32)
+
+    def loglik(self, z, t0=None, t1=None) -> np.ndarray:
+        z = np.asarray(z, bool)
+        if t0 is None:
+            t0, t1 = query_terms(z, self.tree, self.pzge, self.pzgne)
+        base = float(np.log(t0 + self.places.defaults[0] * (t1 - t0)).sum())
+        aff = self.affected(z)
+        d = t1[aff] - t0[aff]
+        corr = (np.log(t0[aff] + self.places.present[aff] * d)
+                - np.log(t0[aff] + self.places.defaults[0][aff] * d)) - self.delta0[aff]
+        out = base + self.S
+        _bow.fabmap_inverted(out, aff, np.ascontiguousarray(corr), self.word_ptr,
+                             self.word_places)
+        return out
 
 
 # --- the new-place term and the posterior -----------------------------------------------

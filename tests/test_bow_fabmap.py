@@ -196,6 +196,7 @@ def test_dense_sparse_and_numpy_likelihoods_agree(density):
     np.testing.assert_allclose(fm.loglik_dense(t0, t1, G), ref, rtol=1e-9)
     np.testing.assert_allclose(fm.loglik_sparse(t0, t1, places), ref, rtol=1e-9)
     np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, places), ref, rtol=1e-9)
+    np.testing.assert_allclose(fm.InvertedPlaces(places, tree).loglik(z), ref, rtol=1e-9)
     # states seen several times: continuous generators by the recursive update
     counts = rng.integers(1, 5, m)
     Gc = np.empty((m, v))
