@@ -305,11 +305,46 @@ def bench_chow_liu():
         row(f'Chow-Liu training V={v} from 500 images', t, 's')
 
 
+def bench_perception():
+    """The perception node's work per frame at 320x240: colour components plus the full
+    appearance pipeline (MSER, ORB at the regions, C quantisation through the index)."""
+    import tempfile
+
+    from smc_ros.appearance import AppearancePerception, train_vocabulary
+    from smc_ros.colour_perception import find_components
+    from smc_sim import PioneerWorld, WorldConfig
+    with tempfile.TemporaryDirectory() as tmp:
+        path = f'{tmp}/vocab.npz'
+        train_vocabulary(path, n_images=60, n_words=1000)
+        perc = AppearancePerception(path)
+    w = PioneerWorld(WorldConfig(arena='natural', image_width=320, image_height=240))
+    frames = []
+    for k in range(20):
+        obs, _ = w.reset(seed=k)
+        frames.append(obs['image'])
+    w.close()
+
+    def colour_only():
+        for f in frames:
+            find_components(f)
+
+    def full():
+        for f in frames:
+            find_components(f)
+            perc.observe(f)
+
+    t_colour = best_of(colour_only, 3) / len(frames)
+    t_full = best_of(full, 3) / len(frames)
+    row('perception 320x240, colour components', 1.0 / t_colour, 'frames/s')
+    row('perception 320x240, colour + appearance words', 1.0 / t_full, 'frames/s',
+        'colour only', t_colour / t_full)
+
+
 def main():
     print('smc_ros bench: world, bridge, transport, planner, decisions, bag of words',
           flush=True)
     for part in (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
-                 bench_quantise, bench_likelihood, bench_chow_liu):
+                 bench_quantise, bench_likelihood, bench_chow_liu, bench_perception):
         print(f'  running {part.__name__} ...', flush=True)
         part()
     width = max(len(r[0]) for r in ROWS)

@@ -20,6 +20,10 @@ label       uint32  hue class (0 .. hue_bins-1, class 0 centred on red)
 
 ``header`` is the source image's header (its stamp and optical frame); ``height`` is 1 and
 ``width`` the number of components (0 when nothing coloured is in view), largest first.
+
+Appearance features go the same way on ``smc/words``: one point per feature with fields
+``u``, ``v`` (normalised position), ``size`` (keypoint diameter / image width), all
+float32, and ``word`` (uint32, the vocabulary word).
 """
 
 import array
@@ -27,62 +31,101 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from smc_ros.observation import ColourComponent, ColourObservation, stamp_seconds
+from smc_ros.observation import (AppearanceObservation, ColourComponent, ColourObservation,
+                                 stamp_seconds)
 
 FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np.float32),
           ('saturation', np.float32), ('value', np.float32), ('bbox_w', np.float32),
           ('bbox_h', np.float32), ('label', np.uint32))
-DTYPE = np.dtype([(n, np.dtype(t).newbyteorder('<')) for n, t in FIELDS])
+WORD_FIELDS = (('u', np.float32), ('v', np.float32), ('size', np.float32),
+               ('word', np.uint32))
 _ROS_TYPE = {np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.uint32): PointField.UINT32}
 _NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOAT64: '<f8',
             PointField.INT32: '<i4', PointField.UINT8: 'u1', PointField.INT8: 'i1',
             PointField.UINT16: '<u2', PointField.INT16: '<i2'}
 
 
-def observation_to_cloud(obs: ColourObservation, header) -> PointCloud2:
-    rec = np.zeros(len(obs.components), dtype=DTYPE)
-    for i, c in enumerate(obs.components):
-        rec[i] = tuple(getattr(c, n) for n, _ in FIELDS)
+def _dtype(spec):
+    return np.dtype([(n, np.dtype(t).newbyteorder('<')) for n, t in spec])
+
+
+DTYPE = _dtype(FIELDS)
+
+
+def records_to_cloud(rec: np.ndarray, header) -> PointCloud2:
+    """A PointCloud2 with one point per record of the structured array ``rec``."""
     msg = PointCloud2()
     msg.header = header
     msg.height, msg.width = 1, len(rec)
-    msg.fields = [PointField(name=n, offset=DTYPE.fields[n][1],
-                             datatype=_ROS_TYPE[np.dtype(t)], count=1) for n, t in FIELDS]
+    msg.fields = [PointField(name=n, offset=rec.dtype.fields[n][1],
+                             datatype=_ROS_TYPE[rec.dtype.fields[n][0].newbyteorder('=')],
+                             count=1) for n in rec.dtype.names]
     msg.is_bigendian = False
-    msg.point_step = DTYPE.itemsize
-    msg.row_step = DTYPE.itemsize * len(rec)
+    msg.point_step = rec.dtype.itemsize
+    msg.row_step = rec.dtype.itemsize * len(rec)
     msg.is_dense = True
     msg.data = array.array('B', rec.tobytes())
     return msg
 
 
-def cloud_to_observation(msg: PointCloud2) -> ColourObservation:
-    """Parse a cloud written by :func:`observation_to_cloud` (or any with the same fields)."""
+def cloud_to_records(msg: PointCloud2, spec) -> np.ndarray:
+    """The named fields of ``spec`` from a cloud, as a structured array; ValueError when a
+    field is missing, of an unsupported type, or the buffer is short."""
     if msg.is_bigendian:
-        raise ValueError('big-endian observation clouds are not supported')
+        raise ValueError('big-endian clouds are not supported')
     by_name = {f.name: f for f in msg.fields}
-    missing = [n for n, _ in FIELDS if n not in by_name]
+    missing = [n for n, _ in spec if n not in by_name]
     if missing:
-        raise ValueError(f'observation cloud lacks field(s) {missing}')
-    for n, _ in FIELDS:
+        raise ValueError(f'cloud lacks field(s) {missing}')
+    for n, _ in spec:
         if by_name[n].datatype not in _NP_TYPE or by_name[n].count != 1:
-            raise ValueError(f'observation field {n!r} has unsupported datatype/count')
+            raise ValueError(f'cloud field {n!r} has unsupported datatype/count')
     n_points = int(msg.width) * int(msg.height)
     step = int(msg.point_step)
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if n_points and data.size < n_points * step:
-        raise ValueError(f'observation cloud holds {data.size} B, {n_points} points of '
-                         f'{step} B need {n_points * step} B')
-    dtype = np.dtype({'names': [n for n, _ in FIELDS],
-                      'formats': [_NP_TYPE[by_name[n].datatype] for n, _ in FIELDS],
-                      'offsets': [by_name[n].offset for n, _ in FIELDS], 'itemsize': step})
-    rec = np.frombuffer(data[:n_points * step].tobytes(), dtype=dtype) if n_points else []
+        raise ValueError(f'cloud holds {data.size} B, {n_points} points of {step} B need '
+                         f'{n_points * step} B')
+    dtype = np.dtype({'names': [n for n, _ in spec],
+                      'formats': [_NP_TYPE[by_name[n].datatype] for n, _ in spec],
+                      'offsets': [by_name[n].offset for n, _ in spec], 'itemsize': step})
+    if not n_points:
+        return np.zeros(0, dtype)
+    rec = np.frombuffer(data[:n_points * step].tobytes(), dtype=dtype)
+    for n, _ in spec:
+        if rec[n].dtype.kind == 'f' and not np.isfinite(rec[n]).all():
+            raise ValueError(f'cloud field {n!r} has non-finite values')
+    return rec
+
+
+def observation_to_cloud(obs: ColourObservation, header) -> PointCloud2:
+    rec = np.zeros(len(obs.components), dtype=DTYPE)
+    for i, c in enumerate(obs.components):
+        rec[i] = tuple(getattr(c, n) for n, _ in FIELDS)
+    return records_to_cloud(rec, header)
+
+
+def cloud_to_observation(msg: PointCloud2) -> ColourObservation:
+    """Parse a cloud written by :func:`observation_to_cloud` (or any with the same fields)."""
+    rec = cloud_to_records(msg, FIELDS)
     comps = []
     for r in rec:
         values = {n: float(r[n]) for n, _ in FIELDS}
-        if not all(np.isfinite(list(values.values()))):
-            raise ValueError(f'observation cloud has a non-finite value: {values}')
         values['label'] = int(values['label'])
         comps.append(ColourComponent(**values))
     stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
     return ColourObservation(stamp=stamp, components=tuple(comps))
+
+
+def appearance_to_cloud(obs: AppearanceObservation, header) -> PointCloud2:
+    """Appearance features on ``smc/words``: fields u, v, size (float32), word (uint32)."""
+    rec = np.zeros(len(obs.words), dtype=_dtype(WORD_FIELDS))
+    rec['u'], rec['v'], rec['size'], rec['word'] = obs.u, obs.v, obs.size, obs.words
+    return records_to_cloud(rec, header)
+
+
+def cloud_to_appearance(msg: PointCloud2) -> AppearanceObservation:
+    rec = cloud_to_records(msg, WORD_FIELDS)
+    stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+    return AppearanceObservation(stamp, rec['word'].astype(np.int32), rec['u'].astype(np.float32),
+                                 rec['v'].astype(np.float32), rec['size'].astype(np.float32))

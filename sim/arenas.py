@@ -90,6 +90,14 @@ def make_texture(seed: int, size: int = 256) -> np.ndarray:
             cv2.rectangle(img, (x, y), (x + s, y + int(rng.integers(s // 2, 2 * s))), colour, -1)
         else:
             cv2.circle(img, (x, y), s // 2, colour, -1)
+    # small blobs, dark on light or light on dark: stable extremal regions for MSER
+    for _ in range(int(rng.integers(60, 90))):
+        x, y = (int(v) for v in rng.integers(0, size, 2))
+        r = int(rng.integers(size // 64, size // 20))
+        under = img[min(y, size - 1), min(x, size - 1)].astype(int)
+        colour = tuple(int(c) for c in np.where(under.mean() > 128, rng.integers(0, 70, 3),
+                                                rng.integers(185, 256, 3)))
+        cv2.circle(img, (x, y), max(r, 2), colour, -1)
     return img
 
 

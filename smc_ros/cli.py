@@ -3,11 +3,14 @@
     smc-ros demo [--duration S] [--out DIR] ...   the one-process ROS loop with its run dir
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
                                                   a Ch.4 study on the fast path
+    smc-ros train-vocabulary --out FILE [--images N] [--words V]
+                                                  vocabulary + Chow-Liu tree from the
+                                                  natural arena (views no study uses)
 """
 
 import sys
 
-COMMANDS = ('demo', 'experiment')
+COMMANDS = ('demo', 'experiment', 'train-vocabulary')
 
 
 def main(argv=None):
@@ -22,6 +25,8 @@ def main(argv=None):
         return 0
     if cmd == 'experiment':
         return experiment(rest)
+    if cmd == 'train-vocabulary':
+        return train_vocabulary(rest)
     print(f'smc-ros: unknown command {cmd!r}; commands: {", ".join(COMMANDS)}', file=sys.stderr)
     return 2
 
@@ -49,6 +54,30 @@ def experiment(argv) -> int:
         ap.error(str(exc))
     summary = run_study(args.study, args.seeds, args.out, study, args.workers, args.first_seed)
     print(json.dumps(summary.get('criteria', summary), indent=2))
+    return 0
+
+
+def train_vocabulary(argv) -> int:
+    import argparse
+    import json
+
+    from tqdm import tqdm
+
+    from smc_ros.appearance import train_vocabulary as train
+    ap = argparse.ArgumentParser(prog='smc-ros train-vocabulary',
+                                 description='train a vocabulary and Chow-Liu tree')
+    ap.add_argument('--out', required=True, help='output file (.npz)')
+    ap.add_argument('--images', type=int, default=100, help='arena poses (2 views each)')
+    ap.add_argument('--words', type=int, default=1000, help='vocabulary size')
+    args = ap.parse_args(argv)
+    if args.images < 1 or args.words < 2:
+        ap.error('need --images >= 1 and --words >= 2')
+    with tqdm(total=2 * args.images, desc='views', unit='img', file=sys.stderr) as bar:
+        try:
+            summary = train(args.out, args.images, args.words, progress=bar.update)
+        except ValueError as exc:
+            ap.error(str(exc))
+    print(json.dumps(summary, indent=2))
     return 0
 
 

@@ -45,6 +45,24 @@ class ColourObservation:
         return None
 
 
+@dataclass(frozen=True)
+class AppearanceObservation:
+    """Appearance features of one image (Ch.6/7): ``words`` (int32 vocabulary words),
+    positions ``u``, ``v`` in [0, 1], ``size`` (keypoint diameter / image width), stamp (s)."""
+
+    stamp: float
+    words: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    size: np.ndarray
+
+    def bag(self, vocabulary_size: int) -> np.ndarray:
+        """FAB-MAP's binary observation Z: which words are present."""
+        z = np.zeros(vocabulary_size, bool)
+        z[self.words] = True
+        return z
+
+
 def f32(x: float) -> float:
     """``x`` rounded to float32, the precision of the observation topic's fields: offline
     runs then see exactly the numbers a ROS run sees."""

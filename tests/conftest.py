@@ -37,7 +37,11 @@ class NodeProcess:
         self._log = open(log_path, 'w')
         self.proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args],
                                      env=env, stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True,
+                                     # not the repository: 'python -m' puts the working
+                                     # directory first on sys.path, and the installed
+                                     # package (with its C extension) must be the one run
+                                     cwd=os.path.dirname(log_path))
 
     def log(self) -> str:
         self._log.flush()

@@ -136,5 +136,5 @@ def test_bad_observation_clouds_are_clear_errors():
         cloud_to_observation(short)
     missing = PointCloud2(header=msg.header, height=1, width=2, fields=msg.fields[1:],
                           point_step=msg.point_step, data=msg.data)
-    with pytest.raises(ValueError, match="lacks field"):
+    with pytest.raises(ValueError, match='lacks field'):
         cloud_to_observation(missing)

@@ -1,32 +1,64 @@
-"""Perception node: camera images -> colour components on ``smc/observation``.
+"""Perception node: camera images -> observations.
 
-Subscribes ``camera/image_raw`` (best-effort, keep-last 2) and publishes one PointCloud2 per
-image (fields documented in ``smc_msg_bridge.observation`` and README) with the image's
-header. A malformed image is dropped, counted and logged (throttled), never a crash.
+``mode: colour`` (default) publishes the colour components of each image on
+``smc/observation``; ``mode: appearance`` publishes MSER/ORB features quantised to
+vocabulary words (the C matcher) on ``smc/words``, with the vocabulary file given by
+``vocabulary``; ``mode: both`` does both. Fields of both PointCloud2 topics are in
+``smc_msg_bridge.observation`` and README. ``smc/debug_image`` (rgb8) shows the components
+(boxes) and words (circles) when something subscribes to it. Every output carries the
+image's header. A malformed image is dropped, counted and logged (throttled).
 """
 
+from dataclasses import dataclass
+
+import cv2
 from rclpy.node import Node
 from sensor_msgs.msg import Image, PointCloud2
 
 from smc_msg_bridge import qos
-from smc_msg_bridge.image import image_to_rgb
-from smc_msg_bridge.observation import observation_to_cloud
+from smc_msg_bridge.image import array_to_image, image_to_rgb
+from smc_msg_bridge.observation import appearance_to_cloud, observation_to_cloud
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
+from smc_ros.appearance import AppearanceConfig, AppearancePerception
 from smc_ros.colour_perception import ColourConfig, find_components
+from smc_ros.config import spec, validate_fields
 from smc_ros.observation import stamp_seconds
+
+
+@dataclass(frozen=True)
+class PerceptionNodeConfig:
+    mode: str = spec('colour', 'colour, appearance or both',
+                     choices=('colour', 'appearance', 'both'))
+    vocabulary: str = spec('', 'vocabulary file (.npz) for the appearance mode')
+
+    def __post_init__(self):
+        validate_fields(self)
+        if self.mode != 'colour' and not self.vocabulary:
+            raise ValueError(f'mode {self.mode!r} needs a vocabulary file (parameter '
+                             f'vocabulary); make one with smc-ros train-vocabulary')
 
 
 class PerceptionNode(Node):
     def __init__(self, name: str = 'perception_node', **kwargs):
         super().__init__(name, **kwargs)
+        self.ncfg = declare_config(self, PerceptionNodeConfig)
         self.cfg = declare_config(self, ColourConfig, prefix='colour.')
+        acfg = declare_config(self, AppearanceConfig, prefix='appearance.')
+        self.appearance = (AppearancePerception(self.ncfg.vocabulary, acfg)
+                           if self.ncfg.mode != 'colour' else None)
         self.pub = self.create_publisher(PointCloud2, 'smc/observation', qos.SENSOR_PUB)
+        self.pub_words = self.create_publisher(PointCloud2, 'smc/words', qos.SENSOR_PUB)
+        self.pub_debug = self.create_publisher(Image, 'smc/debug_image', qos.IMAGE_PUB)
         self.create_subscription(Image, 'camera/image_raw', self._on_image, qos.IMAGE_SUB)
         self.frames = 0
         self.dropped = 0
-        self.get_logger().info(f'colour components: {self.cfg.hue_bins} hue classes, '
-                               f'min area {self.cfg.min_area:.4f} of the image')
+        what = f'colour components ({self.cfg.hue_bins} hue classes)'
+        if self.appearance is not None:
+            what = (f'appearance words ({self.appearance.vocabulary_size} words from '
+                    f'{self.ncfg.vocabulary})' + ('' if self.ncfg.mode == 'appearance'
+                                                  else f' and {what}'))
+        self.get_logger().info(f'perceiving {what}')
 
     def _on_image(self, msg: Image):
         try:
@@ -37,9 +69,33 @@ class PerceptionNode(Node):
                                       throttle_duration_sec=2.0)
             return
         stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        obs = find_components(rgb, self.cfg, stamp)
-        self.pub.publish(observation_to_cloud(obs, msg.header))
+        colour = words = None
+        if self.ncfg.mode != 'appearance':
+            colour = find_components(rgb, self.cfg, stamp)
+            self.pub.publish(observation_to_cloud(colour, msg.header))
+        if self.appearance is not None:
+            words = self.appearance.observe(rgb, stamp)
+            self.pub_words.publish(appearance_to_cloud(words, msg.header))
         self.frames += 1
+        if self.pub_debug.get_subscription_count():
+            self.pub_debug.publish(array_to_image(debug_image(rgb, colour, words), 'rgb8',
+                                                  msg.header.stamp, msg.header.frame_id))
+
+
+def debug_image(rgb, colour=None, words=None):
+    """The image with colour components boxed and appearance words circled."""
+    out = rgb.copy()
+    h, w = out.shape[:2]
+    if words is not None:
+        for u, v, s, q in zip(words.u, words.v, words.size, words.words):
+            colour_q = tuple(int(c) for c in ((q * 67) % 256, (q * 151) % 256, (q * 29) % 256))
+            cv2.circle(out, (int(u * w), int(v * h)), max(2, int(s * w / 2)), colour_q, 1)
+    if colour is not None:
+        for c in colour.components:
+            x0, y0 = int((c.u - c.bbox_w / 2) * w), int((c.v - c.bbox_h / 2) * h)
+            x1, y1 = int((c.u + c.bbox_w / 2) * w), int((c.v + c.bbox_h / 2) * h)
+            cv2.rectangle(out, (x0, y0), (x1, y1), (255, 255, 0), 1)
+    return out
 
 
 main = main_for(PerceptionNode)

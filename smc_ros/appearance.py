@@ -1,0 +1,146 @@
+"""Appearance features for the natural scenes (thesis Ch.6/7; ALGORITHMS.md section 1.6).
+
+MSER regions on the grey image (OpenCV defaults, as OpenFABMAP's settings) become keypoints
+at their centroids with a size from their area; ORB descriptors are computed there (binary,
+fast; SURF, which the 2011 code used, is non-free in the OpenCV wheels: a recorded
+deviation). Each descriptor is quantised to its nearest vocabulary word by the C matcher
+(through the inverted-file index when the vocabulary has one), giving features (word, u, v)
+with normalised image positions, and the image's bag of words for FAB-MAP.
+
+A vocabulary file (``.npz``, no pickle) holds ``words``, optionally the index (``coarse``,
+``offsets``, ``members``), the Chow-Liu tree (``cl_*``) and the training BoWs
+(``training_bows``, for the sampled new-place term); :func:`train_vocabulary` makes one
+from views of the ``natural`` arena that the experiments never use.
+"""
+
+from dataclasses import dataclass
+import math
+
+import cv2
+import numpy as np
+
+from . import bag_of_words as bow
+from .config import spec, validate_fields
+from .fabmap import ChowLiuTree, train_chow_liu
+from .observation import AppearanceObservation
+
+TRAINING_SEED_OFFSET = 10_000_000     # the experiments use world seeds below this
+
+
+@dataclass(frozen=True)
+class AppearanceConfig:
+    max_features: int = spec(300, 'most MSER regions described per image', 1, 5000)
+    mser_delta: int = spec(3, 'MSER delta (OpenCV default 5; 3 finds more in small images)',
+                           1, 255)
+    mser_min_area: int = spec(10, 'MSER minimum region area (px)', 1, 10 ** 6)
+    mser_max_area: int = spec(14400, 'MSER maximum region area (px)', 2, 10 ** 7)
+    nprobe: int = spec(4, 'inverted-file lists searched per descriptor', 1, 64)
+
+    def __post_init__(self):
+        validate_fields(self)
+
+
+class AppearanceExtractor:
+    def __init__(self, config: AppearanceConfig = AppearanceConfig()):
+        self.cfg = config
+        self._mser = cv2.MSER_create(delta=config.mser_delta, min_area=config.mser_min_area,
+                                     max_area=config.mser_max_area)
+        self._orb = cv2.ORB_create(nfeatures=config.max_features)
+
+    def describe(self, rgb: np.ndarray):
+        """(keypoints, descriptors uint8 K x 32) at MSER regions of an RGB image."""
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f'expected an H x W x 3 uint8 RGB image, got {rgb.dtype} '
+                             f'{rgb.shape}')
+        grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        _, boxes = self._mser.detectRegions(grey)
+        kps = []
+        for x, y, w, h in boxes:
+            size = max(8.0, 2.0 * math.sqrt(w * h / math.pi))
+            kps.append(cv2.KeyPoint(float(x + w / 2.0), float(y + h / 2.0), size))
+        kps.sort(key=lambda k: -k.size)
+        kps = kps[:self.cfg.max_features]
+        if not kps:
+            return [], np.zeros((0, 32), np.uint8)
+        kps, desc = self._orb.compute(grey, kps)
+        if desc is None:
+            return [], np.zeros((0, 32), np.uint8)
+        return kps, desc
+
+
+class AppearancePerception:
+    """Image -> AppearanceObservation, with a vocabulary loaded from a file."""
+
+    def __init__(self, vocabulary_path: str, config: AppearanceConfig = AppearanceConfig()):
+        data = bow.load_vocabulary(vocabulary_path)
+        self.words = data['words']
+        if self.words.dtype != np.uint8 or self.words.ndim != 2:
+            raise ValueError(f'{vocabulary_path}: words must be binary (uint8 V x B)')
+        self.index = None
+        if {'coarse', 'offsets', 'members'} <= set(data):
+            self.index = bow.HammingIndex(self.words, data['coarse'], data['offsets'],
+                                          data['members'], config.nprobe)
+        self.tree = ChowLiuTree.from_arrays(data) if 'cl_parent' in data else None
+        self.training_bows = data.get('training_bows')
+        self.extractor = AppearanceExtractor(config)
+
+    @property
+    def vocabulary_size(self) -> int:
+        return len(self.words)
+
+    def observe(self, rgb, stamp=0.0) -> AppearanceObservation:
+        h, w = rgb.shape[:2]
+        kps, desc = self.extractor.describe(rgb)
+        if len(desc):
+            idx = (self.index.nearest(desc) if self.index is not None
+                   else bow.hamming_nearest(desc, self.words))[0]
+        else:
+            idx = np.zeros(0, np.int32)
+        u = np.array([k.pt[0] / w for k in kps], np.float32)
+        v = np.array([k.pt[1] / h for k in kps], np.float32)
+        size = np.array([k.size / w for k in kps], np.float32)
+        return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size)
+
+
+def training_images(n_images, width=320, height=240):
+    """Views of the natural arena from world seeds the experiments do not use."""
+    from smc_sim import PioneerWorld, WorldConfig
+    world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
+    try:
+        for k in range(n_images):
+            obs, _ = world.reset(seed=TRAINING_SEED_OFFSET + k)
+            yield obs['image']
+            for _ in range(3):                                  # and a turned view
+                obs, *_ = world.step((0.0, 1.0))
+            yield obs['image']
+    finally:
+        world.close()
+
+
+def train_vocabulary(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
+                     progress=None):
+    """Render, describe, cluster (k-majority), index, build BoWs and the Chow-Liu tree;
+    write everything to ``out_path``. Returns a summary dict."""
+    ex = AppearanceExtractor(config)
+    descs, per_image = [], []
+    for img in training_images(n_images):
+        _, d = ex.describe(img)
+        descs.append(d)
+        per_image.append(len(d))
+        if progress:
+            progress(1)
+    all_desc = np.concatenate(descs)
+    if len(all_desc) < n_words:
+        raise ValueError(f'only {len(all_desc)} descriptors from {n_images} images: fewer '
+                         f'than the {n_words} words asked for')
+    words = bow.k_majority(all_desc, n_words, iterations=6)
+    index = bow.HammingIndex.build(words, nprobe=config.nprobe)
+    bows = np.zeros((len(descs), n_words), bool)
+    for i, d in enumerate(descs):
+        if len(d):
+            bows[i, index.nearest(d)[0]] = True
+    tree = train_chow_liu(bows)
+    bow.save_vocabulary(out_path, words, coarse=index.coarse, offsets=index.offsets,
+                        members=index.members, training_bows=bows, **tree.arrays())
+    return {'images': len(descs), 'descriptors': int(len(all_desc)), 'words': n_words,
+            'mean_words_per_image': float(bows.sum(1).mean())}

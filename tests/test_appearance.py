@@ -1,0 +1,66 @@
+"""Appearance perception: vocabulary training on the natural arena, words, place recognition,
+and the perception node publishing words across processes."""
+
+import numpy as np
+import pytest
+
+from smc_ros import fabmap as fm
+from smc_ros.appearance import AppearancePerception, train_vocabulary
+
+
+@pytest.fixture(scope='module')
+def vocabulary(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp('vocab') / 'natural.npz')
+    summary = train_vocabulary(path, n_images=25, n_words=300)
+    assert summary['descriptors'] > 1000 and summary['mean_words_per_image'] > 20
+    return path
+
+
+def test_a_trained_vocabulary_quantises_views_and_recognises_a_revisited_place(vocabulary):
+    from smc_sim import PioneerWorld, WorldConfig
+    perc = AppearancePerception(vocabulary)
+    assert perc.vocabulary_size == 300 and perc.tree is not None and perc.index is not None
+    world = PioneerWorld(WorldConfig(arena='natural', image_width=320, image_height=240))
+    try:
+        places, queries = [], []
+        for k in range(8):                      # experiment seeds, not the training ones
+            obs, _ = world.reset(seed=k)
+            places.append(perc.observe(obs['image']).bag(300))
+            obs, *_ = world.step((0.05, 0.0))   # a step on: the same place, slightly moved
+            queries.append(perc.observe(obs['image']).bag(300))
+    finally:
+        world.close()
+    a = perc.observe(np.ascontiguousarray(obs['image']))
+    b = perc.observe(np.ascontiguousarray(obs['image']))
+    assert np.array_equal(a.words, b.words) and len(a.words) > 10
+    assert ((a.u >= 0) & (a.u <= 1) & (a.v >= 0) & (a.v <= 1)).all()
+    stored = fm.SparsePlaces.from_observations(np.array(places), perc.tree)
+    training = fm.SparsePlaces.from_observations(perc.training_bows, perc.tree)
+    correct = 0
+    for k, z in enumerate(queries):
+        t0, t1 = fm.query_terms(z, perc.tree)
+        post = fm.posterior(fm.loglik_sparse(t0, t1, stored), fm.new_place_sampled(t0, t1, training))
+        correct += int(np.argmax(post)) == k + 1
+    assert correct >= 6, f'{correct} of 8 revisits recognised'
+
+
+@pytest.mark.ros
+def test_perception_node_publishes_words_and_a_debug_image(start_node, probe, vocabulary):
+    from sensor_msgs.msg import Image, PointCloud2
+
+    from smc_msg_bridge import qos
+    from smc_msg_bridge.observation import cloud_to_appearance, cloud_to_observation
+    words, observations, debug = [], [], []
+    probe.create_subscription(PointCloud2, 'smc/words', words.append, qos.SENSOR_SUB)
+    probe.create_subscription(PointCloud2, 'smc/observation', observations.append,
+                              qos.SENSOR_SUB)
+    probe.create_subscription(Image, 'smc/debug_image', debug.append, qos.IMAGE_SUB)
+    start_node('smc_sim.node', '-p', 'sim_node:world.arena:=natural')
+    start_node('smc_ros.nodes.perception_node', '-p', 'perception_node:mode:=both', '-p',
+               f'perception_node:vocabulary:={vocabulary}')
+    probe.spin_until(lambda: len(words) >= 3 and observations and debug, 40,
+                     'words, observations and a debug image')
+    obs = cloud_to_appearance(words[-1])
+    assert len(obs.words) > 5 and obs.words.max() < 300
+    cloud_to_observation(observations[-1])
+    assert debug[-1].encoding == 'rgb8' and debug[-1].width == 160
