@@ -111,9 +111,18 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
     for t, o, beam, _ in stream:
         sec, nsec = ros_time(t)
         header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera_optical_frame')
-        pub_beam.publish(beam_to_range(beam, header.stamp))
-        pub_obs.publish(observation_to_cloud(o, header))
         key = f'{t:.3f}'
-        probe.spin_until(lambda: key in statuses, 10, f'the decision at t={key}')
+        # the node subscribes best-effort (sensor data): under load a message can be lost,
+        # so a step is re-sent until its decision is seen. Re-sending is harmless: a second
+        # observation at the same stamp is no epoch and changes nothing.
+        for attempt in range(5):
+            pub_beam.publish(beam_to_range(beam, header.stamp))
+            pub_obs.publish(observation_to_cloud(o, header))
+            try:
+                probe.spin_until(lambda: key in statuses, 2.0, f'the decision at t={key}')
+                break
+            except AssertionError:
+                if attempt == 4:
+                    raise
         ros_actions.append(_fields(statuses[key])['action'])
     assert ros_actions == [a for *_, a in stream]
