@@ -28,8 +28,9 @@ if platform.machine() in ('x86_64', 'AMD64'):
     FLAGS.append('-mpopcnt')      # hardware popcount for the Hamming distances
 
 setup(
-    ext_modules=[Extension('smc_ros._bow', sources=[os.path.relpath(
-        os.path.join(HERE, 'smc_ros', '_bow.c'), os.getcwd())], extra_compile_args=FLAGS)],
+    ext_modules=[Extension(f'smc_ros.{name}', sources=[os.path.relpath(
+        os.path.join(HERE, 'smc_ros', f'{name}.c'), os.getcwd())], extra_compile_args=FLAGS)
+        for name in ('_bow', '_planner')],
     packages=['smc_ros', 'smc_ros.nodes', 'smc_sim', 'smc_msg_bridge'],
     package_dir={'smc_ros': 'smc_ros', 'smc_ros.nodes': 'smc_ros/nodes', 'smc_sim': 'sim',
                  'smc_msg_bridge': 'msg_bridge'},

@@ -115,6 +115,8 @@ def _job(args):
         for r in range(study.runs):
             m = run_episode(world, agent, 1000 * seed + r, study, colour, stop_at_goal)
             rows.append({'seed': seed, 'policy': label, 'run': r + 1, **m})
+            if store is not None:
+                store.checkpoint()
             if r + 1 in (5, study.runs) and seed == 0:
                 snapshots[f'{label}_run{r + 1}'] = graph_snapshot(agent)
             _progress()

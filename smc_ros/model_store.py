@@ -8,8 +8,10 @@ Schema (version 1)::
     epochs(k INTEGER PRIMARY KEY, t, episode, src, action, dst, tau)   the experience log
 
 Every epoch writes the states created since the last commit, the updated link and the
-epoch row in one transaction (WAL journal), so a process killed at any moment leaves every
-earlier epoch on disk. An existing file opens to continue learning, or to plan for another
+epoch row in one transaction (WAL journal, synchronous=NORMAL: durable when the process
+dies; an OS crash or power cut may lose the last epochs), so a process killed at any
+moment leaves every earlier epoch on disk. Checkpoints of the WAL are taken by
+:meth:`ModelStore.checkpoint` between decisions, not inside them. An existing file opens to continue learning, or to plan for another
 goal (the model is goal-free: goals live in configuration). A file that is not an SQLite
 database, fails its integrity check, or has another schema version or kind is refused
 with :class:`ModelFileError` and never written to. No pickle anywhere.
@@ -57,6 +59,9 @@ class ModelStore:
                 graph = cls._load(path, conn, tuple(actions))
             conn.execute('PRAGMA journal_mode=WAL')
             conn.execute('PRAGMA synchronous=NORMAL')
+            # checkpoints (the WAL copied back into the database, with an fsync) are taken
+            # off the decision path by checkpoint(); this is only the backstop
+            conn.execute('PRAGMA wal_autocheckpoint=20000')
             if not exists:
                 cls._create(conn, tuple(actions), r_state)
                 graph = ExperienceGraph(tuple(actions), r_state)
@@ -140,6 +145,11 @@ class ModelStore:
             c.execute('ROLLBACK')
             raise
         self._saved_states += len(new)
+
+    def checkpoint(self):
+        """Copy the write-ahead log into the database file (call between decisions: at the
+        end of an episode, or from a timer). Committed epochs are durable without it."""
+        self._conn.execute('PRAGMA wal_checkpoint(PASSIVE)')
 
     def num_epochs(self) -> int:
         return self._conn.execute('SELECT COUNT(*) FROM epochs').fetchone()[0]

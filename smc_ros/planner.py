@@ -83,9 +83,8 @@ class Plan:
     converged: bool
 
 
-def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma,
-                    q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500) -> Plan:
-    """Solve the SMDP given as link arrays; see the module doc for the equations."""
+def _prepare(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol,
+             max_sweeps):
     if not (0.0 < gamma < 1.0):
         raise ValueError(f'gamma must be in (0, 1), got {gamma}')
     if tol <= 0 or max_sweeps < 1:
@@ -98,6 +97,8 @@ def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, g
     if R.shape != (num_states,) or terminal.shape != (num_states,):
         raise ValueError(f'R and terminal need shape ({num_states},), got {R.shape}, '
                          f'{terminal.shape}')
+    if not np.isfinite(R).all():
+        raise ValueError('rewards must be finite')
     if len(src):
         if src.min() < 0 or src.max() >= num_states or dst.min() < 0 or \
                 dst.max() >= num_states:
@@ -111,11 +112,40 @@ def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, g
     untried = (N == 0).reshape(num_states, num_actions)
     w = n / np.where(N[key] > 0, N[key], 1.0) * np.power(gamma, y)
     cont = (~terminal).astype(np.float64)
+    return key, dst, w, R, terminal, cont, untried
+
+
+def _start(V0, num_states, terminal):
     V = np.zeros(num_states)
     if V0 is not None:
         k = min(len(V0), num_states)
         V[:k] = V0[:k]
     V[terminal] = 0.0
+    return V
+
+
+def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma,
+                    q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500) -> Plan:
+    """Solve the SMDP given as link arrays (module doc); the sweeps run in C
+    (``smc_ros._planner``), equal to :func:`value_iteration_numpy`."""
+    from . import _planner
+    key, dst, w, R, terminal, cont, untried = _prepare(
+        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps)
+    V = _start(V0, num_states, terminal)
+    Q = np.empty((num_states, num_actions))
+    sweeps, residual = _planner.sweeps(key, dst, w, R, cont,
+                                       np.ascontiguousarray(untried, np.uint8),
+                                       float(q_untried), V, Q, num_actions, float(tol),
+                                       int(max_sweeps))
+    return Plan(V=V, Q=Q, sweeps=sweeps, residual=residual, converged=residual < tol)
+
+
+def value_iteration_numpy(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma,
+                          q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500) -> Plan:
+    """The numpy reference of :func:`value_iteration`."""
+    key, dst, w, R, terminal, cont, untried = _prepare(
+        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps)
+    V = _start(V0, num_states, terminal)
     residual, sweeps = math.inf, 0
     Q = np.full((num_states, num_actions), float(q_untried))
     while sweeps < max_sweeps:
@@ -123,7 +153,7 @@ def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, g
         Q = np.bincount(key, weights=w * backup, minlength=num_states * num_actions) \
             .reshape(num_states, num_actions)
         Q[untried] = q_untried
-        V_new = Q.max(axis=1) if num_actions else np.zeros(num_states)
+        V_new = Q.max(axis=1)
         V_new[terminal] = 0.0
         residual = float(np.abs(V_new - V).max()) if num_states else 0.0
         V = V_new

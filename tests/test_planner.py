@@ -96,3 +96,23 @@ def test_goal_conditions():
         Goal('avoid', reward=1.0)
     with pytest.raises(ValueError, match='kind must be one of'):
         Goal('fly')
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_c_value_iteration_equals_the_numpy_reference(seed):
+    from smc_ros.planner import value_iteration_numpy
+    rng = np.random.default_rng(seed)
+    S, A, L = int(rng.integers(2, 300)), int(rng.integers(1, 6)), int(rng.integers(0, 2000))
+    src, dst = rng.integers(0, S, L), rng.integers(0, S, L)
+    act = rng.integers(0, A, L)
+    n, y = rng.integers(1, 9, L), rng.uniform(0, 8, L)
+    R = np.where(rng.random(S) < 0.05, 1.0, 0.0) - np.where(rng.random(S) < 0.05, 0.5, 0.0)
+    terminal = rng.random(S) < 0.05
+    V0 = rng.uniform(-1, 1, S) if seed % 2 else None
+    for max_sweeps in (1, 7, 1000):
+        args = (src, act, dst, n, y, S, A, R, terminal, 0.95)
+        kw = dict(q_untried=0.3, V0=V0, tol=1e-7, max_sweeps=max_sweeps)
+        c, ref = value_iteration(*args, **kw), value_iteration_numpy(*args, **kw)
+        assert c.sweeps == ref.sweeps and c.converged == ref.converged
+        np.testing.assert_allclose(c.V, ref.V, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(c.Q, ref.Q, rtol=1e-12, atol=1e-15)

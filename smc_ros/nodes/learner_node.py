@@ -93,6 +93,8 @@ class LearnerNode(Node):
         self.create_timer(1.0 / c.rate, self._tick)
         self.create_timer(1.0 / self.ncfg.graph_rate, self._publish_graph)
         self.create_timer(1.0, self._publish_diagnostics)
+        if self.store is not None:
+            self.create_timer(10.0, self.store.checkpoint)
         self.action = None
         self.dropped = 0
         self.decisions = 0
