@@ -5,14 +5,15 @@ import time
 
 import numpy as np
 import rclpy
+from sensor_msgs.msg import Image
 
 from smc_msg_bridge import qos
 from smc_msg_bridge.image import array_to_image
-from sensor_msgs.msg import Image
 
 
 def main():
-    w, h, rate, seconds = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+    w, h = int(sys.argv[1]), int(sys.argv[2])
+    rate, seconds = float(sys.argv[3]), float(sys.argv[4])
     rclpy.init()
     node = rclpy.create_node('bench_image_publisher')
     pub = node.create_publisher(Image, 'bench/image', qos.IMAGE_PUB)

@@ -6,9 +6,9 @@ grey, self-links left out), and ``current`` (a red sphere on the current state, 
 label). Positions come from ``smc_ros.experience_graph.layout``.
 """
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
+import numpy as np
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 

@@ -31,8 +31,12 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from smc_ros.observation import (AppearanceObservation, ColourComponent, ColourObservation,
-                                 stamp_seconds)
+from smc_ros.observation import (
+    AppearanceObservation,
+    ColourComponent,
+    ColourObservation,
+    stamp_seconds,
+)
 
 FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np.float32),
           ('saturation', np.float32), ('value', np.float32), ('bbox_w', np.float32),

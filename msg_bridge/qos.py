@@ -5,7 +5,7 @@ sensor consumers subscribe best-effort (``qos_profile_sensor_data``), which conn
 either kind of publisher. Images keep the last 2 only. ``cmd_vel`` is reliable both ways.
 """
 
-from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 SENSOR_PUB = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)

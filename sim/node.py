@@ -18,14 +18,13 @@ from dataclasses import dataclass, fields
 import math
 import time
 
-from geometry_msgs.msg import Quaternion
+from geometry_msgs.msg import Quaternion, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, Range
-from geometry_msgs.msg import Twist
 
 from smc_msg_bridge import qos
 from smc_msg_bridge.beam import beam_to_range

@@ -18,8 +18,8 @@ every policy. Ground truth (marker in view, contacts) is read from the world for
 only: the learners never see it.
 """
 
-from dataclasses import dataclass, replace
 import csv
+from dataclasses import dataclass, replace
 import json
 import math
 import os
@@ -182,6 +182,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
               first_seed=0) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``."""
     import multiprocessing as mp
+
     from tqdm import tqdm
     if study_name not in STUDIES:
         raise ValueError(f'study must be one of {STUDIES}, got {study_name!r}')

@@ -11,10 +11,11 @@ Every epoch writes the states created since the last commit, the updated link an
 epoch row in one transaction (WAL journal, synchronous=NORMAL: durable when the process
 dies; an OS crash or power cut may lose the last epochs), so a process killed at any
 moment leaves every earlier epoch on disk. Checkpoints of the WAL are taken by
-:meth:`ModelStore.checkpoint` between decisions, not inside them. An existing file opens to continue learning, or to plan for another
-goal (the model is goal-free: goals live in configuration). A file that is not an SQLite
-database, fails its integrity check, or has another schema version or kind is refused
-with :class:`ModelFileError` and never written to. No pickle anywhere.
+:meth:`ModelStore.checkpoint` between decisions, not inside them. An existing file opens
+to continue learning, or to plan for another goal (the model is goal-free: goals live in
+configuration). A file that is not an SQLite database, fails its integrity check, or has
+another schema version or kind is refused with :class:`ModelFileError` and never written
+to. No pickle anywhere.
 """
 
 import json

@@ -1,6 +1,5 @@
 """Plots of the Ch.4 studies, in the manner of the thesis's Figures 4.9-4.19."""
 
-import math
 import os
 
 import matplotlib

@@ -39,7 +39,8 @@ def test_a_trained_vocabulary_quantises_views_and_recognises_a_revisited_place(v
     correct = 0
     for k, z in enumerate(queries):
         t0, t1 = fm.query_terms(z, perc.tree)
-        post = fm.posterior(fm.loglik_sparse(t0, t1, stored), fm.new_place_sampled(t0, t1, training))
+        post = fm.posterior(fm.loglik_sparse(t0, t1, stored),
+                            fm.new_place_sampled(t0, t1, training))
         correct += int(np.argmax(post)) == k + 1
     assert correct >= 6, f'{correct} of 8 revisits recognised'
 

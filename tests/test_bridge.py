@@ -3,9 +3,9 @@
 import array
 import math
 
+from geometry_msgs.msg import Twist
 import numpy as np
 import pytest
-from geometry_msgs.msg import Twist
 from sensor_msgs.msg import Image, PointCloud2, Range
 
 from smc_msg_bridge.beam import beam_to_range, range_to_beam

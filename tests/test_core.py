@@ -1,14 +1,13 @@
 """The ROS-free core of the foundation: colour perception, exploration, configuration."""
 
+from conftest import CONFIG
 import numpy as np
 import pytest
 
-from smc_ros.colour_perception import ColourConfig, find_components
-from smc_ros.config import load_node_params, from_params
-from smc_ros.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
 from smc_ros.actions import primitives_from_lists
-
-from conftest import CONFIG
+from smc_ros.colour_perception import ColourConfig, find_components
+from smc_ros.config import from_params, load_node_params
+from smc_ros.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
 
 
 def _scene():
@@ -23,7 +22,8 @@ def test_finds_coloured_components_largest_first():
     assert obs.stamp == 3.0 and len(obs.components) == 2
     red, blue = obs.components
     assert red.label == 0 and (red.hue < 10 or red.hue > 350)
-    assert red.u == pytest.approx(40 / 160, abs=0.01) and red.v == pytest.approx(90 / 120, abs=0.01)
+    assert red.u == pytest.approx(40 / 160, abs=0.01)
+    assert red.v == pytest.approx(90 / 120, abs=0.01)
     assert red.area == pytest.approx(400 / (160 * 120), rel=0.05)
     assert red.bbox_w == pytest.approx(20 / 160) and red.bbox_h == pytest.approx(20 / 120)
     assert 200 < blue.hue < 250 and blue.label != red.label
@@ -47,7 +47,8 @@ def test_perceives_the_simulated_marker():
     from smc_sim import PioneerWorld, WorldConfig
     w = PioneerWorld(WorldConfig())
     try:
-        obs, _ = w.reset(seed=0, options={'robot_pose': (0, 0, 0), 'objects': {'marker': (1.0, 0)}})
+        ahead = {'robot_pose': (0, 0, 0), 'objects': {'marker': (1.0, 0)}}
+        obs, _ = w.reset(seed=0, options=ahead)
         comps = find_components(obs['image']).components
         assert len(comps) == 1 and comps[0].label == 0
         assert comps[0].u == pytest.approx(0.5, abs=0.05)

@@ -6,9 +6,8 @@ import os
 import subprocess
 import sys
 
-import pytest
-
 from conftest import CONFIG
+import pytest
 
 pytestmark = pytest.mark.ros
 

@@ -43,7 +43,8 @@ def test_import_names_do_not_shadow_generic_packages():
     import smc_sim
     assert smc_sim.__file__.startswith(PREFIX) and smc_msg_bridge.__file__.startswith(PREFIX)
     for generic in ('sim', 'msg_bridge'):
-        code = f'import importlib.util, sys; sys.exit(importlib.util.find_spec("{generic}") is not None)'
+        code = ('import importlib.util, sys; '
+                f'sys.exit(importlib.util.find_spec("{generic}") is not None)')
         assert subprocess.run([sys.executable, '-c', code], cwd='/').returncode == 0
 
 

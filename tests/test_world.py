@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from smc_sim import PioneerWorld, WorldConfig
-from smc_sim import pioneer
+from smc_sim import PioneerWorld, WorldConfig, pioneer
 
 
 @pytest.fixture
