@@ -285,7 +285,7 @@ def bench_likelihood():
                 t_i = best_of(lambda: inv.loglik(z, t0, t1), 5)
                 label = f'likelihood V={v} M={m} {int(density * 100)}% present'
                 row(f'{label}: C inverted index', t_i * 1e3, 'ms', 'C sparse', t_s / t_i)
-                if m * v <= 10_000_000:
+                if True:          # dense too, at every size (5000 x 10000: 400 MB)
                     G = places.dense()
                     t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)
                     t_n = best_of(lambda: fm.loglik_dense_numpy(t0, t1, G), 1)

@@ -229,3 +229,20 @@ def test_the_right_place_wins_and_a_new_scene_is_new():
     t0, t1 = fm.query_terms(novel, tree)
     post = fm.posterior(fm.loglik_sparse(t0, t1, places), fm.new_place_mean_field(t0, t1, tree))
     assert int(np.argmax(post)) == 0
+
+
+@pytest.mark.parametrize('source', ['_bow.c', '_planner.c'])
+def test_c_sources_compile_with_warnings_as_errors(tmp_path, source):
+    import os
+    import shutil
+    import subprocess
+    import sysconfig
+    cc = shutil.which('gcc') or shutil.which('cc')
+    if cc is None:
+        pytest.skip('no C compiler')
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run([cc, '-O2', '-Wall', '-Wextra', '-Werror', '-std=c11', '-fPIC',
+                          '-c', os.path.join(repo, 'smc_ros', source),
+                          '-I', sysconfig.get_paths()['include'],
+                          '-o', str(tmp_path / 'x.o')], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
