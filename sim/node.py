@@ -91,6 +91,7 @@ class SimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall0 = time.monotonic()
         self._sim0 = self.world.sim_time
+        self._clock_offset = 0.0     # keeps /clock monotonic across world resets
         self.create_timer(1.0 / c.control_rate, self._tick, clock=self._steady)
         self.get_logger().info(
             f'arena {self.world_cfg.arena}, camera {self.world_cfg.image_width}x'
@@ -98,9 +99,23 @@ class SimNode(Node):
             f' Hz, cmd_timeout {c.cmd_timeout} s, real-time factor {c.real_time_factor}; '
             f'images {qos.describe(qos.IMAGE_PUB)}, sensors {qos.describe(qos.SENSOR_PUB)}')
 
+    def sim_clock(self) -> float:
+        """The simulated time published on /clock (s): monotonic across resets."""
+        return self._clock_offset + self.world.sim_time
+
+    def reset_world(self, seed: int):
+        """Start a new episode: the world re-placed for ``seed``, the robot stopped, and the
+        clock carried on (one simulated second later) rather than set back to zero."""
+        self._clock_offset += self.world.sim_time + 1.0
+        self.world.reset(seed=seed)
+        self._wall0, self._sim0 = time.monotonic(), 0.0
+        self._next_frame = 0.0
+        self._last_cmd_time = -math.inf
+        self._timed_out = True
+
     def _stamp(self):
         if self.cfg.publish_clock:
-            return Time(nanoseconds=int(round(self.world.sim_time * 1e9))).to_msg()
+            return Time(nanoseconds=int(round(self.sim_clock() * 1e9))).to_msg()
         return self.get_clock().now().to_msg()
 
     def _on_cmd_vel(self, msg: Twist):

@@ -45,6 +45,10 @@ def experiment(argv) -> int:
     ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    ap.add_argument('--path', choices=('fast', 'ros'), default='fast',
+                    help='fast: world and learner in lock-step; ros: through the nodes')
+    ap.add_argument('--real-time-factor', type=float, default=4.0,
+                    help='--path ros: simulated seconds per wall second (4)')
     args = ap.parse_args(argv)
     try:
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit)
@@ -52,7 +56,12 @@ def experiment(argv) -> int:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
     except ValueError as exc:
         ap.error(str(exc))
-    summary = run_study(args.study, args.seeds, args.out, study, args.workers, args.first_seed)
+    if args.path == 'ros':
+        summary = run_study(args.study, args.seeds, args.out, study, args.workers,
+                            args.first_seed, ros_real_time_factor=args.real_time_factor)
+    else:
+        summary = run_study(args.study, args.seeds, args.out, study, args.workers,
+                            args.first_seed)
     print(json.dumps(summary.get('criteria', summary), indent=2))
     return 0
 

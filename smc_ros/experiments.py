@@ -179,8 +179,12 @@ def policies_of(study_name):
 
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
-              first_seed=0) -> dict:
-    """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``."""
+              first_seed=0, ros_real_time_factor=None) -> dict:
+    """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
+
+    With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_study``), one
+    after another in this process; otherwise on the fast path, spread over ``workers``.
+    """
     import multiprocessing as mp
 
     from tqdm import tqdm
@@ -190,6 +194,15 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
         raise ValueError(f'--seeds must be at least 1, got {seeds}')
     os.makedirs(out_dir, exist_ok=True)
     policies = policies_of(study_name)
+    if ros_real_time_factor is not None:
+        from .ros_study import run_study_ros
+        t0 = time.monotonic()
+        total = study.runs * seeds * (len(policies) + (study_name == 'ch4-study2'))
+        with tqdm(total=total, desc=f'{study_name} (ros)', unit='run', file=sys.stderr) as bar:
+            rows = run_study_ros(study_name, seeds, out_dir, study, ros_real_time_factor,
+                                 first_seed, log=lambda _: bar.update(1))
+        return _write_study(study_name, rows, {}, out_dir, study, seeds, first_seed, t0,
+                            policies, path='ros')
     jobs = [(study_name, s, p, study, out_dir)
             for s in range(first_seed, first_seed + seeds) for p in policies]
     total = study.runs * len(jobs) + (study.runs * seeds if study_name == 'ch4-study2' else 0)
@@ -209,13 +222,19 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
         for r, snap in pending.get():
             rows.extend(r)
             snapshots.update(snap)
+    return _write_study(study_name, rows, snapshots, out_dir, study, seeds, first_seed, t0,
+                        policies, path='fast')
+
+
+def _write_study(study_name, rows, snapshots, out_dir, study, seeds, first_seed, t0, policies,
+                 path):
     rows.sort(key=lambda r: (r['seed'], policies.index(r['policy']), r['run']))
     with open(os.path.join(out_dir, 'runs.csv'), 'w', newline='') as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
     summary = summarise(study_name, rows, study)
-    summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs,
+    summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2)

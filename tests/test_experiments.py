@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+
 from smc_ros.experiments import COLUMNS, StudyConfig, run_study
 
 
@@ -48,3 +49,20 @@ def test_cli_refuses_bad_arguments(tmp_path):
     out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '0', '--out',
                           str(tmp_path)], capture_output=True, text=True)
     assert out.returncode == 2 and '--seeds must be at least 1' in out.stderr
+
+
+@pytest.mark.ros
+def test_a_study_runs_through_the_ros_nodes(tmp_path, ros_env):
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--path', 'ros', '--seeds', '1',
+                          '--runs', '2', '--time-limit', '10', '--real-time-factor', '4',
+                          '--out', str(tmp_path)], env=ros_env, capture_output=True,
+                         text=True, timeout=300, cwd=str(tmp_path))
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(tmp_path / 'runs.csv') as f:
+        rows = list(csv.DictReader(f))
+    assert {r['policy'] for r in rows} == {'smdp', 'qlearning', 'random'} and len(rows) == 6
+    assert all(int(r['states']) >= 1 for r in rows)
+    assert all(int(r['links']) >= 1 for r in rows if r['run'] == '2')      # d_max 6 s
+    assert json.loads((tmp_path / 'summary.json').read_text())['path'] == 'ros'
+    assert (tmp_path / 'models' / 'ros-study1-seed0.sqlite').exists()
