@@ -260,8 +260,9 @@ def bench_quantise():
             t_np / t_c)
         row(f'quantise 300 ORB -> {v} words: cv2.BFMatcher', t_cv * 1e3, 'ms', 'C brute force',
             t_c / t_cv)
-        for nprobe in (4, 8, 16):
-            index = bow.HammingIndex.build(words, nprobe=nprobe)
+        index = bow.HammingIndex.build(words)       # 4 sqrt(V) lists, 3 lists per word
+        for nprobe in (4, 6, 8):
+            index.nprobe = nprobe
             t_ivf = best_of(lambda: index.nearest(query), 5)
             _, d = index.nearest(query)
             agree = float(np.mean(d == exact_d)) * 100
@@ -353,7 +354,8 @@ def main():
     print('-' * (width + 48))
     for name, value, unit, base, ratio in ROWS:
         r = f'{ratio:.2f}x {base}' if ratio is not None else ''
-        print(f'{name.ljust(width)}  {value:10.1f}  {unit:<12}  {r}')
+        shown = f'{value:10.3f}' if abs(value) < 10 else f'{value:10.1f}'
+        print(f'{name.ljust(width)}  {shown}  {unit:<12}  {r}')
 
 
 if __name__ == '__main__':

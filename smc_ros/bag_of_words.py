@@ -173,18 +173,33 @@ class HammingIndex:
     coarse: np.ndarray
     offsets: np.ndarray
     members: np.ndarray
-    nprobe: int = 8
+    nprobe: int = 4
 
     @classmethod
-    def build(cls, words, n_coarse=None, nprobe=8, seed=0):
+    def build(cls, words, n_coarse=None, nprobe=4, seed=0, lists_per_word=3):
+        """Coarse centres by k-majority over the words (4 sqrt(V) of them by default); each
+        word joins the lists of its ``lists_per_word`` nearest centres (more than one
+        raises the chance that a descriptor's nearest word is in a probed list)."""
         words = _u8(words, 'words')
-        n_coarse = n_coarse or max(1, int(round(math.sqrt(len(words)))))
+        n_coarse = n_coarse or max(1, min(len(words), int(round(4 * math.sqrt(len(words))))))
+        lists_per_word = min(lists_per_word, n_coarse)
+        if not 1 <= lists_per_word <= n_coarse:
+            raise ValueError(f'lists_per_word must be in 1..{n_coarse}, got {lists_per_word}')
         coarse = k_majority(words, n_coarse, iterations=8, seed=seed)
-        assign, _ = hamming_nearest(words, coarse)
-        order = np.argsort(assign, kind='stable').astype(np.int32)
+        if lists_per_word == 1:
+            assign = hamming_nearest(words, coarse)[0][:, None]
+        else:
+            assign = np.empty((len(words), lists_per_word), np.int64)
+            for start in range(0, len(words), 512):
+                d = hamming_distances_numpy(words[start:start + 512], coarse)
+                assign[start:start + 512] = np.argsort(d, axis=1, kind='stable')[
+                    :, :lists_per_word]
+        flat = assign.ravel()
+        word_of = np.repeat(np.arange(len(words), dtype=np.int32), assign.shape[1])
+        order = np.argsort(flat, kind='stable')
         offsets = np.zeros(n_coarse + 1, np.int32)
-        offsets[1:] = np.cumsum(np.bincount(assign, minlength=n_coarse))
-        return cls(words, coarse, offsets, order, nprobe)
+        offsets[1:] = np.cumsum(np.bincount(flat, minlength=n_coarse))
+        return cls(words, coarse, offsets, word_of[order].astype(np.int32), nprobe)
 
     def nearest(self, desc):
         desc = _u8(desc, 'descriptors')

@@ -43,14 +43,16 @@ def clustered(rng, n_centres, per, nbytes=32, flips=20):
     return np.packbits(bits ^ noise, axis=1)
 
 
-def test_inverted_file_index_c_equals_numpy_and_converges_to_brute_force():
+@pytest.mark.parametrize('lists_per_word', [1, 3])
+def test_inverted_file_index_c_equals_numpy_and_converges_to_brute_force(lists_per_word):
     rng = np.random.default_rng(0)
     words = bow.k_majority(clustered(rng, 200, 10), 1000, iterations=3)
     desc = clustered(rng, 200, 1, flips=24)
     bi, bd = bow.hamming_nearest(desc, words)
     agreement = []
     for nprobe in (2, 8, 40):
-        index = bow.HammingIndex.build(words, n_coarse=40, nprobe=nprobe)
+        index = bow.HammingIndex.build(words, n_coarse=40, nprobe=nprobe,
+                                       lists_per_word=lists_per_word)
         ci, cd = index.nearest(desc)
         ni, nd = index.nearest_numpy(desc)
         assert np.array_equal(ci, ni) and np.array_equal(cd, nd)
