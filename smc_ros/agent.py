@@ -231,6 +231,8 @@ class QLearningAgent(_EpochAgent):
 
     def values(self) -> np.ndarray:
         self._grow()
+        if self.graph.num_states == 0:
+            return np.zeros(0)
         return self.Q[:self.graph.num_states].max(axis=1)
 
 

@@ -94,6 +94,12 @@ def test_the_smdp_agent_exploits_what_it_learned():
     assert agent.values()[agent.current_state] == pytest.approx(0.96)
 
 
+@pytest.mark.parametrize('policy', ['smdp', 'random', 'qlearning'])
+def test_a_fresh_learner_reports_values_before_any_observation(policy):
+    agent = make_agent(default_primitives(), LearnerConfig(policy=policy), Goal('beam'))
+    assert agent.values().shape == (0,) and agent.action is None
+
+
 def test_same_seed_same_decisions_and_qlearning_update():
     stream = [(0.1 * k, seen(0.3 + 0.01 * (k % 40), 0.5), False) for k in range(300)]
     a = script(make_agent(default_primitives(), LearnerConfig(seed=3), Goal('beam')), stream)
