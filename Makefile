@@ -29,7 +29,7 @@ $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 venv: $(VENV)/.installed
 
 # The ROS loop (three nodes, one process) with the SMDP learner for 30 s, then Ch.4 study 1
-# on the fast path for one seed (20 runs each of smdp, qlearning, random): ~4 minutes.
+# on the fast path for one seed (20 runs each of smdp, qlearning, random): ~4.5 minutes.
 demo: $(VENV)/.installed
 	$(VENV)/bin/smc-ros demo --duration 30 --out runs
 	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 1 --out runs/study1-seed0
