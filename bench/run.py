@@ -243,15 +243,9 @@ def bench_quantise():
     query = natural_orb(3, seed=5000)[:300]
     matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
     for v in (1000, 10000):
-        rng = np.random.default_rng(0)
-        if v <= len(train):
-            words = bow.k_majority(train, v, iterations=4)
-        else:   # more words than distinct training descriptors: perturbed copies
-            extra = train[rng.integers(0, len(train), v - len(train))].copy()
-            flips = rng.integers(0, 256, extra.shape, dtype=np.uint8) & \
-                rng.integers(0, 256, extra.shape, dtype=np.uint8) & \
-                rng.integers(0, 256, extra.shape, dtype=np.uint8)
-            words = np.concatenate([train, extra ^ flips])
+        if v > len(train):
+            raise RuntimeError(f'{len(train)} training descriptors cannot make {v} words')
+        words = bow.k_majority(train, v, iterations=4)
         exact_i, exact_d = bow.hamming_nearest(query, words)
         t_c = best_of(lambda: bow.hamming_nearest(query, words), 5)
         t_np = best_of(lambda: bow.hamming_nearest_numpy(query, words), 1)
