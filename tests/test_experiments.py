@@ -8,7 +8,6 @@ import sys
 
 import pytest
 
-
 from smc_ros.experiments import COLUMNS, StudyConfig, run_study
 
 
