@@ -10,7 +10,6 @@ builds out of tree.
 
 from glob import glob
 import os
-
 import platform
 
 from setuptools import Extension, setup
