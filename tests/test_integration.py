@@ -74,24 +74,40 @@ def test_loop_across_processes(start_node, probe):
     assert moved > 0.05 or turned > 0.2, f'moved {moved:.3f} m, turned {turned:.3f} rad'
     assert odoms[-1][1].header.frame_id == 'odom' and odoms[-1][1].child_frame_id == 'base_link'
 
-    # 3. kill the learner: the robot stops within cmd_timeout of its last command
-    probe.spin_until(lambda: abs(odoms[-1][1].twist.twist.linear.x)
-                     + abs(odoms[-1][1].twist.twist.angular.z) > 0.05, 10, 'robot moving')
+    # 3. kill the learner: the robot stops within cmd_timeout of its last command. Timed in
+    # the sim's own clock (odometry stamps), which is what its watchdog counts; on a loaded
+    # machine the sim may briefly run slower than the wall, so the wall-clock check below
+    # allows more slack.
+    def still(m):
+        return abs(m.twist.twist.linear.x) < 0.01 and abs(m.twist.twist.angular.z) < 0.02
+
+    def stamp(m):
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+    probe.spin_until(lambda: not still(odoms[-1][1]), 10, 'robot moving')
+    moving_stamp = stamp(odoms[-1][1])
     learner.signal(signal.SIGKILL)
     t_kill = time.monotonic()
     learner.proc.wait(5)
     odoms.clear()
-    probe.spin_for(CMD_TIMEOUT + 1.0)
+    probe.spin_until(lambda: odoms and still(odoms[-1][1]), 10 + CMD_TIMEOUT,
+                     'the robot to stop after the learner was killed')
+    probe.spin_for(0.5)
+    late_cmds = [(round(t - t_kill, 3), m.linear.x, m.angular.z) for t, m in cmds
+                 if t > t_kill + 0.2]
+    assert not late_cmds, f'cmd_vel still arriving after the kill (another publisher?): ' \
+                          f'{late_cmds[:5]}'
+    first_still = next(i for i, (_, m) in enumerate(odoms) if still(m))
+    assert all(still(m) for _, m in odoms[first_still:]), 'robot moved again'
+    t_stop, m_stop = odoms[first_still]
+    sim_delay = stamp(m_stop) - moving_stamp
+    assert sim_delay <= CMD_TIMEOUT + STOP_SLACK, f'stopped {sim_delay:.3f} s (sim) after ' \
+                                                  f'the last moving odometry'
+    # the learner's last command came at most one period (0.1 s) before that odometry
+    assert sim_delay >= CMD_TIMEOUT - 0.15, 'stopped before the timeout: not the watchdog'
     last_cmd = max(t for t, _ in cmds)
-    stopped = [t for t, m in odoms
-               if abs(m.twist.twist.linear.x) < 0.01 and abs(m.twist.twist.angular.z) < 0.02]
-    assert stopped, 'robot never stopped after the learner was killed'
-    t_stop = stopped[0]
-    assert all(t in stopped for t, _ in odoms if t >= t_stop), 'robot moved again'
-    assert t_stop - last_cmd <= CMD_TIMEOUT + STOP_SLACK, \
-        f'stopped {t_stop - last_cmd:.3f} s after the last command'
-    assert t_stop - t_kill <= CMD_TIMEOUT + STOP_SLACK
-    assert t_stop - last_cmd >= CMD_TIMEOUT - 0.1, 'stopped before the timeout: not the watchdog'
+    assert t_stop - last_cmd <= CMD_TIMEOUT + 0.5, \
+        f'stopped {t_stop - last_cmd:.3f} s (wall) after the last command'
     assert 'no cmd_vel for 0.5 s: robot stopped' in sim.log()
 
     # 4. a NaN command is refused and counted; the robot stays still
