@@ -21,8 +21,11 @@ $(VENV)/.deps: pyproject.toml
 	touch $@
 
 # The package itself (non-editable: pip installs the data files ros2 run needs).
+# The C extensions are also built in place, so 'python -m smc_ros.nodes...' run from the
+# repository root (where the source tree shadows the installed package) finds them.
 $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 	$(PY) -m pip install -q --no-deps --no-build-isolation --force-reinstall .
+	$(PY) setup.py -q build_ext --inplace 2>/dev/null
 	rm -rf build
 	touch $@
 
