@@ -156,8 +156,10 @@ class LearnerNode(Node):
                 self.get_logger().info(f'episode {a.episode}: acting again')
             try:
                 self.action = a.step(t, obs, beam)
-            except ValueError as exc:       # e.g. stamps going backwards in a replay
-                return self._drop('observation at an impossible time', exc)
+            except ValueError as exc:       # e.g. stamps going backwards: a replay restarted
+                a.reset_episode()           # the model is kept; the episode starts afresh
+                self._goal_time = None
+                return self._drop('observation at an impossible time (new episode)', exc)
             if a.at_goal and self._goal_time is None:
                 self._goal_time = t
                 self.get_logger().info(f'goal {self.goal.kind} reached ({a.goals_reached} '
