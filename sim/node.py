@@ -143,6 +143,10 @@ class SimNode(Node):
                                                                          - self._sim0)
         if owed > c.max_catchup:
             self.lag_events += 1
+            self.get_logger().warning(
+                f'simulation behind the wall clock by {owed:.3f} s ({self.lag_events} times '
+                f'so far): running slower than real_time_factor {c.real_time_factor}',
+                throttle_duration_sec=5.0)
             self._wall0 += (owed - c.max_catchup) / c.real_time_factor
             owed = c.max_catchup
         # stop on the command timeout before stepping on

@@ -93,6 +93,7 @@ class _EpochAgent(ABC):
         self.a_k = None
         self.t_k = None
         self.at_goal = False
+        self.goal_time = None
         self.current_state = None
         self.last_observation = None
         self.episode += 1
@@ -127,11 +128,20 @@ class _EpochAgent(ABC):
         if self.goal.reached(*o):
             self.goals_reached += 1
             self.at_goal = True
+            self.goal_time = t
             self.s_k = s
             return STOP
         self.s_k, self.t_k = s, t
         self.a_k = self._choose(s)
         return self.primitives[self.a_k]
+
+    def resume_after(self, t: float, pause: float) -> bool:
+        """Start a new episode if the goal was reached at least ``pause`` seconds before
+        ``t`` (a robot nobody resets carries on); True when it did."""
+        if self.at_goal and t - self.goal_time >= pause:
+            self.reset_episode()
+            return True
+        return False
 
     @property
     def action(self):

@@ -67,27 +67,26 @@ def l2_nearest_numpy(desc, words):
 
 # --- the C versions ---------------------------------------------------------------------
 
+def _nearest(c_function, desc, words, dist_dtype):
+    if desc.shape[1] != words.shape[1] or len(words) == 0:
+        raise ValueError(f'descriptors have {desc.shape[1]} elements, words '
+                         f'{words.shape[1]} ({len(words)} words)')
+    idx = np.empty(len(desc), np.int32)
+    dist = np.empty(len(desc), dist_dtype)
+    c_function(desc, words, desc.shape[1], idx, dist)
+    return idx, dist
+
+
 def hamming_nearest(desc, words):
     """(index, distance) of each binary descriptor's nearest word, brute force in C."""
-    desc, words = _u8(desc, 'descriptors'), _u8(words, 'words')
-    if desc.shape[1] != words.shape[1] or len(words) == 0:
-        raise ValueError(f'descriptors have {desc.shape[1]} B, words {words.shape[1]} B '
-                         f'({len(words)} words)')
-    idx = np.empty(len(desc), np.int32)
-    dist = np.empty(len(desc), np.int32)
-    _bow.hamming_nearest(desc, words, desc.shape[1], idx, dist)
-    return idx, dist
+    return _nearest(_bow.hamming_nearest, _u8(desc, 'descriptors'), _u8(words, 'words'),
+                    np.int32)
 
 
 def l2_nearest(desc, words):
-    desc, words = _f32(desc, 'descriptors'), _f32(words, 'words')
-    if desc.shape[1] != words.shape[1] or len(words) == 0:
-        raise ValueError(f'descriptors have dimension {desc.shape[1]}, words '
-                         f'{words.shape[1]} ({len(words)} words)')
-    idx = np.empty(len(desc), np.int32)
-    dist = np.empty(len(desc), np.float32)
-    _bow.l2_nearest(desc, words, desc.shape[1], idx, dist)
-    return idx, dist
+    """(index, distance) of each float descriptor's nearest word, brute force in C."""
+    return _nearest(_bow.l2_nearest, _f32(desc, 'descriptors'), _f32(words, 'words'),
+                    np.float32)
 
 
 # --- training ---------------------------------------------------------------------------

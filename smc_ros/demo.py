@@ -23,7 +23,6 @@ import time
 
 
 def _parse(argv):
-    here = os.path.dirname(os.path.abspath(__file__))
     ap = argparse.ArgumentParser(prog='smc-ros demo', description=__doc__.split('\n')[0])
     ap.add_argument('--duration', type=float, default=60.0, help='simulated seconds (60)')
     ap.add_argument('--out', default='runs', help='parent folder of the run directory')
@@ -31,7 +30,6 @@ def _parse(argv):
     ap.add_argument('--seed', type=int, default=None, help='override sim and learner seeds')
     ap.add_argument('--real-time-factor', type=float, default=1.0,
                     help='simulated seconds per wall second (1.0)')
-    ap.set_defaults(default_params=os.path.join(here, '..', 'config', 'sim.yaml'))
     args = ap.parse_args(argv)
     if not (args.duration > 0 and math.isfinite(args.duration)):
         ap.error(f'--duration must be a positive number of seconds, got {args.duration}')

@@ -26,14 +26,12 @@ class HoldRandomPrimitive:
         self._rng = np.random.default_rng(seed)
         self._current = None
         self._until = -np.inf
-        self.switches = 0
 
     def act(self, t: float):
         """The primitive to execute at time ``t`` (s)."""
         if self._current is None or t >= self._until:
             self._current = self.primitives[int(self._rng.integers(len(self.primitives)))]
             self._until = t + float(self._rng.uniform(self.hold_min, self.hold_max))
-            self.switches += 1
         return self._current
 
 

@@ -100,7 +100,6 @@ def _episode(executor, sim, learner, world_seed, study, stop_at_goal=True) -> di
     sim.reset_world(world_seed)
     agent = learner.agent
     agent.reset_episode()
-    learner._goal_time = None
     learner.action = None
     world = sim.world
     dt_sample, next_sample = 0.1, 0.1

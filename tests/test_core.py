@@ -1,5 +1,7 @@
 """The ROS-free core of the foundation: colour perception, exploration, configuration."""
 
+import itertools
+
 from conftest import CONFIG
 import numpy as np
 import pytest
@@ -65,7 +67,7 @@ def test_exploration_holds_each_primitive_then_switches_reproducibly():
         return [pol.act(t * 0.1).name for t in range(300)]
     a, b = trace(4), trace(4)
     assert a == b and a != trace(5)
-    runs = [len(list(g)) for _, g in __import__('itertools').groupby(a)]
+    runs = [len(list(g)) for _, g in itertools.groupby(a)]
     assert set(a) == {p.name for p in prims}
     # consecutive holds of the same primitive may merge; a single hold lasts 1-2 s
     assert min(runs[:-1]) >= 10

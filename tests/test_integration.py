@@ -30,6 +30,7 @@ def test_loop_across_processes(start_node, probe):
 
     from smc_msg_bridge import qos
     from smc_msg_bridge.observation import cloud_to_observation
+    from smc_ros.observation import stamp_seconds
 
     images, odoms, cmds, observations = [], [], [], []
     probe.create_subscription(Image, 'camera/image_raw',
@@ -82,7 +83,7 @@ def test_loop_across_processes(start_node, probe):
         return abs(m.twist.twist.linear.x) < 0.01 and abs(m.twist.twist.angular.z) < 0.02
 
     def stamp(m):
-        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        return stamp_seconds(m.header.stamp.sec, m.header.stamp.nanosec)
 
     probe.spin_until(lambda: not still(odoms[-1][1]), 10, 'robot moving')
     moving_stamp = stamp(odoms[-1][1])

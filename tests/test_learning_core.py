@@ -78,8 +78,9 @@ def test_epochs_on_state_change_and_after_d_max():
     assert agent.graph.y[link] == pytest.approx(0.5)
     assert script(agent, [(3.0, seen(0.5, 0.9), True)]) == ['stop']
     assert agent.at_goal and agent.goals_reached == 1
-    agent.reset_episode()
-    assert not agent.at_goal and agent.s_k is None
+    assert not agent.resume_after(4.0, pause=5.0)            # still holding the goal
+    assert agent.resume_after(8.0, pause=5.0)                # then a new episode
+    assert not agent.at_goal and agent.s_k is None and agent.goal_time is None
 
 
 def test_the_smdp_agent_exploits_what_it_learned():

@@ -99,7 +99,6 @@ class LearnerNode(Node):
         self.dropped = 0
         self.decisions = 0
         self.decision_ms = 0.0
-        self._goal_time = None
         self._stale = None
         names = ', '.join(p.name for p in primitives)
         if self.agent is None:
@@ -149,19 +148,15 @@ class LearnerNode(Node):
             self.action = self.policy.act(t)
         else:
             a = self.agent
-            if a.at_goal and self._goal_time is not None and \
-                    t - self._goal_time >= self.ncfg.goal_pause:
-                a.reset_episode()
-                self._goal_time = None
+            if a.resume_after(t, self.ncfg.goal_pause):
                 self.get_logger().info(f'episode {a.episode}: acting again')
+            was_at_goal = a.at_goal
             try:
                 self.action = a.step(t, obs, beam)
             except ValueError as exc:       # e.g. stamps going backwards: a replay restarted
                 a.reset_episode()           # the model is kept; the episode starts afresh
-                self._goal_time = None
                 return self._drop('observation at an impossible time (new episode)', exc)
-            if a.at_goal and self._goal_time is None:
-                self._goal_time = t
+            if a.at_goal and not was_at_goal:
                 self.get_logger().info(f'goal {self.goal.kind} reached ({a.goals_reached} '
                                        f'so far) after {a.epochs} epochs; holding still')
         self.decision_ms = (time.perf_counter() - t0) * 1e3
