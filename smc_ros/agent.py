@@ -45,6 +45,9 @@ class LearnerConfig:
     r_state: float = spec(0.05, 'state radius in normalised image units', 0.001, 1.0)
     d_max: float = spec(6.0, 'longest sojourn before a forced epoch (s)', 0.1, 600.0)
     gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
+    epoch_cost: float = spec(0.0, 'seconds charged per decision epoch in the discount '
+                             'gamma^(tau + epoch_cost); > 0 stops chains of short hops '
+                             'looking free (0 = the thesis form)', 0.0, 60.0)
     q_untried: float = spec(0.5, 'optimistic value of an untried action', -100.0, 100.0)
     epsilon: float = spec(0.05, 'probability of a random action at an epoch', 0.0, 1.0)
     tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)
@@ -188,7 +191,7 @@ class SMDPAgent(_EpochAgent):
         V0 = self.plan.V if self.plan is not None else None
         self.plan = value_iteration(*g.links(), g.num_states, len(g.actions), R, terminal,
                                     self.cfg.gamma, self.cfg.q_untried, V0, self.cfg.tol,
-                                    self.cfg.max_sweeps)
+                                    self.cfg.max_sweeps, self.cfg.epoch_cost)
         self._planned_version = g.version
         return self.plan
 
@@ -212,7 +215,8 @@ class SMDPAgent(_EpochAgent):
 
 class QLearningAgent(_EpochAgent):
     """Tabular Q-learning on the generated states, updated at the same epochs:
-    Q(s,a) += alpha * (R(s') + gamma^tau * max_a' Q(s',a') [non-terminal s'] - Q(s,a))."""
+    Q(s,a) += alpha * (R(s') + gamma^(tau + epoch_cost) * max_a' Q(s',a') [non-terminal s']
+    - Q(s,a))."""
 
     def __init__(self, *args, **kwargs):
         self.Q = np.zeros((0, 0))
@@ -230,7 +234,7 @@ class QLearningAgent(_EpochAgent):
         p = self.graph.prototypes[s2]
         r, terminal = self.goal.rewards([p.v], [p.x], [p.y], [p.h])
         future = 0.0 if terminal[0] else self.Q[s2].max()
-        target = r[0] + self.cfg.gamma ** tau * future
+        target = r[0] + self.cfg.gamma ** (tau + self.cfg.epoch_cost) * future
         self.Q[s, a] += self.cfg.alpha * (target - self.Q[s, a])
 
     def _choose(self, s) -> int:

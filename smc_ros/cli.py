@@ -2,6 +2,7 @@
 
     smc-ros demo [--duration S] [--out DIR] ...   the one-process ROS loop with its run dir
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
+                       [--params-file YAML] [--set learner.NAME=VALUE ...]
                                                   a Ch.4 study on the fast path
     smc-ros train-vocabulary --out FILE [--images N] [--words V]
                                                   vocabulary + Chow-Liu tree from the
@@ -35,7 +36,7 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.experiments import STUDIES, StudyConfig, run_study
+    from smc_ros.experiments import STUDIES, StudyConfig, learner_config, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 study in simulation')
     ap.add_argument('study', choices=STUDIES)
@@ -49,21 +50,51 @@ def experiment(argv) -> int:
                     help='fast: world and learner in lock-step; ros: through the nodes')
     ap.add_argument('--real-time-factor', type=float, default=4.0,
                     help='--path ros: simulated seconds per wall second (4)')
+    ap.add_argument('--params-file', help='take the learner_node learner.* parameters '
+                    'from this ROS 2 parameter file (e.g. config/sim.yaml)')
+    ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
+                    help='override one learner parameter (after --params-file); repeatable')
     args = ap.parse_args(argv)
     try:
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
-    except ValueError as exc:
+        learner = learner_overrides(args.params_file, args.set)
+        learner_config(learner)
+    except (ValueError, OSError) as exc:
         ap.error(str(exc))
     if args.path == 'ros':
+        if learner:
+            ap.error('--params-file/--set apply to the fast path; for --path ros set the '
+                     'learner node parameters')
         summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                             args.first_seed, ros_real_time_factor=args.real_time_factor)
     else:
         summary = run_study(args.study, args.seeds, args.out, study, args.workers,
-                            args.first_seed)
+                            args.first_seed, learner=learner)
     print(json.dumps(summary.get('criteria', summary), indent=2))
     return 0
+
+
+def learner_overrides(params_file, settings) -> dict:
+    """LearnerConfig overrides from a parameter file's ``learner_node`` ``learner.*`` keys
+    and then ``learner.NAME=VALUE`` strings (values parsed as YAML scalars)."""
+    import yaml
+
+    from smc_ros.config import load_node_params
+    out = {}
+    if params_file:
+        params = load_node_params(params_file, 'learner_node')
+        out.update({k[len('learner.'):]: v for k, v in params.items()
+                    if k.startswith('learner.')})
+        for k in ('policy', 'seed'):      # a study sets these itself
+            out.pop(k, None)
+    for item in settings:
+        key, sep, value = item.partition('=')
+        if not sep or not key.startswith('learner.') or not value:
+            raise ValueError(f'--set wants learner.NAME=VALUE, got {item!r}')
+        out[key[len('learner.'):]] = yaml.safe_load(value)
+    return out
 
 
 def train_vocabulary(argv) -> int:

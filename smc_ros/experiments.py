@@ -19,7 +19,7 @@ only: the learners never see it.
 """
 
 import csv
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 import json
 import math
 import os
@@ -98,15 +98,31 @@ def graph_snapshot(agent) -> dict:
             'act': act.tolist(), 'n': n.tolist()}
 
 
+def learner_config(overrides=None, seed=0) -> LearnerConfig:
+    """The learner of a study: the defaults with ``overrides`` (LearnerConfig field names;
+    not ``policy`` or ``seed``, which the study sets), validated."""
+    overrides = dict(overrides or {})
+    fixed = sorted({'policy', 'seed'} & set(overrides))
+    if fixed:
+        raise ValueError(f'a study sets {fixed} itself; they cannot be overridden')
+    known = {f.name for f in fields(LearnerConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f'unknown learner parameter(s) {unknown}; known: {sorted(known)}')
+    return replace(LearnerConfig(seed=seed), **overrides)
+
+
 def _job(args):
-    """One (seed, policy) of a study, in its own process: returns rows and snapshots."""
-    study_name, seed, policy, study, out_dir = args
+    """One (seed, policy) of a study, in its own process: returns rows, the rows of the
+    study-2 pre-training (the study-1 runs that made the reused model) and snapshots."""
+    study_name, seed, policy, study, out_dir, overrides = args
     from smc_sim import PioneerWorld, WorldConfig
     world = PioneerWorld(WorldConfig(arena=study.arena, control_dt=1.0 / study.camera_rate))
     colour = ColourConfig()
     prims = default_primitives()
-    base = LearnerConfig(seed=seed)
+    base = learner_config(overrides, seed)
     rows, snapshots = [], {}
+    pretrain_rows = []
     models = os.path.join(out_dir, 'models')
     os.makedirs(models, exist_ok=True)
 
@@ -145,6 +161,7 @@ def _job(args):
                 saved = list(rows)
                 learn('pretrain', base, GOAL_STUDY1, store=store, graph=graph)
                 store.close()
+                pretrain_rows = rows[len(saved):]
                 rows[:] = saved
                 reused = os.path.join(models, f'study2-reused-seed{seed}.sqlite')
                 shutil.copyfile(trained, reused)
@@ -156,7 +173,7 @@ def _job(args):
             learn(policy, cfg, GOAL_STUDY3, stop_at_goal=False)
     finally:
         world.close()
-    return rows, snapshots
+    return rows, pretrain_rows, snapshots
 
 
 _QUEUE = None
@@ -179,8 +196,12 @@ def policies_of(study_name):
 
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
-              first_seed=0, ros_real_time_factor=None) -> dict:
+              first_seed=0, ros_real_time_factor=None, learner=None) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
+
+    ``learner`` overrides LearnerConfig defaults (see :func:`learner_config`); the summary
+    records the learner configuration used. Study 2 also writes ``pretrain_runs.csv``: the
+    study-1 runs that built each seed's reused model.
 
     With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_study``), one
     after another in this process; otherwise on the fast path, spread over ``workers``.
@@ -192,9 +213,13 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
         raise ValueError(f'study must be one of {STUDIES}, got {study_name!r}')
     if seeds < 1:
         raise ValueError(f'--seeds must be at least 1, got {seeds}')
+    learner_config(learner)          # refuse a bad override before any work
     os.makedirs(out_dir, exist_ok=True)
     policies = policies_of(study_name)
     if ros_real_time_factor is not None:
+        if learner:
+            raise ValueError('learner overrides are for the fast path; the ROS path reads '
+                             'the learner node parameters')
         from .ros_study import run_study_ros
         t0 = time.monotonic()
         total = study.runs * seeds * (len(policies) + (study_name == 'ch4-study2'))
@@ -203,14 +228,14 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
                                  first_seed, log=lambda _: bar.update(1))
         return _write_study(study_name, rows, {}, out_dir, study, seeds, first_seed, t0,
                             policies, path='ros')
-    jobs = [(study_name, s, p, study, out_dir)
+    jobs = [(study_name, s, p, study, out_dir, dict(learner or {}))
             for s in range(first_seed, first_seed + seeds) for p in policies]
     total = study.runs * len(jobs) + (study.runs * seeds if study_name == 'ch4-study2' else 0)
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     t0 = time.monotonic()
     ctx = mp.get_context('spawn')
     queue = ctx.Queue()
-    rows, snapshots = [], {}
+    rows, pretrain, snapshots = [], [], {}
     with ctx.Pool(workers, initializer=_init_worker, initargs=(queue,)) as pool:
         pending = pool.map_async(_job, jobs)
         with tqdm(total=total, desc=study_name, unit='run', file=sys.stderr) as bar:
@@ -219,23 +244,34 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None,
                     bar.update(queue.get(timeout=0.5))
                 except Exception:
                     pass
-        for r, snap in pending.get():
+        for r, pre, snap in pending.get():
             rows.extend(r)
+            pretrain.extend(pre)
             snapshots.update(snap)
+    if study_name == 'ch4-study2':
+        _write_csv(os.path.join(out_dir, 'pretrain_runs.csv'),
+                   sorted(pretrain, key=lambda r: (r['seed'], r['run'])))
     return _write_study(study_name, rows, snapshots, out_dir, study, seeds, first_seed, t0,
-                        policies, path='fast')
+                        policies, path='fast', learner=learner_config(learner))
 
 
-def _write_study(study_name, rows, snapshots, out_dir, study, seeds, first_seed, t0, policies,
-                 path):
-    rows.sort(key=lambda r: (r['seed'], policies.index(r['policy']), r['run']))
-    with open(os.path.join(out_dir, 'runs.csv'), 'w', newline='') as f:
+def _write_csv(path, rows):
+    with open(path, 'w', newline='') as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
+
+
+def _write_study(study_name, rows, snapshots, out_dir, study, seeds, first_seed, t0, policies,
+                 path, learner=None):
+    rows.sort(key=lambda r: (r['seed'], policies.index(r['policy']), r['run']))
+    _write_csv(os.path.join(out_dir, 'runs.csv'), rows)
     summary = summarise(study_name, rows, study)
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
+    if learner is not None:
+        summary['learner'] = {f.name: getattr(learner, f.name) for f in fields(learner)
+                              if f.name not in ('policy', 'seed')}
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2)
     with open(os.path.join(out_dir, 'graphs.json'), 'w') as f:

@@ -6,7 +6,13 @@ With discount gamma per second and the link's mean transition time y as the dura
     Q(s, a) = sum_s' T(s'|s, a) * gamma^y(s,a,s') * [ R(s') + (1 - terminal(s')) * V(s') ]
     V(s)    = max_a Q(s, a)       (V(s) = 0 for a terminal state: the episode ended there)
 
-with T = n / N. An (s, a) never tried has no links; it gets the optimistic value
+with T = n / N. ``epoch_cost`` (seconds, default 0) is charged on every link on top of its
+duration, so the discount is gamma^(y + epoch_cost): a decision costs time in itself. With
+it, a chain of many short transitions (the robot dithering left and right across the
+boundary of two image-position states, each hop 0.1 s) no longer looks nearly free against
+one long purposeful one (driving forward for seconds); the same idea as the deliberation
+cost of options (Harb et al., AAAI 2018). It is a choice of ours, not the thesis's: see
+``LearnerConfig.epoch_cost``. An (s, a) never tried has no links; it gets the optimistic value
 ``q_untried`` *inside* the iteration, so optimism propagates to the states that lead to
 untried actions (the kinematic prototype found this clearly better than optimism in the
 current state only, ALGORITHMS.md section 1.4).
@@ -84,9 +90,11 @@ class Plan:
 
 
 def _prepare(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol,
-             max_sweeps):
+             max_sweeps, epoch_cost):
     if not (0.0 < gamma < 1.0):
         raise ValueError(f'gamma must be in (0, 1), got {gamma}')
+    if not (math.isfinite(epoch_cost) and epoch_cost >= 0.0):
+        raise ValueError(f'epoch_cost must be finite and >= 0, got {epoch_cost}')
     if tol <= 0 or max_sweeps < 1:
         raise ValueError(f'need tol > 0 and max_sweeps >= 1, got {tol}, {max_sweeps}')
     src, act, dst = (np.asarray(a, np.int64) for a in (src, act, dst))
@@ -110,7 +118,7 @@ def _prepare(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, t
     key = src * num_actions + act
     N = np.bincount(key, weights=n, minlength=num_states * num_actions)
     untried = (N == 0).reshape(num_states, num_actions)
-    w = n / np.where(N[key] > 0, N[key], 1.0) * np.power(gamma, y)
+    w = n / np.where(N[key] > 0, N[key], 1.0) * np.power(gamma, y + epoch_cost)
     cont = (~terminal).astype(np.float64)
     return key, dst, w, R, terminal, cont, untried
 
@@ -125,12 +133,13 @@ def _start(V0, num_states, terminal):
 
 
 def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma,
-                    q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500) -> Plan:
+                    q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500, epoch_cost=0.0) -> Plan:
     """Solve the SMDP given as link arrays (module doc); the sweeps run in C
     (``smc_ros._planner``), equal to :func:`value_iteration_numpy`."""
     from . import _planner
     key, dst, w, R, terminal, cont, untried = _prepare(
-        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps)
+        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps,
+        epoch_cost)
     V = _start(V0, num_states, terminal)
     Q = np.empty((num_states, num_actions))
     sweeps, residual = _planner.sweeps(key, dst, w, R, cont,
@@ -141,10 +150,12 @@ def value_iteration(src, act, dst, n, y, num_states, num_actions, R, terminal, g
 
 
 def value_iteration_numpy(src, act, dst, n, y, num_states, num_actions, R, terminal, gamma,
-                          q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500) -> Plan:
+                          q_untried=0.5, V0=None, tol=1e-4, max_sweeps=500,
+                          epoch_cost=0.0) -> Plan:
     """The numpy reference of :func:`value_iteration`."""
     key, dst, w, R, terminal, cont, untried = _prepare(
-        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps)
+        src, act, dst, n, y, num_states, num_actions, R, terminal, gamma, tol, max_sweeps,
+        epoch_cost)
     V = _start(V0, num_states, terminal)
     residual, sweeps = math.inf, 0
     Q = np.full((num_states, num_actions), float(q_untried))

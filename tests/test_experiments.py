@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from smc_ros.cli import learner_overrides
 from smc_ros.experiments import COLUMNS, StudyConfig, run_study
 
 
@@ -48,6 +49,27 @@ def test_cli_refuses_bad_arguments(tmp_path):
     out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '0', '--out',
                           str(tmp_path)], capture_output=True, text=True)
     assert out.returncode == 2 and '--seeds must be at least 1' in out.stderr
+    for bad, message in ((['--set', 'learner.gama=0.9'], "unknown learner parameter(s) ['gama']"),
+                         (['--set', 'learner.gamma=1.5'], 'gamma must be in [0.01, 0.9999]'),
+                         (['--set', 'gamma=0.9'], 'wants learner.NAME=VALUE'),
+                         (['--set', 'learner.seed=3'], "a study sets ['seed'] itself")):
+        out = subprocess.run([smc, 'experiment', 'ch4-study1', '--out', str(tmp_path), *bad],
+                             capture_output=True, text=True)
+        assert out.returncode == 2 and message in out.stderr, out.stderr
+
+
+def test_learner_overrides_reach_the_learner_and_the_summary(tmp_path):
+    params = tmp_path / 'p.yaml'
+    params.write_text('learner_node:\n  ros__parameters:\n    learner:\n      policy: random\n'
+                      '      gamma: 0.9\n      epoch_cost: 2.0\n')
+    assert learner_overrides(str(params), ['learner.epsilon=0.2']) == \
+        {'gamma': 0.9, 'epoch_cost': 2.0, 'epsilon': 0.2}
+    a = run_study('ch4-study2', 1, str(tmp_path / 'a'), StudyConfig(runs=2, time_limit=3.0),
+                  learner={'epoch_cost': 2.0})
+    assert a['learner']['epoch_cost'] == 2.0 and a['learner']['gamma'] == 0.96
+    pre = (tmp_path / 'a' / 'pretrain_runs.csv').read_text().splitlines()
+    assert pre[0].startswith('seed,policy,run') and len(pre) == 3
+    assert all(line.split(',')[1] == 'pretrain' for line in pre[1:])
 
 
 @pytest.mark.ros

@@ -44,6 +44,17 @@ def test_a_fast_gamble_beats_a_slow_sure_thing_when_it_should():
     assert p.Q[0, 0] == pytest.approx(0.9 ** 5)
 
 
+def test_an_epoch_cost_charges_each_decision_so_one_long_link_can_beat_two_short_ones():
+    # a0: straight to the goal in 3 s. a1: to s1 in 1 s, then s1 -a0-> goal in 1.5 s.
+    links = [(0, 0, 2, 1, 3.0), (0, 1, 1, 1, 1.0), (1, 0, 2, 1, 1.5)]
+    free = vi(links, S=3, A=2, goal_states=[2], tol=1e-12)
+    assert int(np.argmax(free.Q[0])) == 1 and free.V[0] == pytest.approx(G ** 2.5)
+    costly = vi(links, S=3, A=2, goal_states=[2], tol=1e-12, epoch_cost=1.0)
+    assert int(np.argmax(costly.Q[0])) == 0
+    assert costly.Q[0, 0] == pytest.approx(G ** 4.0)          # one epoch: 3 s + 1 s
+    assert costly.Q[0, 1] == pytest.approx(G ** 4.5)          # two epochs: 2.5 s + 2 s
+
+
 def test_untried_actions_are_optimistic_and_the_optimism_propagates():
     p = vi([(0, 0, 1, 1, 1.0)], S=2, A=2, q_untried=0.5)
     assert p.Q[1].tolist() == [0.5, 0.5]         # s1: nothing tried
@@ -76,6 +87,8 @@ def test_stopping_rule_and_warm_start():
     ({'y': [-1.0]}, 'finite y >= 0'),
     ({'dst': [5]}, 'outside 0..num_states-1'),
     ({'n': [0]}, 'n > 0'),
+    ({'epoch_cost': -0.5}, 'epoch_cost must be finite and >= 0'),
+    ({'epoch_cost': float('nan')}, 'epoch_cost must be finite and >= 0'),
 ])
 def test_bad_inputs_are_refused(kwargs, message):
     args = dict(src=[0], act=[0], dst=[1], n=[1], y=[1.0], num_states=2, num_actions=1,
