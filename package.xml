@@ -25,7 +25,8 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- pybullet has no rosdep key on every platform: pip install pybullet -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- no rosdep keys: pip install pybullet rosbags (the latter only for smc-ros bag) -->
 
   <test_depend>python3-pytest</test_depend>
 

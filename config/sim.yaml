@@ -37,6 +37,7 @@ learner_node:
       r_state: 0.05
       d_max: 6.0
       gamma: 0.96
+      epoch_cost: 0.5           # s charged per decision in the discount (stops dithering)
       q_untried: 0.5
       epsilon: 0.05
       seed: 0

@@ -12,10 +12,13 @@ runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md
   new action is chosen; between epochs the action is held.
 
 :class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.planner``) after every
-epoch (warm-started), explores with optimism for untried actions fed through the iteration
-plus epsilon-greedy, or optionally "random until the first success"; ``policy='random'``
-makes it the random baseline on the same epochs. :class:`QLearningAgent` is tabular
-Q-learning on the same states and epochs (the SMDP form of the update, discount gamma^tau).
+epoch (warm-started; each epoch charged ``epoch_cost`` seconds on top of its duration, a
+choice of ours that ALGORITHMS.md does not make: without it the learned policy dithers
+between neighbouring states; README "The learner" has the measurement), explores with
+optimism for untried actions fed through the iteration plus epsilon-greedy, or optionally
+"random until the first success"; ``policy='random'`` makes it the random baseline on the
+same epochs. :class:`QLearningAgent` is tabular Q-learning on the same states and epochs
+(the SMDP form of the update, discount gamma^(tau + epoch_cost)).
 
 An optional ``store`` (``smc_ros.model_store.ModelStore``) receives every epoch in one
 transaction, so a crash loses nothing learned before it.
@@ -45,9 +48,9 @@ class LearnerConfig:
     r_state: float = spec(0.05, 'state radius in normalised image units', 0.001, 1.0)
     d_max: float = spec(6.0, 'longest sojourn before a forced epoch (s)', 0.1, 600.0)
     gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
-    epoch_cost: float = spec(0.0, 'seconds charged per decision epoch in the discount '
+    epoch_cost: float = spec(0.5, 'seconds charged per decision epoch in the discount '
                              'gamma^(tau + epoch_cost); > 0 stops chains of short hops '
-                             'looking free (0 = the thesis form)', 0.0, 60.0)
+                             'looking free (0 = the form of ALGORITHMS.md)', 0.0, 60.0)
     q_untried: float = spec(0.5, 'optimistic value of an untried action', -100.0, 100.0)
     epsilon: float = spec(0.05, 'probability of a random action at an epoch', 0.0, 1.0)
     tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)

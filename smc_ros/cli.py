@@ -4,6 +4,9 @@
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
                        [--params-file YAML] [--set learner.NAME=VALUE ...]
                                                   a Ch.4 study on the fast path
+    smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
+    smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]
+                                                  rosbag2 bags without ros2cli
     smc-ros train-vocabulary --out FILE [--images N] [--words V]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
@@ -11,7 +14,7 @@
 
 import sys
 
-COMMANDS = ('demo', 'experiment', 'train-vocabulary')
+COMMANDS = ('demo', 'experiment', 'bag', 'train-vocabulary')
 
 
 def main(argv=None):
@@ -28,6 +31,8 @@ def main(argv=None):
         return experiment(rest)
     if cmd == 'train-vocabulary':
         return train_vocabulary(rest)
+    if cmd == 'bag':
+        return bag(rest)
     print(f'smc-ros: unknown command {cmd!r}; commands: {", ".join(COMMANDS)}', file=sys.stderr)
     return 2
 
@@ -95,6 +100,48 @@ def learner_overrides(params_file, settings) -> dict:
             raise ValueError(f'--set wants learner.NAME=VALUE, got {item!r}')
         out[key[len('learner.'):]] = yaml.safe_load(value)
     return out
+
+
+def bag(argv) -> int:
+    import argparse
+    import json
+
+    from smc_msg_bridge import bag as rosbag
+    ap = argparse.ArgumentParser(prog='smc-ros bag', description='record or play a rosbag2 '
+                                 'bag (ROS_DOMAIN_ID and discovery from the environment)')
+    sub = ap.add_subparsers(dest='verb', required=True)
+    rec = sub.add_parser('record', help='record topics into a new bag directory')
+    rec.add_argument('--out', required=True, help='bag directory to create')
+    rec.add_argument('--duration', type=float, default=10.0, help='wall seconds (10)')
+    rec.add_argument('--topics', nargs='+', default=list(rosbag.DEFAULT_TOPICS))
+    rec.add_argument('--storage', choices=rosbag.STORAGES, default='mcap')
+    rec.add_argument('--discovery-timeout', type=float, default=10.0)
+    pl = sub.add_parser('play', help='publish a bag with its recorded timing')
+    pl.add_argument('bag', help='bag directory')
+    pl.add_argument('--rate', type=float, default=1.0, help='playback speed factor (1)')
+    pl.add_argument('--topics', nargs='+', default=None, help='only these (default all)')
+    pl.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO')
+    pl.add_argument('--subscriber-timeout', type=float, default=10.0)
+    args = ap.parse_args(argv)
+    log = lambda line: print(f'smc-ros bag: {line}', file=sys.stderr)      # noqa: E731
+    try:
+        if args.verb == 'record':
+            counts = rosbag.record(args.out, args.topics, args.duration, args.storage,
+                                   args.discovery_timeout, log=log)
+        else:
+            remap = {}
+            for item in args.remap:
+                src, sep, dst = item.partition(':=')
+                if not sep or not src or not dst:
+                    raise rosbag.BagError(f'--remap wants FROM:=TO, got {item!r}')
+                remap[src] = dst
+            counts = rosbag.play(args.bag, args.topics, args.rate, remap,
+                                 args.subscriber_timeout, log=log)
+    except rosbag.BagError as exc:
+        print(f'smc-ros bag: error: {exc}', file=sys.stderr)
+        return 2
+    print(json.dumps(counts, indent=2))
+    return 0
 
 
 def train_vocabulary(argv) -> int:

@@ -44,7 +44,8 @@ class NodeProcess:
                                      cwd=os.path.dirname(log_path))
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path) as f:
             return f.read()
 

@@ -83,16 +83,18 @@ def test_epochs_on_state_change_and_after_d_max():
     assert not agent.at_goal and agent.s_k is None and agent.goal_time is None
 
 
-def test_the_smdp_agent_exploits_what_it_learned():
-    """After the goal was reached once by one action, the agent chooses it again."""
-    cfg = LearnerConfig(epsilon=0.0, q_untried=0.0)
+@pytest.mark.parametrize('epoch_cost', [0.0, 0.5])
+def test_the_smdp_agent_exploits_what_it_learned(epoch_cost):
+    """After the goal was reached once by one action, the agent chooses it again; the
+    value is the discount of that one epoch: its 1 s plus the epoch cost."""
+    cfg = LearnerConfig(epsilon=0.0, q_untried=0.0, epoch_cost=epoch_cost)
     agent = SMDPAgent(default_primitives(), cfg, Goal('beam'))
     near = seen(0.5, 0.9)
     first = agent.step(0.0, near, False).name
     agent.step(1.0, near, True)                            # that action reached the goal
     agent.reset_episode()
     assert agent.step(5.0, near, False).name == first
-    assert agent.values()[agent.current_state] == pytest.approx(0.96)
+    assert agent.values()[agent.current_state] == pytest.approx(0.96 ** (1.0 + epoch_cost))
 
 
 @pytest.mark.parametrize('policy', ['smdp', 'random', 'qlearning'])

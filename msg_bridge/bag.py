@@ -1,0 +1,210 @@
+"""Record and replay rosbag2 bags with no ROS 2 install beyond the pip wheels.
+
+There are no pip wheels of rosbag2 or ros2cli (STACK.md), so the file format is
+`rosbags <https://gitlab.com/ternaris/rosbags>`_'s (rosbag2 version 9, MCAP or sqlite3, the
+files ``ros2 bag info/play`` read) and the wire is rclpy's: the recorder subscribes with
+``raw=True`` and stores the CDR bytes as they arrived, the player publishes those bytes
+unchanged (rclpy's ``Publisher.publish(bytes)``), so nothing is deserialised on the way.
+
+Timestamps are receive times on the recorder's wall clock, as ``ros2 bag record`` stores
+them; replay keeps their spacing (scaled by ``rate``). Record ``/clock`` with the rest and
+run the nodes with ``use_sim_time: true``: the replayed clock and the messages' own header
+stamps then agree, and the learner's durations (taken from stamps) are those of the live
+run.
+"""
+
+import importlib
+import os
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from . import qos
+
+DEFAULT_TOPICS = ('/camera/image_raw', '/camera/camera_info', '/ir_bump', '/odom',
+                  '/cmd_vel', '/clock')
+STORAGES = ('mcap', 'sqlite3')
+
+
+class BagError(ValueError):
+    """A bag cannot be written or read as asked."""
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of ``'pkg/msg/Name'`` (or ``'pkg/Name'``)."""
+    parts = msgtype.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise BagError(f'not a ROS 2 message type: {msgtype!r}')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+    except (ImportError, AttributeError):
+        raise BagError(f'message type {msgtype} is not installed here') from None
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith('/') else '/' + name
+
+
+def _publisher_qos(topic: str):
+    if topic == '/clock':
+        return qos.CLOCK_PUB
+    if topic.endswith('image_raw') or topic.endswith('image'):
+        return qos.IMAGE_PUB
+    return qos.SENSOR_PUB
+
+
+def _subscriber_qos(topic: str):
+    return qos.COMMAND if topic.endswith('cmd_vel') else qos.SENSOR_SUB
+
+
+def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str = 'mcap',
+           discovery_timeout: float = 10.0, context=None, log=print) -> dict:
+    """Record ``topics`` for ``duration`` wall seconds into a new bag directory ``out``.
+
+    Waits up to ``discovery_timeout`` s for each topic to be advertised (its type comes
+    from the graph); topics never seen are reported, not fatal, unless none is seen.
+    Returns ``{topic: messages}``. Ctrl-C ends the recording early and keeps the bag.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    if storage not in STORAGES:
+        raise BagError(f'storage must be one of {list(STORAGES)}, got {storage!r}')
+    if not duration > 0:
+        raise BagError(f'duration must be positive, got {duration}')
+    if os.path.exists(out):
+        raise BagError(f'{out} exists; a bag is never overwritten')
+    topics = [_absolute(t) for t in topics]
+    own = context is None
+    if own:
+        context = rclpy.Context()
+        rclpy.init(context=context)
+    node = Node('smc_bag_recorder', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    writer = Writer(out, version=9, storage_plugin=StoragePlugin[storage.upper()])
+    counts = {}
+    try:
+        types = {}
+        deadline = time.monotonic() + discovery_timeout
+        while time.monotonic() < deadline and len(types) < len(topics):
+            executor.spin_once(timeout_sec=0.1)
+            advertised = dict(node.get_topic_names_and_types())
+            types.update({t: advertised[t][0] for t in topics if advertised.get(t)})
+        missing = [t for t in topics if t not in types]
+        if len(missing) == len(topics):
+            raise BagError(f'none of {topics} was advertised within {discovery_timeout} s '
+                           f'(ROS_DOMAIN_ID {os.environ.get("ROS_DOMAIN_ID", "0")})')
+        if missing:
+            log(f'not recording {missing}: never advertised')
+        writer.open()
+        for topic, msgtype in types.items():
+            if msgtype not in typestore.types:
+                log(f'not recording {topic}: type {msgtype} unknown to the bag typestore')
+                continue
+            conn = writer.add_connection(topic, msgtype, typestore=typestore)
+            counts[topic] = 0
+
+            def write(data, conn=conn, topic=topic):
+                writer.write(conn, time.time_ns(), data)
+                counts[topic] += 1
+            node.create_subscription(message_class(msgtype), topic, write,
+                                     _subscriber_qos(topic), raw=True)
+        log(f'recording {sorted(counts)} for {duration} s into {out}')
+        end = time.monotonic() + duration
+        try:
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        except KeyboardInterrupt:
+            log('interrupted: closing the bag')
+    finally:
+        if writer.storage is not None:
+            writer.close()
+        node.destroy_node()
+        executor.shutdown()
+        if own:
+            rclpy.try_shutdown(context=context)
+    return counts
+
+
+def read(bag: str, topics=None):
+    """``(topic, msgtype, timestamp_ns, cdr_bytes)`` in time order (all topics if None)."""
+    from rosbags.rosbag2 import Reader
+
+    if not os.path.isdir(bag):
+        raise BagError(f'{bag} is not a bag directory')
+    try:
+        reader = Reader(bag)
+        reader.open()
+    except Exception as exc:        # rosbags raises its own errors for bad metadata/storage
+        raise BagError(f'{bag} cannot be read as a rosbag2 bag: {exc}') from None
+    try:
+        wanted = None if topics is None else {_absolute(t) for t in topics}
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        if wanted is not None:
+            absent = sorted(wanted - {c.topic for c in conns})
+            if absent:
+                raise BagError(f'{bag} has no topic(s) {absent}; it has '
+                               f'{sorted(c.topic for c in reader.connections)}')
+        for conn, stamp, data in reader.messages(connections=conns):
+            yield conn.topic, conn.msgtype, stamp, bytes(data)
+    finally:
+        reader.close()
+
+
+def play(bag: str, topics=None, rate: float = 1.0, remap=None, subscriber_timeout: float = 10.0,
+         context=None, log=print) -> dict:
+    """Publish a bag's messages with their recorded spacing divided by ``rate``.
+
+    ``remap`` maps bag topic names to the names to publish on. Waits up to
+    ``subscriber_timeout`` s for something to subscribe to any of the topics first, so the
+    start of the bag is not played to nobody. Returns ``{topic: messages published}``.
+    """
+    if not (rate > 0 and rate < 1000):
+        raise BagError(f'rate must be in (0, 1000), got {rate}')
+    remap = {_absolute(k): _absolute(v) for k, v in (remap or {}).items()}
+    messages = list(read(bag, topics))
+    if not messages:
+        raise BagError(f'{bag} holds no messages on {topics or "any topic"}')
+    own = context is None
+    if own:
+        context = rclpy.Context()
+        rclpy.init(context=context)
+    node = Node('smc_bag_player', context=context)
+    counts = {}
+    try:
+        pubs = {}
+        for topic, msgtype, _, _ in messages:
+            if topic not in pubs:
+                name = remap.get(topic, topic)
+                pubs[topic] = node.create_publisher(message_class(msgtype), name,
+                                                    _publisher_qos(name))
+                counts[topic] = 0
+        deadline = time.monotonic() + subscriber_timeout
+        while time.monotonic() < deadline and not any(p.get_subscription_count()
+                                                       for p in pubs.values()):
+            time.sleep(0.05)
+        time.sleep(0.5)                      # let the other subscriptions match too
+        span = (messages[-1][2] - messages[0][2]) / 1e9
+        log(f'playing {len(messages)} messages, {span:.1f} s of bag at rate {rate}')
+        t_bag0, t_wall0 = messages[0][2], time.monotonic()
+        try:
+            for topic, _, stamp, data in messages:
+                wait = t_wall0 + (stamp - t_bag0) / 1e9 / rate - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                pubs[topic].publish(data)
+                counts[topic] += 1
+        except KeyboardInterrupt:
+            log('interrupted')
+        time.sleep(0.2)                      # let the last messages leave
+    finally:
+        node.destroy_node()
+        if own:
+            rclpy.try_shutdown(context=context)
+    return counts

@@ -1,0 +1,84 @@
+"""rosbag2 bags without ros2cli: record a live simulated run, replay it into the learner."""
+
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+
+from smc_msg_bridge.bag import read
+
+SMC = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+
+
+def smc(*args, env, cwd, timeout=90):
+    return subprocess.run([SMC, *args], env=env, cwd=str(cwd), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_bad_bag_requests_are_refused_with_a_message(tmp_path):
+    env = dict(os.environ)
+    out = smc('bag', 'play', str(tmp_path / 'nothing'), env=env, cwd=tmp_path)
+    assert out.returncode == 2 and 'is not a bag directory' in out.stderr
+    (tmp_path / 'taken').mkdir()
+    out = smc('bag', 'record', '--out', str(tmp_path / 'taken'), env=env, cwd=tmp_path)
+    assert out.returncode == 2 and 'a bag is never overwritten' in out.stderr
+    (tmp_path / 'junk').mkdir()
+    (tmp_path / 'junk' / 'metadata.yaml').write_text('not: a bag\n')
+    out = smc('bag', 'play', str(tmp_path / 'junk'), env=env, cwd=tmp_path)
+    assert out.returncode == 2 and 'cannot be read as a rosbag2 bag' in out.stderr
+
+
+@pytest.mark.ros
+def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_env, start_node):
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Image
+
+    from smc_msg_bridge.image import image_to_array
+
+    # live: the simulator (marker in view at the start), perception, the model-free explorer
+    live = [start_node('smc_sim.node', '-p', 'sim_node:seed:=2'),
+            start_node('smc_ros.nodes.perception_node', name='live_perception'),
+            start_node('smc_ros.nodes.learner_node', '-p',
+                       'learner_node:learner.policy:=explore', name='explorer')]
+    bag = tmp_path / 'run'
+    out = smc('bag', 'record', '--out', str(bag), '--duration', '12', env=ros_env, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    recorded = json.loads(out.stdout)
+    for p in live:
+        p.stop()
+    assert recorded['/camera/image_raw'] >= 100, recorded          # 15 Hz for 12 s
+    assert recorded['/ir_bump'] > 0 and recorded['/clock'] > 0 and recorded['/cmd_vel'] > 0
+
+    # the bag reads back: every message, in time order, images decode
+    images = list(read(str(bag), ['/camera/image_raw']))
+    assert len(images) == recorded['/camera/image_raw']
+    stamps = [m[2] for m in images]
+    assert stamps == sorted(stamps)
+    first = image_to_array(deserialize_message(images[0][3], Image))
+    assert first.shape == (120, 160, 3)
+    clock = [deserialize_message(m[3], Clock).clock for m in read(str(bag), ['/clock'])]
+    t_first = clock[0].sec + 1e-9 * clock[0].nanosec
+    t_last = clock[-1].sec + 1e-9 * clock[-1].nanosec
+
+    # replay: perception and a learner with a model on disk, on the bag's clock
+    model = tmp_path / 'model.sqlite'
+    start_node('smc_ros.nodes.perception_node')
+    learner = start_node('smc_ros.nodes.learner_node', '-p',
+                         f'learner_node:model_path:={model}')
+    out = smc('bag', 'play', str(bag), '--topics', '/camera/image_raw', '/ir_bump', '/clock',
+              env=ros_env, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    played = json.loads(out.stdout)
+    assert played['/camera/image_raw'] == recorded['/camera/image_raw']
+    assert learner.stop() == 0
+    with sqlite3.connect(model) as db:
+        states = db.execute('SELECT COUNT(*) FROM states').fetchone()[0]
+        epochs, t_min, t_max = db.execute('SELECT COUNT(*), MIN(t), MAX(t) FROM epochs').fetchone()
+    # the marker came in and out of view: several states and epochs were learned, all
+    # stamped inside the recorded run's simulated time
+    assert states >= 2 and epochs >= 2, (states, epochs, learner.log()[-2000:])
+    assert t_first - 0.5 <= t_min <= t_max <= t_last + 0.5, (t_min, t_max, t_first, t_last)
