@@ -13,13 +13,17 @@ stamps then agree, and the learner's durations (taken from stamps) are those of 
 run.
 """
 
+import contextlib
 import importlib
 import os
+import signal
+import threading
 import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from . import qos
 
@@ -61,13 +65,36 @@ def _subscriber_qos(topic: str):
     return qos.COMMAND if topic.endswith('cmd_vel') else qos.SENSOR_SUB
 
 
+@contextlib.contextmanager
+def _ros(context):
+    """A context (ours, unless given) and an event set by SIGINT or SIGTERM, so Ctrl-C or
+    a kill ends a recording or a replay cleanly, with the bag closed."""
+    stop = threading.Event()
+    own = context is None
+    previous = {}
+    if own:
+        context = rclpy.Context()
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        yield context, stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if own:
+            rclpy.try_shutdown(context=context)
+
+
 def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str = 'mcap',
            discovery_timeout: float = 10.0, context=None, log=print) -> dict:
     """Record ``topics`` for ``duration`` wall seconds into a new bag directory ``out``.
 
     Waits up to ``discovery_timeout`` s for each topic to be advertised (its type comes
     from the graph); topics never seen are reported, not fatal, unless none is seen.
-    Returns ``{topic: messages}``. Ctrl-C ends the recording early and keeps the bag.
+    Returns ``{topic: messages}``. SIGINT or SIGTERM ends the recording early and keeps
+    the bag, closed and readable.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -79,56 +106,51 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
     if os.path.exists(out):
         raise BagError(f'{out} exists; a bag is never overwritten')
     topics = [_absolute(t) for t in topics]
-    own = context is None
-    if own:
-        context = rclpy.Context()
-        rclpy.init(context=context)
-    node = Node('smc_bag_recorder', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     writer = Writer(out, version=9, storage_plugin=StoragePlugin[storage.upper()])
     counts = {}
-    try:
-        types = {}
-        deadline = time.monotonic() + discovery_timeout
-        while time.monotonic() < deadline and len(types) < len(topics):
-            executor.spin_once(timeout_sec=0.1)
-            advertised = dict(node.get_topic_names_and_types())
-            types.update({t: advertised[t][0] for t in topics if advertised.get(t)})
-        missing = [t for t in topics if t not in types]
-        if len(missing) == len(topics):
-            raise BagError(f'none of {topics} was advertised within {discovery_timeout} s '
-                           f'(ROS_DOMAIN_ID {os.environ.get("ROS_DOMAIN_ID", "0")})')
-        if missing:
-            log(f'not recording {missing}: never advertised')
-        writer.open()
-        for topic, msgtype in types.items():
-            if msgtype not in typestore.types:
-                log(f'not recording {topic}: type {msgtype} unknown to the bag typestore')
-                continue
-            conn = writer.add_connection(topic, msgtype, typestore=typestore)
-            counts[topic] = 0
-
-            def write(data, conn=conn, topic=topic):
-                writer.write(conn, time.time_ns(), data)
-                counts[topic] += 1
-            node.create_subscription(message_class(msgtype), topic, write,
-                                     _subscriber_qos(topic), raw=True)
-        log(f'recording {sorted(counts)} for {duration} s into {out}')
-        end = time.monotonic() + duration
+    with _ros(context) as (context, stop):
+        node = Node('smc_bag_recorder', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
         try:
-            while time.monotonic() < end:
+            types = {}
+            deadline = time.monotonic() + discovery_timeout
+            while time.monotonic() < deadline and len(types) < len(topics) and \
+                    not stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+                advertised = dict(node.get_topic_names_and_types())
+                types.update({t: advertised[t][0] for t in topics if advertised.get(t)})
+            missing = [t for t in topics if t not in types]
+            if len(missing) == len(topics):
+                raise BagError(f'none of {topics} was advertised within {discovery_timeout} '
+                               f's (ROS_DOMAIN_ID {os.environ.get("ROS_DOMAIN_ID", "0")})')
+            if missing:
+                log(f'not recording {missing}: never advertised')
+            writer.open()
+            for topic, msgtype in types.items():
+                if msgtype not in typestore.types:
+                    log(f'not recording {topic}: type {msgtype} unknown to the bag typestore')
+                    continue
+                conn = writer.add_connection(topic, msgtype, typestore=typestore)
+                counts[topic] = 0
+
+                def write(data, conn=conn, topic=topic):
+                    writer.write(conn, time.time_ns(), data)
+                    counts[topic] += 1
+                node.create_subscription(message_class(msgtype), topic, write,
+                                         _subscriber_qos(topic), raw=True)
+            log(f'recording {sorted(counts)} for {duration} s into {out}')
+            end = time.monotonic() + duration
+            while time.monotonic() < end and not stop.is_set():
                 executor.spin_once(timeout_sec=0.05)
-        except KeyboardInterrupt:
-            log('interrupted: closing the bag')
-    finally:
-        if writer.storage is not None:
-            writer.close()
-        node.destroy_node()
-        executor.shutdown()
-        if own:
-            rclpy.try_shutdown(context=context)
+            if stop.is_set():
+                log('interrupted: bag closed with what was recorded')
+        finally:
+            if writer.storage is not None:
+                writer.close()
+            node.destroy_node()
+            executor.shutdown()
     return counts
 
 
@@ -171,40 +193,33 @@ def play(bag: str, topics=None, rate: float = 1.0, remap=None, subscriber_timeou
     messages = list(read(bag, topics))
     if not messages:
         raise BagError(f'{bag} holds no messages on {topics or "any topic"}')
-    own = context is None
-    if own:
-        context = rclpy.Context()
-        rclpy.init(context=context)
-    node = Node('smc_bag_player', context=context)
     counts = {}
-    try:
-        pubs = {}
-        for topic, msgtype, _, _ in messages:
-            if topic not in pubs:
-                name = remap.get(topic, topic)
-                pubs[topic] = node.create_publisher(message_class(msgtype), name,
-                                                    _publisher_qos(name))
-                counts[topic] = 0
-        deadline = time.monotonic() + subscriber_timeout
-        while time.monotonic() < deadline and not any(p.get_subscription_count()
-                                                       for p in pubs.values()):
-            time.sleep(0.05)
-        time.sleep(0.5)                      # let the other subscriptions match too
-        span = (messages[-1][2] - messages[0][2]) / 1e9
-        log(f'playing {len(messages)} messages, {span:.1f} s of bag at rate {rate}')
-        t_bag0, t_wall0 = messages[0][2], time.monotonic()
+    with _ros(context) as (context, stop):
+        node = Node('smc_bag_player', context=context)
         try:
+            pubs = {}
+            for topic, msgtype, _, _ in messages:
+                if topic not in pubs:
+                    name = remap.get(topic, topic)
+                    pubs[topic] = node.create_publisher(message_class(msgtype), name,
+                                                        _publisher_qos(name))
+                    counts[topic] = 0
+            deadline = time.monotonic() + subscriber_timeout
+            while time.monotonic() < deadline and not stop.is_set() and \
+                    not any(p.get_subscription_count() for p in pubs.values()):
+                time.sleep(0.05)
+            stop.wait(0.5)                   # let the other subscriptions match too
+            span = (messages[-1][2] - messages[0][2]) / 1e9
+            log(f'playing {len(messages)} messages, {span:.1f} s of bag at rate {rate}')
+            t_bag0, t_wall0 = messages[0][2], time.monotonic()
             for topic, _, stamp, data in messages:
                 wait = t_wall0 + (stamp - t_bag0) / 1e9 / rate - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
+                if (wait > 0 and stop.wait(wait)) or stop.is_set():
+                    log('interrupted')
+                    break
                 pubs[topic].publish(data)
                 counts[topic] += 1
-        except KeyboardInterrupt:
-            log('interrupted')
-        time.sleep(0.2)                      # let the last messages leave
-    finally:
-        node.destroy_node()
-        if own:
-            rclpy.try_shutdown(context=context)
+            time.sleep(0.2)                  # let the last messages leave
+        finally:
+            node.destroy_node()
     return counts

@@ -2,9 +2,11 @@
 
 import json
 import os
+import signal
 import sqlite3
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -44,10 +46,20 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
             start_node('smc_ros.nodes.perception_node', name='live_perception'),
             start_node('smc_ros.nodes.learner_node', '-p',
                        'learner_node:learner.policy:=explore', name='explorer')]
+    # asked for a minute, interrupted after 12 s (Ctrl-C): the bag is closed and complete
     bag = tmp_path / 'run'
-    out = smc('bag', 'record', '--out', str(bag), '--duration', '12', env=ros_env, cwd=tmp_path)
-    assert out.returncode == 0, out.stderr
-    recorded = json.loads(out.stdout)
+    rec = subprocess.Popen([SMC, 'bag', 'record', '--out', str(bag), '--duration', '60'],
+                           env=ros_env, cwd=str(tmp_path), stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while not (bag / 'metadata.yaml').exists() and not any(bag.glob('*.mcap')) and \
+            time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(12)
+    rec.send_signal(signal.SIGINT)
+    stdout, stderr = rec.communicate(timeout=30)
+    assert rec.returncode == 0 and 'interrupted' in stderr, stderr
+    recorded = json.loads(stdout)
     for p in live:
         p.stop()
     assert recorded['/camera/image_raw'] >= 100, recorded          # 15 Hz for 12 s
