@@ -5,6 +5,7 @@ topics (never a fixed sleep) and measures what a user watching the topics would 
 """
 
 import math
+import re
 import signal
 import time
 
@@ -106,9 +107,16 @@ def test_loop_across_processes(start_node, probe):
                                                   f'the last moving odometry'
     # the learner's last command came at most one period (0.1 s) before that odometry
     assert sim_delay >= CMD_TIMEOUT - 0.15, 'stopped before the timeout: not the watchdog'
+    # In wall time, allow for the sim's own reported lag: a SIGKILLed reader can stall Fast
+    # DDS writers (here the sim's, towards the dead learner) until its lease runs out, and
+    # the sim's clock, which the robot moves in, then falls behind the wall; the sim warns
+    # 'simulation behind the wall clock by X s'. A watchdog that failed would show as a
+    # delay the reported lag does not explain.
     last_cmd = max(t for t, _ in cmds)
-    assert t_stop - last_cmd <= CMD_TIMEOUT + 0.5, \
-        f'stopped {t_stop - last_cmd:.3f} s (wall) after the last command'
+    lags = [float(x) for x in re.findall(r'behind the wall clock by ([0-9.]+) s', sim.log())]
+    lag = max(lags, default=0.0)
+    assert t_stop - last_cmd <= CMD_TIMEOUT + 0.5 + lag, \
+        f'stopped {t_stop - last_cmd:.3f} s (wall) after the last command, sim lag {lag} s'
     assert 'no cmd_vel for 0.5 s: robot stopped' in sim.log()
 
     # 4. a NaN command is refused and counted; the robot stays still
