@@ -88,34 +88,59 @@ hamming(const uint8_t *a, const uint8_t *b, Py_ssize_t nbytes)
     return d;
 }
 
+/* The arguments of both brute-force searches: (desc, words, width, out_idx, out_dist), desc
+ * and words of element `code` (`size` bytes) and `width` elements per row, out_dist of
+ * element `dist_code`. Acquires the four buffers into v[] (released by the caller) and
+ * sets n (queries) and nw (words); or fails with everything released. */
+
+static int
+nearest_args(PyObject *args, char code, Py_ssize_t size, char dist_code, const char *width_name,
+             Py_buffer v[4], Py_ssize_t *width, Py_ssize_t *n, Py_ssize_t *nw)
+{
+    PyObject *o_desc, *o_words, *o_idx, *o_dist;
+    if (!PyArg_ParseTuple(args, "OOnOO", &o_desc, &o_words, width, &o_idx, &o_dist))
+        return -1;
+    if (*width <= 0) {
+        PyErr_Format(PyExc_ValueError, "%s must be positive", width_name);
+        return -1;
+    }
+    BufSpec specs[] = {{o_desc, &v[0], code, size, 0, "descriptors"},
+                       {o_words, &v[1], code, size, 0, "words"},
+                       {o_idx, &v[2], 'i', 4, 1, "out_index"},
+                       {o_dist, &v[3], dist_code, 4, 1, "out_distance"}};
+    if (get_all(specs, 4) < 0)
+        return -1;
+    Py_ssize_t row = *width * size;
+    *n = v[0].len / row;
+    *nw = v[1].len / row;
+    if (v[0].len % row || v[1].len % row || *nw == 0 || v[2].len / 4 != *n ||
+        v[3].len / 4 != *n) {
+        PyErr_SetString(PyExc_ValueError, "descriptor, word and output sizes disagree");
+        release_all(specs, 4);
+        return -1;
+    }
+    return 0;
+}
+
+static void
+release4(Py_buffer v[4])
+{
+    for (int k = 0; k < 4; k++)
+        PyBuffer_Release(&v[k]);
+}
+
 /* --- hamming_nearest(desc u8[N*B], words u8[V*B], nbytes, out_idx i32[N], out_dist i32[N]) */
 
 static PyObject *
 hamming_nearest(PyObject *self, PyObject *args)
 {
-    PyObject *o_desc, *o_words, *o_idx, *o_dist;
-    Py_ssize_t nbytes;
+    Py_buffer b[4];
+    Py_ssize_t nbytes, n, v;
     (void)self;
-    if (!PyArg_ParseTuple(args, "OOnOO", &o_desc, &o_words, &nbytes, &o_idx, &o_dist))
+    if (nearest_args(args, 'B', 1, 'i', "nbytes", b, &nbytes, &n, &v) < 0)
         return NULL;
-    if (nbytes <= 0) {
-        PyErr_SetString(PyExc_ValueError, "nbytes must be positive");
-        return NULL;
-    }
-    Py_buffer d, w, oi, od;
-    BufSpec specs[] = {{o_desc, &d, 'B', 1, 0, "descriptors"}, {o_words, &w, 'B', 1, 0, "words"},
-                       {o_idx, &oi, 'i', 4, 1, "out_index"},
-                       {o_dist, &od, 'i', 4, 1, "out_distance"}};
-    if (get_all(specs, 4) < 0)
-        return NULL;
-    Py_ssize_t n = d.len / nbytes, v = w.len / nbytes;
-    PyObject *ret = NULL;
-    if (d.len % nbytes || w.len % nbytes || v == 0 || oi.len / 4 != n || od.len / 4 != n) {
-        PyErr_SetString(PyExc_ValueError, "descriptor, word and output sizes disagree");
-        goto done;
-    }
-    const uint8_t *dp = d.buf, *wp = w.buf;
-    int32_t *ip = oi.buf, *dist = od.buf;
+    const uint8_t *dp = b[0].buf, *wp = b[1].buf;
+    int32_t *ip = b[2].buf, *dist = b[3].buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < n; i++) {
         int best = INT_MAX, arg = 0;
@@ -128,11 +153,8 @@ hamming_nearest(PyObject *self, PyObject *args)
         dist[i] = best;
     }
     Py_END_ALLOW_THREADS
-    ret = Py_None;
-    Py_INCREF(ret);
-done:
-    release_all(specs, 4);
-    return ret;
+    release4(b);
+    Py_RETURN_NONE;
 }
 
 /* --- hamming_nearest_ivf: search only the word lists of the nprobe nearest coarse centres
@@ -219,31 +241,14 @@ fail:
 static PyObject *
 l2_nearest(PyObject *self, PyObject *args)
 {
-    PyObject *o_desc, *o_words, *o_idx, *o_dist;
-    Py_ssize_t dim;
+    Py_buffer b[4];
+    Py_ssize_t dim, n, v;
     (void)self;
-    if (!PyArg_ParseTuple(args, "OOnOO", &o_desc, &o_words, &dim, &o_idx, &o_dist))
+    if (nearest_args(args, 'f', 4, 'f', "dim", b, &dim, &n, &v) < 0)
         return NULL;
-    if (dim <= 0) {
-        PyErr_SetString(PyExc_ValueError, "dim must be positive");
-        return NULL;
-    }
-    Py_buffer d, w, oi, od;
-    BufSpec specs[] = {{o_desc, &d, 'f', 4, 0, "descriptors"}, {o_words, &w, 'f', 4, 0, "words"},
-                       {o_idx, &oi, 'i', 4, 1, "out_index"},
-                       {o_dist, &od, 'f', 4, 1, "out_distance"}};
-    if (get_all(specs, 4) < 0)
-        return NULL;
-    Py_ssize_t n = d.len / 4 / dim, v = w.len / 4 / dim;
-    PyObject *ret = NULL;
-    if ((d.len / 4) % dim || (w.len / 4) % dim || v == 0 || oi.len / 4 != n ||
-        od.len / 4 != n) {
-        PyErr_SetString(PyExc_ValueError, "descriptor, word and output sizes disagree");
-        goto done;
-    }
-    const float *dp = d.buf, *wp = w.buf;
-    int32_t *ip = oi.buf;
-    float *dist = od.buf;
+    const float *dp = b[0].buf, *wp = b[1].buf;
+    int32_t *ip = b[2].buf;
+    float *dist = b[3].buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < n; i++) {
         double best = INFINITY;
@@ -262,11 +267,8 @@ l2_nearest(PyObject *self, PyObject *args)
         dist[i] = (float)sqrt(best);
     }
     Py_END_ALLOW_THREADS
-    ret = Py_None;
-    Py_INCREF(ret);
-done:
-    release_all(specs, 4);
-    return ret;
+    release4(b);
+    Py_RETURN_NONE;
 }
 
 /* --- fabmap_dense(t0 f64[V], t1 f64[V], gen f64[M*V], out f64[M])

@@ -97,6 +97,19 @@ def test_c_boundary_checks_types_and_sizes():
     with pytest.raises(ValueError, match='sizes disagree'):
         _bow.hamming_nearest(np.zeros(64, np.uint8), words, 32, np.zeros(3, np.int32),
                              np.zeros(2, np.int32))
+    with pytest.raises(ValueError, match='nbytes must be positive'):
+        _bow.hamming_nearest(np.zeros(64, np.uint8), words, 0, np.zeros(2, np.int32),
+                             np.zeros(2, np.int32))
+    fwords = np.zeros((4, 8), np.float32)
+    with pytest.raises(TypeError, match='element format'):
+        _bow.l2_nearest(np.zeros(16, np.float32), fwords, 8, np.zeros(2, np.int32),
+                        np.zeros(2, np.int32))              # distances must be float32
+    with pytest.raises(ValueError, match='sizes disagree'):
+        _bow.l2_nearest(np.zeros(12, np.float32), fwords, 8, np.zeros(1, np.int32),
+                        np.zeros(1, np.float32))            # 12 is not a whole row of 8
+    with pytest.raises(ValueError, match='dim must be positive'):
+        _bow.l2_nearest(np.zeros(16, np.float32), fwords, -1, np.zeros(2, np.int32),
+                        np.zeros(2, np.float32))
     with pytest.raises(ValueError, match='member out of range'):
         _bow.hamming_nearest_ivf(np.zeros(32, np.uint8), words[:1], np.array([0, 1], np.int32),
                                  np.array([9], np.int32), words, 32, 1, np.zeros(1, np.int32),
