@@ -40,6 +40,7 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     from sensor_msgs.msg import Image
 
     from smc_msg_bridge.image import image_to_array
+    from smc_ros.observation import stamp_seconds
 
     # live: the simulator (marker in view at the start), perception, the model-free explorer
     live = [start_node('smc_sim.node', '-p', 'sim_node:seed:=2'),
@@ -73,8 +74,8 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     first = image_to_array(deserialize_message(images[0][3], Image))
     assert first.shape == (120, 160, 3)
     clock = [deserialize_message(m[3], Clock).clock for m in read(str(bag), ['/clock'])]
-    t_first = clock[0].sec + 1e-9 * clock[0].nanosec
-    t_last = clock[-1].sec + 1e-9 * clock[-1].nanosec
+    t_first = stamp_seconds(clock[0].sec, clock[0].nanosec)
+    t_last = stamp_seconds(clock[-1].sec, clock[-1].nanosec)
 
     # replay: perception and a learner with a model on disk, on the bag's clock
     model = tmp_path / 'model.sqlite'
@@ -86,6 +87,16 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     assert out.returncode == 0, out.stderr
     played = json.loads(out.stdout)
     assert played['/camera/image_raw'] == recorded['/camera/image_raw']
+
+    # a replay interrupted (SIGTERM) stops at once, says so, and reports what it sent
+    play = subprocess.Popen([SMC, 'bag', 'play', str(bag), '--subscriber-timeout', '0.5'],
+                            env=ros_env, cwd=str(tmp_path), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    play.send_signal(signal.SIGTERM)
+    stdout, stderr = play.communicate(timeout=10)
+    assert play.returncode == 0 and 'interrupted' in stderr, stderr
+    assert 0 < json.loads(stdout)['/camera/image_raw'] < recorded['/camera/image_raw']
     assert learner.stop() == 0
     with sqlite3.connect(model) as db:
         states = db.execute('SELECT COUNT(*) FROM states').fetchone()[0]
