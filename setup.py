@@ -26,12 +26,17 @@ FLAGS = ['-O3', '-Wall', '-Wextra', '-std=c11']
 if platform.machine() in ('x86_64', 'AMD64'):
     FLAGS.append('-mpopcnt')      # hardware popcount for the Hamming distances
 
+# the core's C hot loops, each beside the Python that wraps it
+EXTENSIONS = [('perception', '_bow'), ('models', '_planner')]
+PACKAGES = ['smc_ros', 'smc_ros.perception', 'smc_ros.models', 'smc_ros.studies',
+            'smc_ros.nodes']
+
 setup(
-    ext_modules=[Extension(f'smc_ros.{name}', sources=[os.path.relpath(
-        os.path.join(HERE, 'smc_ros', f'{name}.c'), os.getcwd())], extra_compile_args=FLAGS)
-        for name in ('_bow', '_planner')],
-    packages=['smc_ros', 'smc_ros.nodes', 'smc_sim', 'smc_msg_bridge'],
-    package_dir={'smc_ros': 'smc_ros', 'smc_ros.nodes': 'smc_ros/nodes', 'smc_sim': 'sim',
+    ext_modules=[Extension(f'smc_ros.{sub}.{name}', sources=[os.path.relpath(
+        os.path.join(HERE, 'smc_ros', sub, f'{name}.c'), os.getcwd())],
+        extra_compile_args=FLAGS) for sub, name in EXTENSIONS],
+    packages=PACKAGES + ['smc_sim', 'smc_msg_bridge'],
+    package_dir={**{p: p.replace('.', '/') for p in PACKAGES}, 'smc_sim': 'sim',
                  'smc_msg_bridge': 'msg_bridge'},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PKG]),

@@ -117,7 +117,7 @@ def bench_transport(seconds=5.0, rate=30.0):
 def random_graph(num_states, num_links, seed=0):
     """A synthetic experience graph: prototypes over the image, links mostly between
     nearby states (as driving makes them), 4 actions."""
-    from smc_ros.experience_graph import ExperienceGraph, Prototype
+    from smc_ros.models.experience_graph import ExperienceGraph, Prototype
     rng = np.random.default_rng(seed)
     g = ExperienceGraph(('forward', 'backward', 'rotate_left', 'rotate_right'), 0.01)
     for s in range(num_states):
@@ -131,7 +131,7 @@ def random_graph(num_states, num_links, seed=0):
 
 
 def bench_planner():
-    from smc_ros.planner import Goal, value_iteration
+    from smc_ros.models.planner import Goal, value_iteration
     g = random_graph(10_000, 50_000)
     R, terminal = Goal('beam').rewards(*g.prototype_arrays())
     args = (g.num_states, 4, R, terminal, 0.96, 0.5)
@@ -160,11 +160,11 @@ def bench_planner():
 def bench_decision():
     import tempfile
 
-    from smc_ros.agent import LearnerConfig, SMDPAgent
-    from smc_ros.experiments import default_primitives
-    from smc_ros.model_store import ModelStore
-    from smc_ros.observation import ColourComponent, ColourObservation
-    from smc_ros.planner import Goal
+    from smc_ros.models.agent import LearnerConfig, SMDPAgent
+    from smc_ros.models.exploration import default_primitives
+    from smc_ros.models.model_store import ModelStore
+    from smc_ros.models.planner import Goal
+    from smc_ros.perception.observation import ColourComponent, ColourObservation
 
     rng = np.random.default_rng(1)
 
@@ -238,7 +238,7 @@ def natural_orb(n_images, per_image=300, seed=0):
 def bench_quantise():
     import cv2
 
-    from smc_ros import bag_of_words as bow
+    from smc_ros.perception import bag_of_words as bow
     train = natural_orb(120)
     query = natural_orb(3, seed=5000)[:300]
     matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
@@ -265,7 +265,7 @@ def bench_quantise():
 
 
 def bench_likelihood():
-    from smc_ros import fabmap as fm
+    from smc_ros.perception import fabmap as fm
     rng = np.random.default_rng(0)
     for v in (1000, 10000):
         Z = rng.random((500, v)) < 0.05
@@ -292,7 +292,7 @@ def bench_likelihood():
 
 
 def bench_chow_liu():
-    from smc_ros import fabmap as fm
+    from smc_ros.perception import fabmap as fm
     rng = np.random.default_rng(0)
     for v in (1000, 5000, 10000):
         Z = rng.random((500, v)) < 0.05
@@ -305,12 +305,13 @@ def bench_perception():
     appearance pipeline (MSER, ORB at the regions, C quantisation through the index)."""
     import tempfile
 
-    from smc_ros.appearance import AppearancePerception, train_vocabulary
-    from smc_ros.colour_perception import find_components
+    from smc_ros.perception.appearance import AppearancePerception
+    from smc_ros.perception.colour import find_components
+    from smc_ros.studies.vocabulary import train_from_arena
     from smc_sim import PioneerWorld, WorldConfig
     with tempfile.TemporaryDirectory() as tmp:
         path = f'{tmp}/vocab.npz'
-        train_vocabulary(path, n_images=60, n_words=1000)
+        train_from_arena(path, n_images=60, n_words=1000)
         perc = AppearancePerception(path)
     w = PioneerWorld(WorldConfig(arena='natural', image_width=320, image_height=240))
     frames = []

@@ -3,7 +3,7 @@
 Markers (all in ``frame_id``, lifetime 0): a DELETEALL first, then ``states`` (one
 SPHERE_LIST, coloured by value from blue (low) to yellow (high)), ``links`` (one LINE_LIST,
 grey, self-links left out), and ``current`` (a red sphere on the current state, with a text
-label). Positions come from ``smc_ros.experience_graph.layout``.
+label). Positions come from ``smc_ros.models.experience_graph.layout``.
 """
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue

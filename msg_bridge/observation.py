@@ -31,7 +31,7 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from smc_ros.observation import (
+from smc_ros.perception.observation import (
     AppearanceObservation,
     ColourComponent,
     ColourObservation,

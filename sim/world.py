@@ -29,28 +29,35 @@ from . import arenas, pioneer
 
 
 def spec(default, description, lo=None, hi=None, choices=None):
-    """A config field whose metadata documents and bounds it (read by the ROS parameter layer)."""
-    return field(default=default, metadata={'description': description, 'range': (lo, hi),
-                                            'choices': choices})
+    """A config field whose metadata documents and bounds it (read by the ROS parameter layer).
+
+    A list or tuple default becomes a tuple field (each element bounded by ``lo``/``hi``).
+    """
+    meta = {'description': description, 'range': (lo, hi), 'choices': choices}
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default_factory=lambda: value, metadata=meta)
+    return field(default=default, metadata=meta)
 
 
 def validate_fields(obj) -> None:
-    """Check every field of a dataclass built with :func:`spec` against its range or choices.
-
-    The error names the parameter, its value and what is accepted.
-    """
+    """Check every field of a dataclass built with :func:`spec` (each element of a numeric
+    tuple) against its range or choices; the error names the parameter, its value and what
+    is accepted."""
     for f in fields(obj):
         value, meta = getattr(obj, f.name), f.metadata
         choices = meta.get('choices')
         lo, hi = meta.get('range', (None, None))
         if choices is not None and value not in choices:
             raise ValueError(f'{f.name} must be one of {list(choices)}, got {value!r}')
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            continue
-        if not math.isfinite(value):
-            raise ValueError(f'{f.name} must be finite, got {value!r}')
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise ValueError(f'{f.name} must be in [{lo}, {hi}], got {value!r}')
+        items = value if isinstance(value, tuple) else (value,)
+        for item in items:
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                continue
+            if not math.isfinite(item):
+                raise ValueError(f'{f.name} must be finite, got {value!r}')
+            if (lo is not None and item < lo) or (hi is not None and item > hi):
+                raise ValueError(f'{f.name} must be in [{lo}, {hi}], got {value!r}')
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,9 @@
     smc-ros demo [--duration S] [--out DIR] ...   the one-process ROS loop with its run dir
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
                        [--params-file YAML] [--set learner.NAME=VALUE ...]
-                                                  a Ch.4 study on the fast path
+                       [--workers N | --scheduler tcp://HOST:PORT] [--path fast|ros]
+                                                  a Ch.4 study (local processes, a Dask
+                                                  cluster, or through the ROS nodes)
     smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
     smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]
                                                   rosbag2 bags without ros2cli
@@ -24,7 +26,7 @@ def main(argv=None):
         return 0 if argv else 2
     cmd, rest = argv[0], argv[1:]
     if cmd == 'demo':
-        from smc_ros import demo
+        from smc_ros.studies import demo
         demo.main(rest)
         return 0
     if cmd == 'experiment':
@@ -41,7 +43,8 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.experiments import STUDIES, StudyConfig, learner_config, run_study
+    from smc_ros.studies.protocol import STUDIES, StudyConfig, learner_config
+    from smc_ros.studies.runner import SchedulerError, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 study in simulation')
     ap.add_argument('study', choices=STUDIES)
@@ -51,6 +54,9 @@ def experiment(argv) -> int:
     ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                    help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
+                    'instead of local processes; the same rows either way')
     ap.add_argument('--path', choices=('fast', 'ros'), default='fast',
                     help='fast: world and learner in lock-step; ros: through the nodes')
     ap.add_argument('--real-time-factor', type=float, default=4.0,
@@ -72,11 +78,20 @@ def experiment(argv) -> int:
         if learner:
             ap.error('--params-file/--set apply to the fast path; for --path ros set the '
                      'learner node parameters')
-        summary = run_study(args.study, args.seeds, args.out, study, args.workers,
-                            args.first_seed, ros_real_time_factor=args.real_time_factor)
-    else:
-        summary = run_study(args.study, args.seeds, args.out, study, args.workers,
-                            args.first_seed, learner=learner)
+        if args.scheduler:
+            ap.error('--scheduler is for the fast path; --path ros runs in this process')
+    if args.workers is not None and args.workers < 1:
+        ap.error(f'--workers must be at least 1, got {args.workers}')
+    try:
+        if args.path == 'ros':
+            summary = run_study(args.study, args.seeds, args.out, study, args.workers,
+                                args.first_seed, ros_real_time_factor=args.real_time_factor)
+        else:
+            summary = run_study(args.study, args.seeds, args.out, study, args.workers,
+                                args.first_seed, learner=learner, scheduler=args.scheduler)
+    except SchedulerError as exc:
+        print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
+        return 2
     print(json.dumps(summary.get('criteria', summary), indent=2))
     return 0
 
@@ -150,7 +165,7 @@ def train_vocabulary(argv) -> int:
 
     from tqdm import tqdm
 
-    from smc_ros.appearance import train_vocabulary as train
+    from smc_ros.studies.vocabulary import train_from_arena as train
     ap = argparse.ArgumentParser(prog='smc-ros train-vocabulary',
                                  description='train a vocabulary and Chow-Liu tree')
     ap.add_argument('--out', required=True, help='output file (.npz)')

@@ -6,7 +6,8 @@ as parameters, so an offline experiment and a ``--params-file`` run see the same
 A bad value is refused on construction with the parameter's name, value and accepted range.
 
 The twin of ``smc_sim.world.spec``/``validate_fields``: the world is kept free of the core
-(ARCHITECTURE.md), so each layer carries its own copy of these few lines.
+(docs/architecture.md), so each layer carries its own copy of these few lines, and
+``tests/test_layers.py`` holds the two copies equal.
 """
 
 from dataclasses import field, fields
@@ -16,18 +17,21 @@ import yaml
 
 
 def spec(default, description, lo=None, hi=None, choices=None):
-    """A config field whose metadata documents and bounds it (read by the ROS parameter layer)."""
+    """A config field whose metadata documents and bounds it (read by the ROS parameter layer).
+
+    A list or tuple default becomes a tuple field (each element bounded by ``lo``/``hi``).
+    """
+    meta = {'description': description, 'range': (lo, hi), 'choices': choices}
     if isinstance(default, (list, tuple)):
         value = tuple(default)
-        return field(default_factory=lambda: value,
-                     metadata={'description': description, 'range': (lo, hi),
-                               'choices': choices})
-    return field(default=default, metadata={'description': description, 'range': (lo, hi),
-                                            'choices': choices})
+        return field(default_factory=lambda: value, metadata=meta)
+    return field(default=default, metadata=meta)
 
 
 def validate_fields(obj) -> None:
-    """Check each numeric field (or each element of a numeric tuple) against its range."""
+    """Check every field of a dataclass built with :func:`spec` (each element of a numeric
+    tuple) against its range or choices; the error names the parameter, its value and what
+    is accepted."""
     for f in fields(obj):
         value, meta = getattr(obj, f.name), f.metadata
         choices = meta.get('choices')

@@ -46,12 +46,3 @@ def test_import_names_do_not_shadow_generic_packages():
         code = ('import importlib.util, sys; '
                 f'sys.exit(importlib.util.find_spec("{generic}") is not None)')
         assert subprocess.run([sys.executable, '-c', code], cwd='/').returncode == 0
-
-
-def test_core_and_world_do_not_import_ros():
-    code = ('import sys, smc_ros.colour_perception, smc_ros.exploration, smc_ros.config, '
-            'smc_sim.world; bad = [m for m in sys.modules if m.split(".")[0] in '
-            '("rclpy", "sensor_msgs", "geometry_msgs", "smc_msg_bridge")]; '
-            'print(*bad); sys.exit(1 if bad else 0)')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd='/')
-    assert out.returncode == 0, out.stdout + out.stderr

@@ -1,8 +1,9 @@
 """Learner node: observations + IR beam -> the online SMDP -> ``cmd_vel`` at a fixed rate.
 
 Each observation on ``smc/observation`` is paired with the beam reading of its own time
-(``smc_ros.sync.BeamSync``) and given to the learner (``smc_ros.agent``; the time is the
-message stamp, so a replay learns what the live run learned). The chosen motor primitive
+(``smc_ros.models.beam_sync.BeamSync``) and given to the learner
+(``smc_ros.models.agent``; the time is the message stamp, so a replay learns what the live
+run learned). The chosen motor primitive
 is republished on ``cmd_vel`` at ``rate`` Hz; a zero twist goes out when an input is older
 than ``input_timeout``, while the goal is held (``goal_pause`` s, then a new episode), and
 on shutdown. With ``model_path`` set, every decision epoch is committed to that SQLite
@@ -31,14 +32,14 @@ from smc_msg_bridge.observation import cloud_to_observation
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
-from smc_ros.agent import LearnerConfig, make_agent
 from smc_ros.config import spec, validate_fields
-from smc_ros.experience_graph import layout
-from smc_ros.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
-from smc_ros.model_store import ModelStore
-from smc_ros.observation import stamp_seconds
-from smc_ros.planner import Goal
-from smc_ros.sync import BeamSync
+from smc_ros.models.agent import LearnerConfig, make_agent
+from smc_ros.models.beam_sync import BeamSync
+from smc_ros.models.experience_graph import layout
+from smc_ros.models.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
+from smc_ros.models.model_store import ModelStore
+from smc_ros.models.planner import Goal
+from smc_ros.perception.observation import stamp_seconds
 
 GRAPH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)

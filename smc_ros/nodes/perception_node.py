@@ -20,10 +20,10 @@ from smc_msg_bridge.image import array_to_image, image_to_rgb
 from smc_msg_bridge.observation import appearance_to_cloud, observation_to_cloud
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
-from smc_ros.appearance import AppearanceConfig, AppearancePerception
-from smc_ros.colour_perception import ColourConfig, find_components
 from smc_ros.config import spec, validate_fields
-from smc_ros.observation import stamp_seconds
+from smc_ros.perception.appearance import AppearanceConfig, AppearancePerception
+from smc_ros.perception.colour import ColourConfig, find_components
+from smc_ros.perception.observation import stamp_seconds
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md
 * at an epoch the link (s_k, a_k, s) is updated with tau = d, the goal is checked, and a
   new action is chosen; between epochs the action is held.
 
-:class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.planner``) after every
+:class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.models.planner``) after every
 epoch (warm-started; each epoch charged ``epoch_cost`` seconds on top of its duration, a
 choice of ours that ALGORITHMS.md does not make: without it the learned policy dithers
 between neighbouring states; README "The learner" has the measurement), explores with
@@ -20,7 +20,7 @@ optimism for untried actions fed through the iteration plus epsilon-greedy, or o
 same epochs. :class:`QLearningAgent` is tabular Q-learning on the same states and epochs
 (the SMDP form of the update, discount gamma^(tau + epoch_cost)).
 
-An optional ``store`` (``smc_ros.model_store.ModelStore``) receives every epoch in one
+An optional ``store`` (``smc_ros.models.model_store.ModelStore``) receives every epoch in one
 transaction, so a crash loses nothing learned before it.
 """
 
@@ -30,8 +30,8 @@ import math
 
 import numpy as np
 
+from ..config import spec, validate_fields
 from .actions import STOP
-from .config import spec, validate_fields
 from .experience_graph import ExperienceGraph
 from .planner import Goal, value_iteration
 

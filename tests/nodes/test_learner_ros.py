@@ -5,7 +5,7 @@ import signal
 
 import pytest
 
-from smc_ros.model_store import read_links
+from smc_ros.models.model_store import read_links
 
 pytestmark = pytest.mark.ros
 
@@ -70,11 +70,11 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
     from smc_msg_bridge import qos
     from smc_msg_bridge.beam import beam_to_range
     from smc_msg_bridge.observation import observation_to_cloud
-    from smc_ros.agent import LearnerConfig, make_agent
-    from smc_ros.colour_perception import ColourConfig, find_components
-    from smc_ros.experiments import default_primitives
-    from smc_ros.observation import ros_time, stamp_seconds
-    from smc_ros.planner import Goal
+    from smc_ros.models.agent import LearnerConfig, make_agent
+    from smc_ros.models.exploration import default_primitives
+    from smc_ros.models.planner import Goal
+    from smc_ros.perception.colour import ColourConfig, find_components
+    from smc_ros.perception.observation import ros_time, stamp_seconds
     from smc_sim import PioneerWorld, WorldConfig
 
     # the fast path: world and learner in lock-step

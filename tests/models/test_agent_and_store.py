@@ -7,12 +7,12 @@ import sqlite3
 import numpy as np
 import pytest
 
-from smc_ros.agent import LearnerConfig, QLearningAgent, SMDPAgent, make_agent, sense
-from smc_ros.experience_graph import ExperienceGraph
-from smc_ros.experiments import default_primitives
-from smc_ros.model_store import ModelFileError, ModelStore, read_links
-from smc_ros.observation import ColourComponent, ColourObservation
-from smc_ros.planner import Goal
+from smc_ros.models.agent import LearnerConfig, QLearningAgent, SMDPAgent, make_agent, sense
+from smc_ros.models.experience_graph import ExperienceGraph
+from smc_ros.models.exploration import default_primitives
+from smc_ros.models.model_store import ModelFileError, ModelStore, read_links
+from smc_ros.models.planner import Goal
+from smc_ros.perception.observation import ColourComponent, ColourObservation
 
 ACTIONS = ('forward', 'backward', 'rotate_left', 'rotate_right')
 

@@ -1,5 +1,5 @@
 /*
- * smc_ros._bow: the bag-of-words hot loops (nearest-word quantisation, FAB-MAP likelihoods).
+ * smc_ros.perception._bow: the bag-of-words hot loops (nearest-word quantisation, FAB-MAP likelihoods).
  *
  * Every function takes C-contiguous buffers (numpy arrays) whose element type is checked
  * here against the buffer's format, and whose sizes are checked against each other before

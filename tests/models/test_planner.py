@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from smc_ros.planner import Goal, value_iteration
+from smc_ros.models.planner import Goal, value_iteration
 
 G = 0.9
 
@@ -113,7 +113,7 @@ def test_goal_conditions():
 
 @pytest.mark.parametrize('seed', range(4))
 def test_c_value_iteration_equals_the_numpy_reference(seed):
-    from smc_ros.planner import value_iteration_numpy
+    from smc_ros.models.planner import value_iteration_numpy
     rng = np.random.default_rng(seed)
     S, A, L = int(rng.integers(2, 300)), int(rng.integers(1, 6)), int(rng.integers(0, 2000))
     src, dst = rng.integers(0, S, L), rng.integers(0, S, L)

@@ -40,7 +40,7 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     from sensor_msgs.msg import Image
 
     from smc_msg_bridge.image import image_to_array
-    from smc_ros.observation import stamp_seconds
+    from smc_ros.perception.observation import stamp_seconds
 
     # live: the simulator (marker in view at the start), perception, the model-free explorer
     live = [start_node('smc_sim.node', '-p', 'sim_node:seed:=2'),

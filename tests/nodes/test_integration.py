@@ -31,7 +31,7 @@ def test_loop_across_processes(start_node, probe):
 
     from smc_msg_bridge import qos
     from smc_msg_bridge.observation import cloud_to_observation
-    from smc_ros.observation import stamp_seconds
+    from smc_ros.perception.observation import stamp_seconds
 
     images, odoms, cmds, observations = [], [], [], []
     probe.create_subscription(Image, 'camera/image_raw',

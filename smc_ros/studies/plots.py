@@ -1,4 +1,5 @@
-"""Plots of the Ch.4 studies, in the manner of the thesis's Figures 4.9-4.19."""
+"""Plots of the Ch.4 studies, in the manner of the thesis's Figures 4.9-4.19: learning curves
+from the :class:`~smc_ros.studies.protocol.RunRecord` rows and the learned graphs."""
 
 import os
 
@@ -13,12 +14,12 @@ COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
 
 
 def _by_run(rows, policy, key, runs):
-    return [[r[key] for r in rows if r['policy'] == policy and r['run'] == k]
+    return [[getattr(r, key) for r in rows if r.policy == policy and r.run == k]
             for k in range(1, runs + 1)]
 
 
 def plot_study(study_name, rows, snapshots, out_dir, study):
-    policies = list(dict.fromkeys(r['policy'] for r in rows))
+    policies = list(dict.fromkeys(r.policy for r in rows))
     runs = study.runs
     x = np.arange(1, runs + 1)
     key = 'time_in_view_s' if study_name == 'ch4-study3' else 'time_to_goal_s'
@@ -41,7 +42,7 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
                      label=f'{p} states')
         axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'links', runs)], '--',
                      color=c, label=f'{p} links')
-    seeds = len({r['seed'] for r in rows})
+    seeds = len({r.seed for r in rows})
     axes[0].set_ylabel('time marker in view (s)' if study_name == 'ch4-study3'
                        else 'time to goal (s)')
     axes[0].set_title(f'{study_name}: median and IQR over {seeds} seeds')

@@ -9,7 +9,8 @@ import sys
 import pytest
 
 from smc_ros.cli import learner_overrides
-from smc_ros.experiments import COLUMNS, StudyConfig, run_study
+from smc_ros.studies.protocol import COLUMNS, StudyConfig
+from smc_ros.studies.runner import run_study
 
 
 @pytest.mark.parametrize('study, policies', [

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .config import spec, validate_fields
+from ..config import spec, validate_fields
 from .observation import ColourComponent, ColourObservation, f32
 
 

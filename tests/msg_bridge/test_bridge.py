@@ -12,8 +12,8 @@ from smc_msg_bridge.beam import beam_to_range, range_to_beam
 from smc_msg_bridge.image import array_to_image, image_to_array, image_to_rgb
 from smc_msg_bridge.observation import cloud_to_observation, observation_to_cloud
 from smc_msg_bridge.twist import action_to_twist, twist_to_velocity, velocity_to_twist
-from smc_ros.actions import MotorPrimitive
-from smc_ros.observation import ColourComponent, ColourObservation
+from smc_ros.models.actions import MotorPrimitive
+from smc_ros.perception.observation import ColourComponent, ColourObservation
 
 
 @pytest.mark.parametrize('encoding, channels', [('rgb8', 3), ('bgr8', 3), ('rgba8', 4),

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from .config import spec, validate_fields
+from ..config import spec, validate_fields
 
 GOAL_KINDS = ('beam', 'marker_at', 'avoid')
 

@@ -10,7 +10,8 @@ with normalised image positions, and the image's bag of words for FAB-MAP.
 A vocabulary file (``.npz``, no pickle) holds ``words``, optionally the index (``coarse``,
 ``offsets``, ``members``), the Chow-Liu tree (``cl_*``) and the training BoWs
 (``training_bows``, for the sampled new-place term); :func:`train_vocabulary` makes one
-from views of the ``natural`` arena that the experiments never use.
+from any images (``smc-ros train-vocabulary`` uses views of the ``natural`` arena that the
+experiments never use: ``smc_ros.studies.vocabulary``).
 """
 
 from dataclasses import dataclass
@@ -19,12 +20,10 @@ import math
 import cv2
 import numpy as np
 
+from ..config import spec, validate_fields
 from . import bag_of_words as bow
-from .config import spec, validate_fields
 from .fabmap import ChowLiuTree, train_chow_liu
 from .observation import AppearanceObservation
-
-TRAINING_SEED_OFFSET = 10_000_000     # the experiments use world seeds below this
 
 
 @dataclass(frozen=True)
@@ -102,36 +101,26 @@ class AppearancePerception:
         return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size)
 
 
-def training_images(n_images, width=320, height=240):
-    """Views of the natural arena from world seeds the experiments do not use."""
-    from smc_sim import PioneerWorld, WorldConfig
-    world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
-    try:
-        for k in range(n_images):
-            obs, _ = world.reset(seed=TRAINING_SEED_OFFSET + k)
-            yield obs['image']
-            for _ in range(3):                                  # and a turned view
-                obs, *_ = world.step((0.0, 1.0))
-            yield obs['image']
-    finally:
-        world.close()
-
-
-def train_vocabulary(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
+def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
                      progress=None):
-    """Render, describe, cluster (k-majority), index, build BoWs and the Chow-Liu tree;
-    write everything to ``out_path``. Returns a summary dict."""
+    """Describe ``images`` (an iterable of RGB arrays), cluster (k-majority), index, build
+    BoWs and the Chow-Liu tree; write everything to ``out_path``. Returns a summary dict.
+
+    Where the images come from is the caller's business (the core renders nothing):
+    ``smc_ros.studies.vocabulary`` feeds it views of the simulated natural arena."""
     ex = AppearanceExtractor(config)
     descs, per_image = [], []
-    for img in training_images(n_images):
+    for img in images:
         _, d = ex.describe(img)
         descs.append(d)
         per_image.append(len(d))
         if progress:
             progress(1)
+    if not descs:
+        raise ValueError('no training images given')
     all_desc = np.concatenate(descs)
     if len(all_desc) < n_words:
-        raise ValueError(f'only {len(all_desc)} descriptors from {n_images} images: fewer '
+        raise ValueError(f'only {len(all_desc)} descriptors from {len(descs)} images: fewer '
                          f'than the {n_words} words asked for')
     words = bow.k_majority(all_desc, n_words, iterations=6)
     index = bow.HammingIndex.build(words, nprobe=config.nprobe)

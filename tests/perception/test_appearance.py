@@ -4,14 +4,15 @@ and the perception node publishing words across processes."""
 import numpy as np
 import pytest
 
-from smc_ros import fabmap as fm
-from smc_ros.appearance import AppearancePerception, train_vocabulary
+from smc_ros.perception import fabmap as fm
+from smc_ros.perception.appearance import AppearancePerception
+from smc_ros.studies.vocabulary import train_from_arena
 
 
 @pytest.fixture(scope='module')
 def vocabulary(tmp_path_factory):
     path = str(tmp_path_factory.mktemp('vocab') / 'natural.npz')
-    summary = train_vocabulary(path, n_images=25, n_words=300)
+    summary = train_from_arena(path, n_images=25, n_words=300)
     assert summary['descriptors'] > 1000 and summary['mean_words_per_image'] > 20
     return path
 

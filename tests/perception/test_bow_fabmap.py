@@ -3,12 +3,13 @@
 import itertools
 import math
 
+from conftest import REPO
 import numpy as np
 import pytest
 
-from smc_ros import _bow
-from smc_ros import bag_of_words as bow
-from smc_ros import fabmap as fm
+from smc_ros.perception import _bow
+from smc_ros.perception import bag_of_words as bow
+from smc_ros.perception import fabmap as fm
 
 
 @pytest.mark.parametrize('seed', range(5))
@@ -246,7 +247,7 @@ def test_the_right_place_wins_and_a_new_scene_is_new():
     assert int(np.argmax(post)) == 0
 
 
-@pytest.mark.parametrize('source', ['_bow.c', '_planner.c'])
+@pytest.mark.parametrize('source', ['perception/_bow.c', 'models/_planner.c'])
 def test_c_sources_compile_with_warnings_as_errors(tmp_path, source):
     import os
     import shutil
@@ -255,9 +256,8 @@ def test_c_sources_compile_with_warnings_as_errors(tmp_path, source):
     cc = shutil.which('gcc') or shutil.which('cc')
     if cc is None:
         pytest.skip('no C compiler')
-    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     out = subprocess.run([cc, '-O2', '-Wall', '-Wextra', '-Werror', '-std=c11', '-fPIC',
-                          '-c', os.path.join(repo, 'smc_ros', source),
+                          '-c', os.path.join(REPO, 'smc_ros', source),
                           '-I', sysconfig.get_paths()['include'],
                           '-o', str(tmp_path / 'x.o')], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

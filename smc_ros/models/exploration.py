@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import spec, validate_fields
 from .actions import primitives_from_lists
-from .config import spec, validate_fields
 
 
 class HoldRandomPrimitive:
@@ -78,3 +78,8 @@ class ExplorerConfig:
 
     def primitives(self) -> tuple:
         return primitives_from_lists(self.primitive_names, self.primitive_v, self.primitive_omega)
+
+
+def default_primitives() -> tuple:
+    """The motor primitives of the default configuration (the studies' and the node's)."""
+    return ExplorerConfig().primitives()

@@ -1,11 +1,11 @@
 """Visual vocabularies and nearest-word quantisation (ALGORITHMS.md sections 2.2-2.3).
 
 Binary descriptors (ORB, 32 bytes) are compared by Hamming distance, float descriptors by
-L2. Quantisation runs in C (``smc_ros._bow``: hardware popcount, GIL released) with a numpy
-reference for every function that the tests hold it equal to. For large vocabularies an
-inverted-file index (a two-level vocabulary tree: coarse centres over the words, each with
-its word list) searches only the lists of the ``nprobe`` nearest centres; its agreement
-with brute force is measured, not assumed (``bench/run.py``).
+L2. Quantisation runs in C (``smc_ros.perception._bow``: hardware popcount, GIL released)
+with a numpy reference for every function that the tests hold it equal to. For large
+vocabularies an inverted-file index (a two-level vocabulary tree: coarse centres over the
+words, each with its word list) searches only the lists of the ``nprobe`` nearest
+centres; its agreement with brute force is measured, not assumed (``bench/run.py``).
 
 Training: k-majority (binary k-means: each centre is the bitwise majority of its members),
 k-means (float), and OpenFABMAP's modified sequential clustering (float; Teynor &

@@ -1,0 +1,278 @@
+"""What a study is, once, for both paths: its jobs, its stages, a run, and how a run is scored.
+
+A study (thesis Ch.4; ``docs/studies.md``) is a set of independent jobs, one per (seed,
+policy). A job is one or more *stages*, each a learner with a goal (and perhaps a model
+file) that runs ``runs`` episodes. A run resets the world to seed ``1000 * seed + run - 1``
+(the same start poses for every policy), starts a new episode of the learner with its model
+kept, and steps the loop until the goal is reached or the time limit passes.
+
+How the loop is stepped is the *path*'s business (:class:`RunPath`): the fast path steps the
+world and the agent in lock-step in one process (``fast_path``); the ROS path spins the sim,
+perception and learner nodes, every observation crossing their topics (``ros_path``). What
+is measured is decided here, by :class:`Scorer`, the same way on both: the simulator's ground
+truth (marker in view, marker touching the robot) sampled once per camera period of
+simulated time. The learners never see it.
+"""
+
+from dataclasses import asdict, dataclass, fields, replace
+import os
+import shutil
+from typing import Optional, Protocol
+
+import numpy as np
+
+from ..config import spec, validate_fields
+from ..models.agent import LearnerConfig
+from ..models.planner import Goal
+
+STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3')
+GOAL_STUDY1 = Goal('beam')
+GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
+GOAL_STUDY3 = Goal('avoid', reward=-1.0)
+GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3}
+POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
+            'ch4-study2': ('smdp_fresh', 'smdp_reused'),
+            'ch4-study3': ('smdp', 'random')}
+SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    runs: int = spec(20, 'runs per study', 1, 10000)
+    time_limit: float = spec(120.0, 'simulated seconds per run', 1.0, 36000.0)
+    camera_rate: float = spec(10.0, 'observations per simulated second', 1.0, 100.0)
+    arena: str = spec('single_object', 'arena', choices=('single_object', 'multi_object'))
+
+    def __post_init__(self):
+        validate_fields(self)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One row of ``runs.csv``: a run of one policy, scored from ground truth."""
+
+    seed: int
+    policy: str
+    run: int
+    time_to_goal_s: float      # simulated s until the goal (or the time limit)
+    reached: int               # 1 if the goal was reached (0 for the non-terminal study 3)
+    collisions: int            # times the marker began to touch the robot
+    time_in_view_s: float      # simulated s with the marker in the camera's view
+    states: int                # model size after the run
+    links: int
+
+
+COLUMNS = tuple(f.name for f in fields(RunRecord))
+
+
+def record_from_csv(row: dict) -> RunRecord:
+    """A :class:`RunRecord` from a ``runs.csv`` row read back as strings."""
+    types = {f.name: f.type for f in fields(RunRecord)}
+    return RunRecord(**{k: types[k](v) if isinstance(types[k], type) else v
+                        for k, v in row.items()})
+
+
+def policies_of(study_name):
+    if study_name not in POLICIES:
+        raise ValueError(f'study must be one of {STUDIES}, got {study_name!r}')
+    return POLICIES[study_name]
+
+
+def learner_config(overrides=None, seed=0) -> LearnerConfig:
+    """The learner of a study: the defaults with ``overrides`` (LearnerConfig field names;
+    not ``policy`` or ``seed``, which the study sets), validated."""
+    overrides = dict(overrides or {})
+    fixed = sorted({'policy', 'seed'} & set(overrides))
+    if fixed:
+        raise ValueError(f'a study sets {fixed} itself; they cannot be overridden')
+    known = {f.name for f in fields(LearnerConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f'unknown learner parameter(s) {unknown}; known: {sorted(known)}')
+    return replace(LearnerConfig(seed=seed), **overrides)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (seed, policy) of a study: independent of every other job, so any worker runs it."""
+
+    study_name: str
+    seed: int
+    policy: str
+    study: StudyConfig
+    out_dir: str
+    learner: tuple = ()        # LearnerConfig overrides as sorted (name, value) pairs
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A learner that runs ``study.runs`` episodes toward ``goal`` within a job.
+
+    ``label`` names its rows (``pretrain`` rows go to ``pretrain_runs.csv``);
+    ``model_file`` (a name under ``out_dir/models``), if any, is created afresh, or copied
+    from ``copy_from`` first (study 2 reuses the study-1 model of the same seed)."""
+
+    label: str
+    goal: Goal
+    learner: LearnerConfig
+    model_file: Optional[str] = None
+    copy_from: Optional[str] = None
+
+    @property
+    def scored(self) -> bool:
+        return self.label != 'pretrain'
+
+
+def stages_of(job: Job, prefix: str = '') -> list:
+    """The stages of a job. ``prefix`` distinguishes the model files of the two paths."""
+    base = learner_config(dict(job.learner), job.seed)
+    s, k = job.seed, job.study_name
+    if k == 'ch4-study1':
+        model = f'{prefix}study1-seed{s}.sqlite' if job.policy == 'smdp' else None
+        return [Stage(job.policy, GOAL_STUDY1, replace(base, policy=job.policy), model)]
+    if k == 'ch4-study2':
+        smdp = replace(base, policy='smdp')
+        if job.policy == 'smdp_fresh':
+            return [Stage('smdp_fresh', GOAL_STUDY2, smdp)]
+        pre = f'{prefix}study2-pretrain-seed{s}.sqlite'
+        return [Stage('pretrain', GOAL_STUDY1, smdp, pre),
+                Stage('smdp_reused', GOAL_STUDY2, smdp, f'{prefix}study2-reused-seed{s}.sqlite',
+                      copy_from=pre)]
+    if k == 'ch4-study3':          # nothing terminal: untried actions are not optimistic
+        cfg = replace(base, policy='smdp' if job.policy == 'smdp' else 'random', q_untried=0.0)
+        return [Stage(job.policy, GOAL_STUDY3, cfg)]
+    raise ValueError(f'study must be one of {STUDIES}, got {k!r}')
+
+
+def prepare_model_file(job: Job, stage: Stage) -> Optional[str]:
+    """The stage's model path under ``out_dir/models``: removed if left from an earlier run,
+    or copied from the stage it reuses; None for a stage that keeps its model in memory."""
+    if stage.model_file is None:
+        return None
+    models = os.path.join(job.out_dir, 'models')
+    os.makedirs(models, exist_ok=True)
+    path = os.path.join(models, stage.model_file)
+    if os.path.exists(path):
+        os.remove(path)
+    if stage.copy_from:
+        shutil.copyfile(os.path.join(models, stage.copy_from), path)
+    return path
+
+
+class RunPath(Protocol):
+    """How a path steps the loop; the run itself is :func:`run_episode`."""
+
+    agent: object              # the learner's agent (at_goal, graph, values())
+
+    def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None: ...
+
+    def end_stage(self) -> None: ...
+
+    def reset(self, world_seed: int) -> None:
+        """Place the world for this seed and start a new episode (the model is kept)."""
+
+    def decide(self, t: float) -> None:
+        """Let the learner act on what it senses at time ``t`` (a no-op where it runs by
+        itself, as the learner node does)."""
+
+    def advance(self) -> float:
+        """Move the loop on; return the simulated time now."""
+
+    def truth(self) -> tuple:
+        """(marker in view, marker touching the robot) from the simulator, for scoring."""
+
+    def expired(self) -> bool:
+        """True if the run must end early (the ROS path's wall-clock bound)."""
+
+    def after_run(self) -> None:
+        """Make the run durable (checkpoint the model file)."""
+
+
+class Scorer:
+    """The in-view time and the collisions of a run, from ground truth sampled once per
+    ``period`` of simulated time (the camera period). A sample credits one period of
+    in-view time if the marker is in view; a collision is the marker beginning to touch.
+    Where the loop moves on by more than a period between samples (the ROS path may), each
+    period passed is credited with what is true now."""
+
+    def __init__(self, period: float):
+        self.period = float(period)
+        self._next = self.period
+        self.in_view_s = 0.0
+        self.collisions = 0
+        self._touching = False
+
+    def sample(self, t: float, marker_in_view: bool, touching: bool) -> None:
+        while t >= self._next - 1e-6:
+            self._next += self.period
+            if marker_in_view:
+                self.in_view_s += self.period
+            self.collisions += int(touching and not self._touching)
+            self._touching = touching
+
+
+def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal: bool) -> dict:
+    """One run: reset, decide and advance until the goal or the time limit; the scored
+    fields of a :class:`RunRecord`."""
+    path.reset(world_seed)
+    scorer = Scorer(1.0 / study.camera_rate)
+    t, reached = 0.0, False
+    while t < study.time_limit - 1e-9 and not path.expired():
+        path.decide(t)
+        if stop_at_goal and path.agent.at_goal:
+            reached = True
+            break
+        t = path.advance()
+        scorer.sample(t, *path.truth())
+    graph = path.agent.graph
+    return {'time_to_goal_s': round(min(t, study.time_limit), 3), 'reached': int(reached),
+            'collisions': scorer.collisions, 'time_in_view_s': round(scorer.in_view_s, 3),
+            'states': graph.num_states, 'links': graph.num_links}
+
+
+def graph_snapshot(agent) -> dict:
+    """The learned graph as plain lists (graphs.json, the graph figures)."""
+    g = agent.graph
+    v, x, y, h = g.prototype_arrays()
+    src, act, dst, n, _ = g.links()
+    return {'v': v.tolist(), 'x': np.nan_to_num(x, nan=-1).tolist(),
+            'y': np.nan_to_num(y, nan=-1).tolist(), 'h': h.tolist(),
+            'value': agent.values().tolist(), 'src': src.tolist(), 'dst': dst.tolist(),
+            'act': act.tolist(), 'n': n.tolist()}
+
+
+@dataclass
+class JobResult:
+    rows: list                 # RunRecords of the scored stages
+    pretrain_rows: list        # RunRecords of study 2's pre-training stage
+    snapshots: dict            # '{label}_run{r}' -> graph_snapshot (seed 0 only)
+
+
+def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResult:
+    """Every stage of ``job`` on ``path``; ``progress()`` is called after each run."""
+    result = JobResult([], [], {})
+    runs = job.study.runs
+    for stage in stages_of(job, prefix):
+        path.begin_stage(job, stage, prepare_model_file(job, stage))
+        try:
+            for r in range(1, runs + 1):
+                m = run_episode(path, 1000 * job.seed + r - 1, job.study, stage.goal.terminal)
+                path.after_run()
+                rec = RunRecord(job.seed, stage.label, r, **m)
+                (result.rows if stage.scored else result.pretrain_rows).append(rec)
+                if job.seed == 0 and r in (SNAPSHOT_RUNS, runs):
+                    result.snapshots[f'{stage.label}_run{r}'] = graph_snapshot(path.agent)
+                if progress is not None:
+                    progress()
+        finally:
+            path.end_stage()
+    return result
+
+
+def runs_per_job(job: Job) -> int:
+    """Runs a job makes (for a progress bar): ``runs`` per stage."""
+    return job.study.runs * len(stages_of(job))
+
+
+def as_row(record: RunRecord) -> dict:
+    return asdict(record)

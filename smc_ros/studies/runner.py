@@ -1,0 +1,129 @@
+"""Run a study: its jobs on a local process pool (the default), a Dask cluster, or the ROS path.
+
+* ``ch4-study1``: reach the grasp position (goal: IR beam broken) over ``runs`` runs from
+  an empty model; policies ``smdp``, ``qlearning`` and ``random`` from the same start poses.
+* ``ch4-study2``: a second goal (marker centred low in the image: the pre-grasp view),
+  learned from an empty model (``smdp_fresh``) against the study-1 model reopened from its
+  SQLite file with the new goal (``smdp_reused``).
+* ``ch4-study3``: avoidance (penalty on entering states with the marker in view or the
+  beam broken; nothing terminal), ``smdp`` against ``random``; runs last the time limit.
+
+A study is a list of independent :class:`~.protocol.Job` s (one per seed and policy), so where
+they run changes nothing in what they compute: the rows are sorted the same way and written
+by :func:`.summary.write_study` whichever scheduler ran them. ``scheduler`` is the address of
+a ``dask.distributed`` scheduler (``tcp://host:8786``) whose workers have smc_ros installed;
+their model files go to ``out_dir/models`` on the worker's file system (share it to keep them).
+"""
+
+import os
+import sys
+import time
+
+from .protocol import STUDIES, Job, StudyConfig, learner_config, policies_of, runs_per_job
+from .summary import write_study
+
+_QUEUE = None
+
+
+def _progress():
+    if _QUEUE is not None:
+        _QUEUE.put(1)
+
+
+def _init_worker(queue):
+    global _QUEUE
+    _QUEUE = queue
+
+
+def _pool_job(job):
+    from .fast_path import run_fast_job
+    return run_fast_job(job, progress=_progress)
+
+
+def run_local(jobs, workers, bar) -> list:
+    """The jobs on a pool of ``workers`` spawned processes; progress after every run."""
+    import multiprocessing as mp
+    ctx = mp.get_context('spawn')
+    queue = ctx.Queue()
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(queue,)) as pool:
+        pending = pool.map_async(_pool_job, jobs)
+        while not pending.ready() or not queue.empty():
+            try:
+                bar.update(queue.get(timeout=0.5))
+            except Exception:
+                pass
+        return pending.get()
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler cannot be used (not installed, unreachable, a job failed there)."""
+
+
+def run_dask(jobs, address, bar, timeout=30.0) -> list:
+    """The jobs on the Dask cluster at ``address``; progress after every job."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:
+        raise SchedulerError('--scheduler needs dask.distributed: pip install '
+                             '"smc_ros[cluster]" (or distributed)') from exc
+    from .fast_path import run_fast_job
+    try:
+        client = Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f'no Dask scheduler at {address!r}: {exc}') from exc
+    with client:
+        futures = [client.submit(run_fast_job, job, pure=False,
+                                 key=f'smc-{job.study_name}-seed{job.seed}-{job.policy}-'
+                                     f'{os.getpid()}-{time.monotonic_ns()}-{i}')
+                   for i, job in enumerate(jobs)]
+        runs = {f.key: runs_per_job(job) for f, job in zip(futures, jobs)}
+        for done in as_completed(futures):
+            if done.status == 'error':
+                raise SchedulerError(f'job {done.key} failed on the cluster: '
+                                     f'{done.exception()!r}')
+            bar.update(runs[done.key])
+        return client.gather(futures)
+
+
+def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
+              ros_real_time_factor=None, learner=None, scheduler=None) -> dict:
+    """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
+
+    ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
+    summary records the learner configuration used. Study 2 also writes
+    ``pretrain_runs.csv``: the study-1 runs that built each seed's reused model.
+
+    With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_path``), one
+    after another in this process; otherwise on the fast path, on ``workers`` local
+    processes or, with ``scheduler``, on that Dask cluster.
+    """
+    from tqdm import tqdm
+    if study_name not in STUDIES:
+        raise ValueError(f'study must be one of {STUDIES}, got {study_name!r}')
+    if seeds < 1:
+        raise ValueError(f'--seeds must be at least 1, got {seeds}')
+    cfg = learner_config(learner)          # refuse a bad override before any work
+    ros = ros_real_time_factor is not None
+    if ros and learner:
+        raise ValueError('learner overrides are for the fast path; the ROS path reads the '
+                         'learner node parameters')
+    if ros and scheduler:
+        raise ValueError('the ROS path runs in this process; --scheduler is for the fast path')
+    os.makedirs(out_dir, exist_ok=True)
+    overrides = tuple(sorted((learner or {}).items()))
+    jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides)
+            for s in range(first_seed, first_seed + seeds) for p in policies_of(study_name)]
+    t0 = time.monotonic()
+    total = sum(runs_per_job(j) for j in jobs)
+    desc = study_name + (' (ros)' if ros else '')
+    with tqdm(total=total, desc=desc, unit='run', file=sys.stderr) as bar:
+        if ros:
+            from .ros_path import run_jobs_ros
+            results = run_jobs_ros(jobs, study, ros_real_time_factor,
+                                   progress=lambda: bar.update(1))
+        elif scheduler:
+            results = run_dask(jobs, scheduler, bar)
+        else:
+            results = run_local(jobs, workers or min(len(jobs), os.cpu_count() or 1), bar)
+    return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,
+                       path='ros' if ros else 'fast', learner=None if ros else cfg)
