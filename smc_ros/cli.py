@@ -57,6 +57,8 @@ def experiment(argv) -> int:
     ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
                     help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
                     'instead of local processes; the same rows either way')
+    ap.add_argument('--scheduler-timeout', type=float, default=30.0,
+                    help='seconds to wait for the scheduler to answer (30)')
     ap.add_argument('--path', choices=('fast', 'ros'), default='fast',
                     help='fast: world and learner in lock-step; ros: through the nodes')
     ap.add_argument('--real-time-factor', type=float, default=4.0,
@@ -88,7 +90,8 @@ def experiment(argv) -> int:
                                 args.first_seed, ros_real_time_factor=args.real_time_factor)
         else:
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
-                                args.first_seed, learner=learner, scheduler=args.scheduler)
+                                args.first_seed, learner=learner, scheduler=args.scheduler,
+                                scheduler_timeout=args.scheduler_timeout)
     except SchedulerError as exc:
         print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
         return 2

@@ -1,5 +1,5 @@
 /*
- * smc_ros._planner: the sweeps of semi-Markov value iteration (smc_ros/planner.py).
+ * smc_ros.models._planner: the sweeps of semi-Markov value iteration (smc_ros/models/planner.py).
  *
  * Q(s,a) = sum over links (s,a,s') of w * (R(s') + cont(s') V(s')), w = n/N(s,a) gamma^y;
  * Q = q_untried where (s,a) was never tried; V(s) = max_a Q(s,a), 0 where terminal.

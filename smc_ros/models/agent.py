@@ -14,7 +14,7 @@ runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md
 :class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.models.planner``) after every
 epoch (warm-started; each epoch charged ``epoch_cost`` seconds on top of its duration, a
 choice of ours that ALGORITHMS.md does not make: without it the learned policy dithers
-between neighbouring states; README "The learner" has the measurement), explores with
+between neighbouring states; docs/learner.md has the measurement), explores with
 optimism for untried actions fed through the iteration plus epsilon-greedy, or optionally
 "random until the first success"; ``policy='random'`` makes it the random baseline on the
 same epochs. :class:`QLearningAgent` is tabular Q-learning on the same states and epochs

@@ -4,7 +4,7 @@
 ``smc/observation``; ``mode: appearance`` publishes MSER/ORB features quantised to
 vocabulary words (the C matcher) on ``smc/words``, with the vocabulary file given by
 ``vocabulary``; ``mode: both`` does both. Fields of both PointCloud2 topics are in
-``smc_msg_bridge.observation`` and README. ``smc/debug_image`` (rgb8) shows the components
+``smc_msg_bridge.observation`` and docs/topics.md. ``smc/debug_image`` (rgb8) shows the components
 (boxes) and words (circles) when something subscribes to it. Every output carries the
 image's header. A malformed image is dropped, counted and logged (throttled).
 """

@@ -4,7 +4,7 @@
  * Every function takes C-contiguous buffers (numpy arrays) whose element type is checked
  * here against the buffer's format, and whose sizes are checked against each other before
  * any loop runs; the loops run with the GIL released. The Python wrappers in
- * smc_ros/bag_of_words.py and smc_ros/fabmap.py validate shapes first and hold a numpy
+ * smc_ros/perception/bag_of_words.py and fabmap.py validate shapes first and hold a numpy
  * reference implementation that the tests hold these functions equal to.
  */
 #define PY_SSIZE_T_CLEAN
@@ -537,7 +537,7 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_bow",
-    "Bag-of-words hot loops in C (see smc_ros.bag_of_words and smc_ros.fabmap).", -1, methods,
+    "Bag-of-words hot loops in C (see smc_ros.perception.bag_of_words and .fabmap).", -1, methods,
     NULL, NULL, NULL, NULL,
 };
 

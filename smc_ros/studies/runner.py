@@ -86,7 +86,8 @@ def run_dask(jobs, address, bar, timeout=30.0) -> list:
 
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
-              ros_real_time_factor=None, learner=None, scheduler=None) -> dict:
+              ros_real_time_factor=None, learner=None, scheduler=None,
+              scheduler_timeout=30.0) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
@@ -95,7 +96,8 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
 
     With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_path``), one
     after another in this process; otherwise on the fast path, on ``workers`` local
-    processes or, with ``scheduler``, on that Dask cluster.
+    processes or, with ``scheduler``, on that Dask cluster (given up on, with
+    :class:`SchedulerError`, if not reached in ``scheduler_timeout`` seconds).
     """
     from tqdm import tqdm
     if study_name not in STUDIES:
@@ -122,7 +124,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             results = run_jobs_ros(jobs, study, ros_real_time_factor,
                                    progress=lambda: bar.update(1))
         elif scheduler:
-            results = run_dask(jobs, scheduler, bar)
+            results = run_dask(jobs, scheduler, bar, scheduler_timeout)
         else:
             results = run_local(jobs, workers or min(len(jobs), os.cpu_count() or 1), bar)
     return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,

@@ -88,3 +88,36 @@ def test_a_study_runs_through_the_ros_nodes(tmp_path, ros_env):
     assert all(int(r['links']) >= 1 for r in rows if r['run'] == '2')      # d_max 6 s
     assert json.loads((tmp_path / 'summary.json').read_text())['path'] == 'ros'
     assert (tmp_path / 'models' / 'ros-study1-seed0.sqlite').exists()
+
+
+def test_a_dask_cluster_gives_the_rows_of_the_local_pool(tmp_path):
+    # the check: the same study on a real LocalCluster (two worker processes),
+    # through the command line, writes the rows the local process pool writes
+    from distributed import LocalCluster
+    study = StudyConfig(runs=3, time_limit=5.0)
+    local = run_study('ch4-study2', 2, str(tmp_path / 'local'), study, workers=2)
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        out = subprocess.run([smc, 'experiment', 'ch4-study2', '--seeds', '2', '--runs', '3',
+                              '--time-limit', '5', '--scheduler', cluster.scheduler_address,
+                              '--out', str(tmp_path / 'dask')], capture_output=True,
+                             text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    for name in ('runs.csv', 'pretrain_runs.csv'):
+        a = (tmp_path / 'local' / name).read_text()
+        assert a == (tmp_path / 'dask' / name).read_text(), name
+        assert len(a.splitlines()) == 1 + 2 * 3 * (2 if name == 'runs.csv' else 1)
+    dask = json.loads((tmp_path / 'dask' / 'summary.json').read_text())
+    assert dask['criteria'] == local['criteria'] and dask['policies'] == local['policies']
+    assert '18/18' in out.stderr           # every run counted: 2 seeds x (fresh, pretrain, reused)
+    assert (tmp_path / 'dask' / 'models' / 'study2-reused-seed1.sqlite').exists()
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '1', '--runs', '1',
+                          '--scheduler', 'tcp://127.0.0.1:9', '--scheduler-timeout', '2',
+                          '--out', str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "no Dask scheduler at 'tcp://127.0.0.1:9'" in out.stderr, out.stderr[-2000:]
