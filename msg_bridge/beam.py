@@ -25,7 +25,12 @@ def beam_to_range(broken: bool, stamp=None, frame_id: str = 'ir_beam_link',
 
 
 def range_to_beam(msg: Range) -> bool:
-    """True when the beam is broken; ValueError on anything but +-inf."""
+    """True when the beam is broken; ValueError on anything but +-inf, or on limits that
+    are not a fixed-distance sensor's (``min_range == max_range``, finite, positive)."""
+    lo, hi = float(msg.min_range), float(msg.max_range)
+    if not (math.isfinite(lo) and lo > 0.0 and lo == hi):
+        raise ValueError(f'IR beam must be a fixed-distance Range (min_range == max_range > 0),'
+                         f' got min_range {lo}, max_range {hi}')
     r = float(msg.range)
     if r == -math.inf:
         return True

@@ -49,6 +49,12 @@ _NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOA
             PointField.UINT16: '<u2', PointField.INT16: '<i2'}
 
 
+# what each field can hold (inclusive bounds): a value outside is a broken publisher
+BOUNDS = {'u': (0.0, 1.0), 'v': (0.0, 1.0), 'area': (0.0, 1.0), 'hue': (0.0, 360.0),
+          'saturation': (0.0, 1.0), 'value': (0.0, 1.0), 'bbox_w': (0.0, 1.0),
+          'bbox_h': (0.0, 1.0), 'size': (0.0, 100.0)}
+
+
 def _dtype(spec):
     return np.dtype([(n, np.dtype(t).newbyteorder('<')) for n, t in spec])
 
@@ -85,7 +91,14 @@ def cloud_to_records(msg: PointCloud2, spec) -> np.ndarray:
         if by_name[n].datatype not in _NP_TYPE or by_name[n].count != 1:
             raise ValueError(f'cloud field {n!r} has unsupported datatype/count')
     n_points = int(msg.width) * int(msg.height)
+    if n_points == 0 and len(msg.data):
+        raise ValueError(f'cloud of {msg.width} x {msg.height} points carries '
+                         f'{len(msg.data)} B')
     step = int(msg.point_step)
+    end = max((by_name[n].offset + np.dtype(_NP_TYPE[by_name[n].datatype]).itemsize
+               for n, _ in spec), default=0)
+    if n_points and step < end:
+        raise ValueError(f'cloud point_step {step} B is shorter than its fields ({end} B)')
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if n_points and data.size < n_points * step:
         raise ValueError(f'cloud holds {data.size} B, {n_points} points of {step} B need '
@@ -99,6 +112,12 @@ def cloud_to_records(msg: PointCloud2, spec) -> np.ndarray:
     for n, _ in spec:
         if rec[n].dtype.kind == 'f' and not np.isfinite(rec[n]).all():
             raise ValueError(f'cloud field {n!r} has non-finite values')
+        if n in BOUNDS:
+            lo, hi = BOUNDS[n]
+            bad = (rec[n] < lo) | (rec[n] > hi)
+            if bad.any():
+                raise ValueError(f'cloud field {n!r} must be in [{lo}, {hi}], got '
+                                 f'{float(rec[n][bad][0])!r}')
     return rec
 
 

@@ -104,6 +104,16 @@ class _EpochAgent(ABC):
         self.last_observation = None
         self.episode += 1
 
+    def interrupt(self):
+        """The epoch in progress was not executed as chosen (the robot was held still: an
+        input went stale, or the base was stopped by something else): drop it without
+        recording a link, so no transition is credited to an action that did not run. The
+        next observation starts a fresh epoch in whatever state it shows; the episode, the
+        goal and the model are kept."""
+        self.s_k = None
+        self.a_k = None
+        self.t_k = None
+
     def step(self, t: float, observation, beam: bool):
         """The primitive to execute now, given the observation stamped ``t`` (s)."""
         if not math.isfinite(t):

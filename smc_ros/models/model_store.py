@@ -18,6 +18,7 @@ another schema version or kind is refused with :class:`ModelFileError` and never
 to. No pickle anywhere.
 """
 
+import glob
 import json
 import math
 import os
@@ -28,6 +29,16 @@ from .experience_graph import ExperienceGraph, Prototype
 SCHEMA_VERSION = 1
 KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 class ModelFileError(ValueError):
@@ -44,31 +55,97 @@ class ModelStore:
 
     @classmethod
     def open(cls, path: str, actions, r_state: float):
-        """Open ``path`` (creating it if missing); return (store, graph with its contents)."""
+        """Open ``path`` (creating it if missing); return (store, graph with its contents).
+
+        A new file is built under a temporary name and renamed into place only once its
+        schema is committed, so a process killed while creating it leaves no half-made model
+        behind (a file with no tables at all, from an interrupted creation by an older
+        version, holds nothing learned and is built afresh). A directory, a missing folder
+        or a file that cannot be written is refused before anything is learned."""
+        actions = tuple(actions)
+        if os.path.isdir(path):
+            raise ModelFileError(f'{path} is a directory, not a model file')
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise ModelFileError(f'the folder of the model file {path} does not exist')
         exists = os.path.exists(path) and os.path.getsize(path) > 0
         if exists:
             with open(path, 'rb') as f:
                 if f.read(16) != _SQLITE_MAGIC:
                     raise ModelFileError(f'{path} is not an smc_ros model (not an SQLite '
                                          f'database); refusing to use or overwrite it')
+            if cls._blank(path):
+                exists = False
+        if not exists:
+            cls._create_file(path, actions, r_state)
         try:
             conn = sqlite3.connect(path, isolation_level=None)
-            if exists:      # check everything before anything could write to the file
-                ok = conn.execute('PRAGMA quick_check').fetchone()[0]
-                if ok != 'ok':
-                    raise ModelFileError(f'{path} is corrupt ({ok}); refusing to use it')
-                graph = cls._load(path, conn, tuple(actions))
+            # check everything before anything could write to the file
+            ok = conn.execute('PRAGMA quick_check').fetchone()[0]
+            if ok != 'ok':
+                raise ModelFileError(f'{path} is corrupt ({ok}); refusing to use it')
+            graph = cls._load(path, conn, actions)
             conn.execute('PRAGMA journal_mode=WAL')
             conn.execute('PRAGMA synchronous=NORMAL')
             # checkpoints (the WAL copied back into the database, with an fsync) are taken
             # off the decision path by checkpoint(); this is only the backstop
             conn.execute('PRAGMA wal_autocheckpoint=20000')
-            if not exists:
-                cls._create(conn, tuple(actions), r_state)
-                graph = ExperienceGraph(tuple(actions), r_state)
+            cls._touch(path, conn)
         except sqlite3.DatabaseError as exc:
             raise ModelFileError(f'{path} cannot be read as an smc_ros model: {exc}') from None
         return cls(path, conn), graph
+
+    @staticmethod
+    def _blank(path) -> bool:
+        """True for an SQLite file (with its WAL) that holds no table at all."""
+        try:
+            conn = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
+            try:
+                return conn.execute('SELECT COUNT(*) FROM sqlite_master').fetchone()[0] == 0
+            finally:
+                conn.close()
+        except sqlite3.DatabaseError:
+            return False                  # the full checks say what is wrong with it
+
+    @classmethod
+    def _create_file(cls, path, actions, r_state):
+        for stale in glob.glob(glob.escape(path) + '.creating-*'):
+            pid = stale.rsplit('-', 1)[-1]
+            if pid.isdigit() and not _alive(int(pid)):
+                os.remove(stale)          # left by a creation that was killed
+        tmp = f'{path}.creating-{os.getpid()}'
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        try:
+            conn = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                cls._create(conn, actions, r_state)
+            finally:
+                conn.close()
+            os.replace(tmp, path)
+            for suffix in ('-wal', '-shm'):          # of the blank file it replaced
+                if os.path.exists(path + suffix):
+                    os.remove(path + suffix)
+        except OSError as exc:
+            raise ModelFileError(f'cannot create the model file {path}: {exc}') from None
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+
+    @staticmethod
+    def _touch(path, conn):
+        """Record the opening (and so find out now, not at the first epoch, whether the
+        file can be written)."""
+        try:
+            conn.execute('BEGIN IMMEDIATE')
+            conn.execute("INSERT OR REPLACE INTO meta VALUES ('last_opened', "
+                         "strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))")
+            conn.execute('COMMIT')
+        except sqlite3.OperationalError as exc:
+            if conn.in_transaction:
+                conn.execute('ROLLBACK')
+            raise ModelFileError(f'{path} cannot be written ({exc}): learning would be lost; '
+                                 f'make it writable or choose another model_path') from None
 
     @staticmethod
     def _create(conn, actions, r_state):

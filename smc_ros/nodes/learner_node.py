@@ -20,6 +20,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, Range
@@ -34,7 +35,7 @@ from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
 from smc_ros.config import spec, validate_fields
 from smc_ros.models.agent import LearnerConfig, make_agent
-from smc_ros.models.beam_sync import BeamSync
+from smc_ros.models.beam_sync import BeamSync, stamp_problem
 from smc_ros.models.experience_graph import layout
 from smc_ros.models.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
 from smc_ros.models.model_store import ModelStore
@@ -54,6 +55,8 @@ class LearnerNodeConfig:
     graph_frame: str = spec('odom', 'frame id of the smc/graph markers')
     beam_slop: float = spec(0.2, 'longest wait for the beam reading of an image (s)', 0.0,
                             5.0)
+    stamp_tolerance: float = spec(0.5, 'refuse inputs stamped more than this ahead of the '
+                                  'node clock (s)', 0.0, 60.0)
 
     def __post_init__(self):
         validate_fields(self)
@@ -83,7 +86,7 @@ class LearnerNode(Node):
             self.agent = make_agent(primitives, self.lcfg, self.goal, graph=graph,
                                     store=self.store)
         self.watchdog = InputWatchdog(('observation', 'ir_bump'), c.input_timeout)
-        self.sync = BeamSync(self.ncfg.beam_slop)
+        self.sync = BeamSync(self.ncfg.beam_slop, max_age=c.input_timeout)
         self.pub = self.create_publisher(Twist, 'cmd_vel', qos.COMMAND)
         self.pub_status = self.create_publisher(DiagnosticStatus, 'smc/status', qos.SENSOR_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -98,6 +101,7 @@ class LearnerNode(Node):
             self.create_timer(10.0, self.store.checkpoint)
         self.action = None
         self.dropped = 0
+        self.held = 0             # observations not acted on while an input was stale
         self.decisions = 0
         self.decision_ms = 0.0
         self._stale = None
@@ -122,12 +126,23 @@ class LearnerNode(Node):
         self.get_logger().warning(f'dropped {what} ({self.dropped} so far): {exc}',
                                   throttle_duration_sec=2.0)
 
+    def _stamp_refused(self, what, t, now) -> bool:
+        """Drop (counted, logged) an input stamped in the clock's future, or older than
+        ``input_timeout``: it would hold the pairing back or feed the model a stale state."""
+        problem = stamp_problem(t, now, self.ncfg.stamp_tolerance, self.cfg.input_timeout)
+        if problem is not None:
+            self._drop(what, problem)
+        return problem is not None
+
     def _on_observation(self, msg: PointCloud2):
         try:
             obs = cloud_to_observation(msg)
         except ValueError as exc:
             return self._drop('observation', exc)
-        self.watchdog.seen('observation', self._now())
+        now = self._now()
+        if self._stamp_refused('observation', obs.stamp, now):
+            return
+        self.watchdog.seen('observation', now)
         for t, o, beam in self.sync.add_observation(obs.stamp, obs):
             self._decide(t, o, beam)
 
@@ -136,14 +151,20 @@ class LearnerNode(Node):
             broken = range_to_beam(msg)
         except ValueError as exc:
             return self._drop('ir_bump reading', exc)
-        self.watchdog.seen('ir_bump', self._now())
+        now = self._now()
         t = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self._stamp_refused('ir_bump reading', t, now):
+            return
+        self.watchdog.seen('ir_bump', now)
         for t_obs, o, beam in self.sync.add_beam(t, broken):
             self._decide(t_obs, o, beam)
 
     # --- deciding --------------------------------------------------------------------------
 
     def _decide(self, t, obs, beam):
+        if self._hold_still(self.watchdog.stale(self._now())):
+            self.held += 1            # cmd_vel is zero: nothing the robot does now is learned
+            return
         t0 = time.perf_counter()
         if self.agent is None:
             self.action = self.policy.act(t)
@@ -175,18 +196,28 @@ class LearnerNode(Node):
                           links=a.graph.num_links, epochs=a.epochs,
                           value=f'{values[s]:.4f}' if s is not None else '-',
                           goals=a.goals_reached, episode=a.episode)
-        fields.update(decision_ms=f'{self.decision_ms:.3f}', dropped=self.dropped)
+        fields.update(decision_ms=f'{self.decision_ms:.3f}', dropped=self.dropped,
+                      unpaired=self.sync.dropped, held=self.held)
         level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
         return status_message(f'{self.get_name()}: learner', fields, level)
 
-    def _tick(self):
-        stale = self.watchdog.stale(self._now())
+    def _hold_still(self, stale) -> bool:
+        """Track the inputs' freshness; True while any is stale. Going stale interrupts the
+        epoch in progress (the robot stops, so the chosen action is not what it does)."""
         if stale != self._stale:
             if stale:
-                self.get_logger().warning(f'inputs stale ({", ".join(stale)}): holding still')
-            else:
+                self.get_logger().warning(f'inputs stale ({", ".join(stale)}): holding still, '
+                                          'the epoch in progress dropped')
+                if self.agent is not None:
+                    self.agent.interrupt()
+                self.action = None
+            elif self._stale is not None:
                 self.get_logger().info('inputs fresh: acting')
             self._stale = stale
+        return bool(stale)
+
+    def _tick(self):
+        stale = self._hold_still(self.watchdog.stale(self._now()))
         if stale or self.action is None or self.action.name == 'stop':
             self.pub.publish(zero_twist())
             return
@@ -209,7 +240,12 @@ class LearnerNode(Node):
         self.pub_diag.publish(arr)
 
     def on_shutdown(self):
+        """Stop the robot: a zero twist, waited for until the subscribers (reliable, as
+        the base's driver is) have it, at most 0.5 s."""
+        self.action = None
         self.pub.publish(zero_twist())
+        self.pub.wait_for_all_acked(Duration(seconds=0.5))
+        self.get_logger().info('stopping: zero twist sent on cmd_vel')
 
     def destroy_node(self):
         if self.store is not None:

@@ -191,12 +191,16 @@ def main(argv=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from smc_ros.nodes.learner_node import LearnerNode
     from smc_ros.nodes.perception_node import PerceptionNode
     from smc_sim.node import SimNode
 
-    rclpy.init(args=['--ros-args', '--params-file', params])
+    # without rclpy's SIGINT handler: Ctrl-C raises KeyboardInterrupt with the context still
+    # valid, so the learner can send its zero twist before the nodes go
+    rclpy.init(args=['--ros-args', '--params-file', params],
+               signal_handler_options=SignalHandlerOptions.NO)
     overrides = [Parameter('real_time_factor', value=float(args.real_time_factor))]
     seeds = [] if args.seed is None else [Parameter('seed', value=int(args.seed))]
     learner_seed = [] if args.seed is None else [Parameter('learner.seed', value=int(args.seed))]

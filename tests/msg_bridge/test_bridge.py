@@ -138,3 +138,40 @@ def test_bad_observation_clouds_are_clear_errors():
                           point_step=msg.point_step, data=msg.data)
     with pytest.raises(ValueError, match='lacks field'):
         cloud_to_observation(missing)
+
+
+@pytest.mark.parametrize('field, value', [('u', 1e38), ('v', -0.5), ('area', 2.0),
+                                          ('hue', 400.0), ('saturation', -1.0)])
+def test_observation_values_outside_their_range_are_refused(field, value):
+    import dataclasses
+
+    from std_msgs.msg import Header
+    c = dataclasses.replace(_obs().components[0], **{field: value})
+    msg = observation_to_cloud(ColourObservation(1.0, (c,)), Header())
+    with pytest.raises(ValueError, match=f"field '{field}' must be in"):
+        cloud_to_observation(msg)
+
+
+def test_a_cloud_whose_size_says_no_points_but_carries_data_is_refused():
+    from std_msgs.msg import Header
+    msg = observation_to_cloud(_obs(), Header())
+    msg.height = 0
+    with pytest.raises(ValueError, match='0 points'):
+        cloud_to_observation(msg)
+
+
+def test_a_point_step_shorter_than_the_fields_is_refused():
+    from std_msgs.msg import Header
+    msg = observation_to_cloud(_obs(), Header())
+    msg.point_step = 8
+    with pytest.raises(ValueError, match='point_step'):
+        cloud_to_observation(msg)
+
+
+@pytest.mark.parametrize('lo, hi', [(0.2, 0.3), (math.nan, math.nan), (0.0, 0.0),
+                                    (math.inf, math.inf)])
+def test_a_beam_that_is_not_fixed_distance_is_refused(lo, hi):
+    msg = beam_to_range(True)
+    msg.min_range, msg.max_range = lo, hi
+    with pytest.raises(ValueError, match='fixed-distance'):
+        range_to_beam(msg)

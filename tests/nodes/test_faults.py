@@ -1,0 +1,155 @@
+"""Faults from outside the learner node: bad stamps, a silent sensor, stopping while driving.
+
+A probe node in the test plays the robot's sensors: ``/clock`` (sim time), ``ir_bump`` at
+50 Hz and ``smc/observation`` at 10 Hz, one coloured component sweeping across the image
+so the learner keeps changing state (and so deciding). The learner runs as its own process
+with ``config/sim.yaml`` (``use_sim_time: true``), as in the field.
+"""
+
+import signal
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def _fields(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+class FakeSensors:
+    """Publishes clock, beam and observations from the probe's own timer."""
+
+    def __init__(self, probe):
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import PointCloud2, Range
+
+        from smc_msg_bridge import qos
+        self.probe = probe
+        self.pub_clock = probe.create_publisher(Clock, '/clock', 10)
+        self.pub_beam = probe.create_publisher(Range, 'ir_bump', qos.SENSOR_PUB)
+        self.pub_obs = probe.create_publisher(PointCloud2, 'smc/observation', qos.SENSOR_PUB)
+        self.t0 = time.monotonic()
+        self.ticks = 0
+        self.beam_on = True
+        self.extra = []          # (stamp seconds) observations to send once, out of turn
+        probe.create_timer(0.02, self._tick)
+
+    def now(self) -> float:
+        return 100.0 + time.monotonic() - self.t0        # sim time, well away from 0
+
+    def _tick(self):
+        from builtin_interfaces.msg import Time
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Header
+
+        from smc_msg_bridge.beam import beam_to_range
+        from smc_msg_bridge.observation import observation_to_cloud
+        from smc_ros.perception.observation import ColourComponent, ColourObservation, ros_time
+        t = self.now()
+        sec, nsec = ros_time(t)
+        stamp = Time(sec=sec, nanosec=nsec)
+        self.pub_clock.publish(Clock(clock=stamp))
+        if self.beam_on:
+            self.pub_beam.publish(beam_to_range(False, stamp))
+        self.ticks += 1
+        if self.ticks % 5 == 0:
+            u = 0.05 + 0.9 * ((self.ticks // 5) % 10) / 9       # a new state each time
+            comp = ColourComponent(0, 0.0, 0.9, 0.8, u, 0.5, 0.02, 0.1, 0.1)
+            self.pub_obs.publish(observation_to_cloud(
+                ColourObservation(t, (comp,)), Header(stamp=stamp, frame_id='camera')))
+        while self.extra:
+            ts = self.extra.pop()
+            sec, nsec = ros_time(ts) if ts < 2 ** 31 else (2 ** 31 - 1, 0)
+            comp = ColourComponent(0, 0.0, 0.9, 0.8, 0.5, 0.5, 0.02, 0.1, 0.1)
+            self.pub_obs.publish(observation_to_cloud(
+                ColourObservation(ts, (comp,)),
+                Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera')))
+
+
+@pytest.fixture
+def learner_rig(start_node, probe):
+    """(probe, sensors, learner process, statuses, cmds): the learner deciding on fakes."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import Twist
+
+    from smc_msg_bridge import qos
+    statuses, cmds, diags = [], [], []
+    probe.create_subscription(DiagnosticStatus, 'smc/status',
+                              lambda m: statuses.append((time.monotonic(), _fields(m))),
+                              qos.SENSOR_SUB)
+    probe.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m)),
+                              qos.COMMAND)
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: diags.append(_fields(m.status[0])), 10)
+    sensors = FakeSensors(probe)
+    learner = start_node('smc_ros.nodes.learner_node')
+    probe.spin_until(lambda: len(statuses) >= 10, 40, 'the learner deciding')
+    return probe, sensors, learner, statuses, cmds, diags
+
+
+@pytest.mark.parametrize('ahead', [10.0, 2.0 ** 31])
+def test_an_observation_stamped_in_the_future_is_refused_and_freezes_nothing(learner_rig,
+                                                                           ahead):
+    probe, sensors, learner, statuses, _, _ = learner_rig
+    sensors.extra.append(sensors.now() + ahead)
+    t_sent = time.monotonic()
+    probe.spin_until(lambda: 'in the future' in learner.log(), 10, 'the refusal logged')
+    # decisions go on at once: the next ones come within a second of the outlier
+    probe.spin_until(lambda: sum(t > t_sent for t, _ in statuses) >= 5, 3,
+                     'decisions after the outlier')
+    assert int(statuses[-1][1]['dropped']) >= 1
+
+
+def test_a_silent_beam_stops_the_robot_and_teaches_the_model_nothing(learner_rig):
+    probe, sensors, learner, statuses, cmds, diags = learner_rig
+    probe.spin_until(lambda: len(diags) >= 2, 5, 'diagnostics')
+    sensors.beam_on = False
+    t_off = time.monotonic()
+    probe.spin_until(lambda: 'inputs stale (ir_bump)' in learner.log(), 5, 'the beam going '
+                     'stale (input_timeout 1.0 s, config/sim.yaml)')
+    probe.spin_for(1.2)                          # a /diagnostics (1 Hz) from after that
+    epochs_held = int(diags[-1]['epochs'])
+    probe.spin_for(3.0)
+    late = [m for t, m in cmds if t > t_off + 1.3]
+    assert late and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in late)
+    assert int(diags[-1]['epochs']) == epochs_held, 'epochs learned while held still'
+    assert 'inputs stale (ir_bump)' in learner.log()
+    sensors.beam_on = True
+    t_on = time.monotonic()
+    probe.spin_until(lambda: sum(t > t_on for t, _ in statuses) >= 5, 10, 'acting again')
+    assert int(statuses[-1][1]['held']) > 0
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_stopping_a_driving_learner_puts_a_zero_twist_on_cmd_vel(learner_rig, sig):
+    probe, sensors, learner, statuses, cmds, _ = learner_rig
+
+    def moving():
+        return cmds and (cmds[-1][1].linear.x != 0.0 or cmds[-1][1].angular.z != 0.0)
+
+    probe.spin_until(moving, 20, 'the learner driving')
+    learner.signal(sig)
+    t_sig = time.monotonic()
+    assert learner.proc.wait(10) == 0
+    probe.spin_for(0.5)
+    after = [m for t, m in cmds if t > t_sig]
+    assert after, 'nothing on cmd_vel after the signal'
+    assert after[-1].linear.x == 0.0 and after[-1].angular.z == 0.0
+    log = learner.log()
+    assert 'zero twist sent' in log and 'Traceback' not in log and 'RCLError' not in log
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_the_sim_stops_cleanly_on_a_signal(start_node, probe, sig):
+    from sensor_msgs.msg import Image
+
+    from smc_msg_bridge import qos
+    images = []
+    probe.create_subscription(Image, 'camera/image_raw', images.append, qos.IMAGE_SUB)
+    sim = start_node('smc_sim.node')
+    probe.spin_until(lambda: len(images) >= 3, 30, 'camera images')
+    sim.signal(sig)
+    assert sim.proc.wait(10) == 0
+    assert 'Traceback' not in sim.log() and 'RCLError' not in sim.log()
