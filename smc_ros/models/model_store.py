@@ -22,6 +22,7 @@ import glob
 import json
 import math
 import os
+import re
 import sqlite3
 
 from .experience_graph import ExperienceGraph, Prototype
@@ -110,12 +111,13 @@ class ModelStore:
     @classmethod
     def _create_file(cls, path, actions, r_state):
         for stale in glob.glob(glob.escape(path) + '.creating-*'):
-            pid = stale.rsplit('-', 1)[-1]
-            if pid.isdigit() and not _alive(int(pid)):
+            m = re.search(r'\.creating-(\d+)(-journal|-wal|-shm)?$', stale)
+            if m and not _alive(int(m.group(1))):
                 os.remove(stale)          # left by a creation that was killed
         tmp = f'{path}.creating-{os.getpid()}'
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        for leftover in (tmp, tmp + '-journal'):
+            if os.path.exists(leftover):
+                os.remove(leftover)
         try:
             conn = sqlite3.connect(tmp, isolation_level=None)
             try:

@@ -15,7 +15,7 @@ from smc_ros.models.model_store import ModelFileError, ModelStore, read_links
 ACTIONS = ('forward', 'backward', 'rotate_left', 'rotate_right')
 
 # a learner's first moments: create the file, then commit epochs as fast as it can
-_CHILD = r'''
+_CHILD = r"""
 import sys
 from smc_ros.models.experience_graph import ExperienceGraph, Prototype
 from smc_ros.models.model_store import ModelStore
@@ -27,7 +27,7 @@ for i in range(10 ** 6):
     link = graph.record(0, 0, s, 0.1)
     k += 1
     store.commit_epoch(graph, link, k, 0.1 * k, 1, 0.1)
-''' % (ACTIONS,)
+""" % (ACTIONS,)
 
 
 def test_a_kill_at_any_moment_of_creation_leaves_a_usable_file(tmp_path):
