@@ -14,6 +14,16 @@ IMAGE_PUB = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE,
 SENSOR_SUB = qos_profile_sensor_data
 IMAGE_SUB = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT,
                        history=HistoryPolicy.KEEP_LAST)
+
+
+def image_sub(reliability: str, depth: int) -> QoSProfile:
+    """The perception node's image subscription. Best-effort loses large frames between
+    processes (a 640x480 rgb8 frame is 60 fragments; one lost fragment loses the frame), so
+    the node subscribes reliable by default: it then needs a reliable publisher, as every
+    camera driver and our sim are."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE if reliability == 'reliable'
+                      else ReliabilityPolicy.BEST_EFFORT)
 COMMAND = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
 CLOCK_PUB = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

@@ -13,18 +13,28 @@
 #include <stdint.h>
 #include <string.h>
 
+/* A C-contiguous buffer of `itemsize`-byte elements of struct code `code` (an int64 'q'
+ * also as 'l'), in this machine's byte order; else a TypeError naming it. */
 static int
-buf(PyObject *obj, Py_buffer *view, Py_ssize_t itemsize, int writable, const char *name)
+buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writable,
+    const char *name)
 {
-    int flags = PyBUF_C_CONTIGUOUS | (writable ? PyBUF_WRITABLE : 0);
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, view, flags) < 0) {
         PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
                      writable ? " writable" : "");
         return -1;
     }
-    if (view->itemsize != itemsize) {
-        PyErr_Format(PyExc_TypeError, "%s has %zd-byte elements, expected %zd", name,
-                     view->itemsize, itemsize);
+    const char *fmt = view->format ? view->format : "B";
+    const char *c = fmt;
+    const uint16_t probe = 1;
+    if (*c == '@' || *c == '=' || (*c == '<' && *(const uint8_t *)&probe == 1))
+        c++;
+    int ok = c[0] != '\0' && c[1] == '\0' && view->itemsize == itemsize &&
+             (c[0] == code || (code == 'q' && c[0] == 'l'));
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "%s has element format '%s' (%zd B), expected '%c' (%zd B)",
+                     name, fmt, view->itemsize, code, itemsize);
         PyBuffer_Release(view);
         return -1;
     }
@@ -43,28 +53,33 @@ sweeps(PyObject *self, PyObject *args)
         return NULL;
     static const char *names[] = {"key", "dst", "w", "R", "cont", "untried", "V", "Q"};
     static const Py_ssize_t sizes[] = {8, 8, 8, 8, 8, 1, 8, 8};
+    static const char codes[] = {'q', 'q', 'd', 'd', 'd', 'B', 'd', 'd'};
     Py_buffer b[8];
     for (int k = 0; k < 8; k++) {
-        if (buf(o[k], &b[k], sizes[k], k >= 6, names[k]) < 0) {
+        if (buf(o[k], &b[k], codes[k], sizes[k], k >= 6, names[k]) < 0) {
             while (k-- > 0)
                 PyBuffer_Release(&b[k]);
             return NULL;
         }
     }
     PyObject *ret = NULL;
-    Py_ssize_t nl = b[0].len / 8, ns = b[3].len / 8, na = num_actions;
+    Py_ssize_t nl = b[0].len / 8, ns = b[3].len / 8, na = num_actions, nsa = 0;
     const int64_t *key = b[0].buf, *dst = b[1].buf;
     const double *w = b[2].buf, *R = b[3].buf, *cont = b[4].buf;
     const uint8_t *untried = b[5].buf;
     double *V = b[6].buf, *Q = b[7].buf, *Vn = NULL;
+    if (na >= 1 && __builtin_mul_overflow(ns, na, &nsa)) {
+        PyErr_Format(PyExc_ValueError, "states x actions overflows (%zd x %zd)", ns, na);
+        goto done;
+    }
     if (na < 1 || max_sweeps < 1 || !(tol > 0) || b[1].len / 8 != nl || b[2].len / 8 != nl ||
-        b[4].len / 8 != ns || b[5].len != ns * na || b[6].len / 8 != ns ||
-        b[7].len / 8 != ns * na) {
+        b[4].len / 8 != ns || b[5].len != nsa || b[6].len / 8 != ns ||
+        b[7].len / 8 != nsa) {
         PyErr_SetString(PyExc_ValueError, "value iteration buffer sizes disagree");
         goto done;
     }
     for (Py_ssize_t l = 0; l < nl; l++)
-        if (key[l] < 0 || key[l] >= ns * na || dst[l] < 0 || dst[l] >= ns) {
+        if (key[l] < 0 || key[l] >= nsa || dst[l] < 0 || dst[l] >= ns) {
             PyErr_SetString(PyExc_ValueError, "a link names a state or action out of range");
             goto done;
         }
@@ -74,7 +89,7 @@ sweeps(PyObject *self, PyObject *args)
     double residual = INFINITY;
     Py_BEGIN_ALLOW_THREADS
     while (done_sweeps < max_sweeps) {
-        memset(Q, 0, (size_t)(ns * na) * sizeof(double));
+        memset(Q, 0, (size_t)nsa * sizeof(double));
         for (Py_ssize_t l = 0; l < nl; l++) {
             const int64_t d = dst[l];
             Q[key[l]] += w[l] * (R[d] + cont[d] * V[d]);

@@ -16,6 +16,17 @@
 
 /* --- buffer helpers ------------------------------------------------------------------- */
 
+/* a * b into *out, or a ValueError naming `what` when it does not fit in Py_ssize_t */
+static int
+checked_mul(Py_ssize_t a, Py_ssize_t b, Py_ssize_t *out, const char *what)
+{
+    if (a < 0 || b < 0 || __builtin_mul_overflow(a, b, out)) {
+        PyErr_Format(PyExc_ValueError, "%s overflows (%zd x %zd)", what, a, b);
+        return -1;
+    }
+    return 0;
+}
+
 static int
 get_buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writable,
         const char *name)
@@ -27,10 +38,16 @@ get_buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writ
         return -1;
     }
     const char *fmt = view->format ? view->format : "B";
-    char last = fmt[strlen(fmt) - 1];
-    int ok = view->itemsize == itemsize &&
-             (last == code || (code == 'q' && last == 'l' && itemsize == 8) ||
-              (code == 'i' && last == 'l' && itemsize == 4));
+    /* one element code, optionally after a byte-order mark that means this machine's
+     * order: '@' and '=' always, '<' on a little-endian host; '>' and '!' never */
+    const char *c = fmt;
+    const uint16_t probe = 1;
+    int little = *(const uint8_t *)&probe == 1;
+    if (*c == '@' || *c == '=' || (*c == '<' && little))
+        c++;
+    int ok = c[0] != '\0' && c[1] == '\0' && view->itemsize == itemsize &&
+             (c[0] == code || (code == 'q' && c[0] == 'l' && itemsize == 8) ||
+              (code == 'i' && c[0] == 'l' && itemsize == 4));
     if (!ok) {
         PyErr_Format(PyExc_TypeError, "%s has element format '%s' (%zd B), expected '%c' (%zd B)",
                      name, fmt, view->itemsize, code, itemsize);
@@ -110,7 +127,11 @@ nearest_args(PyObject *args, char code, Py_ssize_t size, char dist_code, const c
                        {o_dist, &v[3], dist_code, 4, 1, "out_distance"}};
     if (get_all(specs, 4) < 0)
         return -1;
-    Py_ssize_t row = *width * size;
+    Py_ssize_t row;
+    if (checked_mul(*width, size, &row, width_name) < 0) {
+        release_all(specs, 4);
+        return -1;
+    }
     *n = v[0].len / row;
     *nw = v[1].len / row;
     if (v[0].len % row || v[1].len % row || *nw == 0 || v[2].len / 4 != *n ||
@@ -287,9 +308,11 @@ fabmap_dense(PyObject *self, PyObject *args)
                        {o_g, &g, 'd', 8, 0, "generators"}, {o_out, &out, 'd', 8, 1, "out"}};
     if (get_all(specs, 4) < 0)
         return NULL;
-    Py_ssize_t v = t0.len / 8, m = out.len / 8;
+    Py_ssize_t v = t0.len / 8, m = out.len / 8, mv;
     PyObject *ret = NULL;
-    if (v == 0 || t1.len / 8 != v || g.len / 8 != m * v) {
+    if (checked_mul(m, v, &mv, "places x words") < 0)
+        goto done;
+    if (v == 0 || t1.len / 8 != v || g.len / 8 != mv) {
         PyErr_SetString(PyExc_ValueError, "t0, t1, generators and out sizes disagree");
         goto done;
     }
@@ -341,8 +364,11 @@ fabmap_sparse(PyObject *self, PyObject *args)
     int continuous = vals.len > 0;
     const int64_t *ip = ptr.buf;
     const int32_t *wp = words.buf, *kp = pb.buf;
+    Py_ssize_t nkv;
+    if (checked_mul(nk, v, &nkv, "defaults x words") < 0)
+        goto fail;
     if (v == 0 || t1.len / 8 != v || pb.len / 4 != m || ptr.len / 8 != m + 1 || nk == 0 ||
-        (continuous ? (vals.len / 8 != nnz || gdef.len / 8 != nk * v) : delta.len / 8 != v)) {
+        (continuous ? (vals.len / 8 != nnz || gdef.len / 8 != nkv) : delta.len / 8 != v)) {
         PyErr_SetString(PyExc_ValueError, "sparse fabmap buffer sizes disagree");
         goto fail;
     }
@@ -413,7 +439,12 @@ mutual_information(PyObject *self, PyObject *args)
     const int32_t *c = bc.buf;
     float *out = bo.buf;
     double *T = NULL;
-    if (b11.len / 4 != v * v || bo.len / 4 != v * v) {
+    Py_ssize_t vv;
+    if (checked_mul(v, v, &vv, "words x words") < 0) {
+        release_all(specs, 3);
+        return NULL;
+    }
+    if (b11.len / 4 != vv || bo.len / 4 != vv) {
         PyErr_SetString(PyExc_ValueError, "pair counts, counts and out sizes disagree");
         goto fail;
     }

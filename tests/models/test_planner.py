@@ -129,3 +129,19 @@ def test_c_value_iteration_equals_the_numpy_reference(seed):
         assert c.sweeps == ref.sweeps and c.converged == ref.converged
         np.testing.assert_allclose(c.V, ref.V, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(c.Q, ref.Q, rtol=1e-12, atol=1e-15)
+
+
+def test_c_sweeps_refuse_buffers_of_the_wrong_element_type():
+    from smc_ros.models import _planner
+    ns, na = 2, 1
+    key, dst = np.zeros(1, np.int64), np.zeros(1, np.int64)
+    w, R, cont = np.zeros(1), np.zeros(ns), np.ones(ns)
+    untried = np.zeros(ns * na, np.uint8)
+    V, Q = np.zeros(ns), np.zeros(ns * na)
+    # float64 keys have the same size as int64 ones: the format tells them apart
+    with pytest.raises(TypeError, match="key has element format 'd'"):
+        _planner.sweeps(key.astype(float), dst, w, R, cont, untried, 0.5, V, Q, na, 1e-4, 10)
+    with pytest.raises(TypeError, match='format'):
+        _planner.sweeps(key, dst, w.astype('>f8'), R, cont, untried, 0.5, V, Q, na, 1e-4, 10)
+    sweeps, _ = _planner.sweeps(key, dst, w, R, cont, untried, 0.5, V, Q, na, 1e-4, 10)
+    assert sweeps >= 1

@@ -153,3 +153,39 @@ def test_the_sim_stops_cleanly_on_a_signal(start_node, probe, sig):
     sim.signal(sig)
     assert sim.proc.wait(10) == 0
     assert 'Traceback' not in sim.log() and 'RCLError' not in sim.log()
+
+
+def test_a_640x480_camera_at_30_hz_is_perceived_or_every_loss_counted(start_node, probe):
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Image
+
+    from smc_msg_bridge import qos
+    from smc_msg_bridge.image import array_to_image
+    from smc_ros.perception.observation import ros_time
+    diags = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: diags.append(_fields(m.status[0])), 10)
+    pub = probe.create_publisher(Image, 'camera/image_raw', qos.IMAGE_PUB)   # as a driver
+    # wall time (no params file, so no use_sim_time): nothing here publishes /clock
+    perception = start_node('smc_ros.nodes.perception_node', params_file=None)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'perception subscribing')
+    frame = np.zeros((480, 640, 3), np.uint8)
+    frame[200:280, 300:340] = (230, 20, 20)
+    sent, t0 = [0], time.monotonic()
+
+    def publish():
+        if sent[0] < 150:                 # 5 s at 30 Hz
+            sec, nsec = ros_time(1.0 + sent[0] / 30)
+            from builtin_interfaces.msg import Time
+            pub.publish(array_to_image(frame, 'rgb8', Time(sec=sec, nanosec=nsec), 'camera'))
+            sent[0] += 1
+
+    probe.create_timer(1 / 30, publish)
+    probe.spin_until(lambda: sent[0] >= 150, 20, '150 frames sent')
+    probe.spin_until(lambda: diags and int(diags[-1]['frames']) + int(diags[-1]['lost']) >=
+                     149, 10, 'every frame perceived or counted lost')
+    frames, lost = int(diags[-1]['frames']), int(diags[-1]['lost'])
+    print(f'640x480 at 30 Hz: {frames} of 150 perceived, {lost} counted lost, '
+          f'{time.monotonic() - t0:.1f} s')
+    assert perception.proc.poll() is None

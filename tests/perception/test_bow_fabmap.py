@@ -261,3 +261,19 @@ def test_c_sources_compile_with_warnings_as_errors(tmp_path, source):
                           '-I', sysconfig.get_paths()['include'],
                           '-o', str(tmp_path / 'x.o')], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
+
+
+def test_c_boundary_refuses_foreign_byte_order_and_overflowing_sizes():
+    words = np.zeros((2, 8), np.float32)
+    out_i, out_d = np.zeros(1, np.int32), np.zeros(1, np.float32)
+    # a big-endian float32 has the right size and the right last letter: still refused
+    with pytest.raises(TypeError, match="format '>f'"):
+        _bow.l2_nearest(np.zeros(8, '>f4'), words, 8, out_i, out_d)
+    with pytest.raises(TypeError, match='format'):
+        _bow.fabmap_dense(np.zeros(4, '>f8'), np.zeros(4), np.zeros(8), np.zeros(2))
+    # a width whose row size wraps Py_ssize_t is a clear error, not a crash
+    with pytest.raises(ValueError, match='overflows'):
+        _bow.l2_nearest(np.zeros(8, np.float32), words, 2 ** 62, out_i, out_d)
+    # little-endian spelled out is this machine's order (x86, ARM): accepted
+    _bow.l2_nearest(np.zeros(8, '<f4'), words, 8, out_i, out_d)
+    assert out_i[0] == 0
