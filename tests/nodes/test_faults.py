@@ -156,8 +156,8 @@ def test_the_sim_stops_cleanly_on_a_signal(start_node, probe, sig):
 
 
 def test_a_640x480_camera_at_30_hz_is_perceived_or_every_loss_counted(start_node, probe):
-    import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray
+    import numpy as np
     from sensor_msgs.msg import Image
 
     from smc_msg_bridge import qos
@@ -183,8 +183,11 @@ def test_a_640x480_camera_at_30_hz_is_perceived_or_every_loss_counted(start_node
 
     probe.create_timer(1 / 30, publish)
     probe.spin_until(lambda: sent[0] >= 150, 20, '150 frames sent')
-    probe.spin_until(lambda: diags and int(diags[-1]['frames']) + int(diags[-1]['lost']) >=
-                     149, 10, 'every frame perceived or counted lost')
+    try:
+        probe.spin_until(lambda: diags and int(diags[-1]['frames']) +
+                         int(diags[-1]['lost']) >= 149, 10, 'frames perceived or counted lost')
+    except AssertionError as exc:
+        raise AssertionError(f'{exc}; last diagnostics {diags[-1:]}') from None
     frames, lost = int(diags[-1]['frames']), int(diags[-1]['lost'])
     print(f'640x480 at 30 Hz: {frames} of 150 perceived, {lost} counted lost, '
           f'{time.monotonic() - t0:.1f} s')
