@@ -16,6 +16,7 @@ run.
 import contextlib
 import importlib
 import os
+import re
 import signal
 import threading
 import time
@@ -36,17 +37,29 @@ class BagError(ValueError):
     """A bag cannot be written or read as asked."""
 
 
+# a bag names the types of its topics; only message packages are imported for them, never
+# whatever module a (possibly hostile) bag file names
+_MESSAGE_PACKAGE = re.compile(r'^[a-z][a-z0-9_]*_(msgs|interfaces)$')
+_KNOWN_PACKAGES = {'rosgraph_msgs', 'builtin_interfaces', 'rcl_interfaces', 'std_msgs'}
+_NAME = re.compile(r'^[A-Z][A-Za-z0-9]*$')
+
+
 def message_class(msgtype: str):
-    """The rclpy message class of ``'pkg/msg/Name'`` (or ``'pkg/Name'``)."""
+    """The rclpy message class of ``'pkg/msg/Name'`` (or ``'pkg/Name'``), from a message
+    package (``*_msgs``, ``*_interfaces``) only."""
     parts = msgtype.split('/')
     if len(parts) == 2:
         parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3 or not all(parts):
+    if len(parts) != 3 or parts[1] != 'msg' or not _NAME.match(parts[2]) or not (
+            parts[0] in _KNOWN_PACKAGES or _MESSAGE_PACKAGE.match(parts[0])):
         raise BagError(f'not a ROS 2 message type: {msgtype!r}')
     try:
-        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+        cls = getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
     except (ImportError, AttributeError):
         raise BagError(f'message type {msgtype} is not installed here') from None
+    if not hasattr(type(cls), '__import_type_support__'):
+        raise BagError(f'{msgtype} is not a ROS 2 message class')
+    return cls
 
 
 def _absolute(name: str) -> str:

@@ -141,7 +141,11 @@ class _EpochAgent(ABC):
         self._learn(self.s_k, self.a_k, s, d)
         if self.store is not None:
             self.store.commit_epoch(self.graph, link, self.epochs, t, self.episode, d)
-        if self.goal.reached(*o):
+        # the goal is a function of the state, as the planner sees it (its prototype), not
+        # of this observation: otherwise a state near the goal's edge is a goal in one and
+        # not in the other, and the planner never credits the link that reached it
+        p = self.graph.prototypes[s]
+        if self.goal.reached(p.v, p.x, p.y, p.h):
             self.goals_reached += 1
             self.at_goal = True
             self.goal_time = t

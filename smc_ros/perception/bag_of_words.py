@@ -208,6 +208,9 @@ class HammingIndex:
         dist = np.empty(len(desc), np.int32)
         _bow.hamming_nearest_ivf(desc, self.coarse, self.offsets, self.members, self.words,
                                  desc.shape[1], self.nprobe, idx, dist)
+        miss = idx < 0                    # every probed list empty: search all the words
+        if miss.any():
+            idx[miss], dist[miss] = hamming_nearest(desc[miss], self.words)
         return idx, dist
 
     def nearest_numpy(self, desc):
@@ -220,6 +223,8 @@ class HammingIndex:
             probes = np.argsort(dc[i], kind='stable')[:self.nprobe]
             cand = np.concatenate([self.members[self.offsets[p]:self.offsets[p + 1]]
                                    for p in probes])
+            if len(cand) == 0:            # as the C path: all the words
+                cand = np.arange(len(self.words))
             d = hamming_distances_numpy(desc[i:i + 1], self.words[cand])[0]
             best = d.min()
             out_i[i] = cand[d == best].min()

@@ -237,6 +237,12 @@ class SparsePlaces:
     def num_places(self) -> int:
         return len(self.place_default)
 
+    @property
+    def continuous(self) -> bool:
+        """The many-observation form (no single ``present`` generator), even when no place
+        differs from its default row (``values`` then empty)."""
+        return self.present is None
+
     @classmethod
     def from_observations(cls, Zl, tree: ChowLiuTree, pzge=0.39, pzgne=0.0):
         """One place per row of the binary matrix ``Zl`` (FabMap2's setting)."""
@@ -268,8 +274,7 @@ class SparsePlaces:
         """The full M x V generator matrix (for the dense path and the tests)."""
         G = self.defaults[self.place_default].copy()
         rows = np.repeat(np.arange(self.num_places), np.diff(self.indptr))
-        G[rows, self.words] = self.values if self.values is not None and len(self.values) \
-            else self.present[self.words]
+        G[rows, self.words] = self.values if self.continuous else self.present[self.words]
         return G
 
 
@@ -277,7 +282,7 @@ def _sparse_inputs(t0, t1, places: SparsePlaces):
     t0, t1 = np.asarray(t0, np.float64), np.asarray(t1, np.float64)
     d = t1 - t0
     base = np.log(t0[None, :] + places.defaults * d[None, :]).sum(axis=1)
-    continuous = places.values is not None and len(places.values) > 0
+    continuous = places.continuous
     if continuous:
         delta = np.empty(0)
     else:
@@ -303,6 +308,9 @@ def loglik_sparse(t0, t1, places: SparsePlaces) -> np.ndarray:
     """log p(Z|L) of every place from its sparse form, exactly, in C."""
     t0, t1, base, delta, continuous = _sparse_inputs(t0, t1, places)
     out = np.empty(places.num_places)
+    if continuous and len(places.words) == 0:
+        continuous = False            # no listed word: every place is its default row, base
+        delta = np.zeros(len(t0))
     values = np.ascontiguousarray(places.values if continuous else np.empty(0), np.float64)
     defaults = np.ascontiguousarray(places.defaults if continuous else np.empty(0), np.float64)
     _bow.fabmap_sparse(np.ascontiguousarray(base), np.ascontiguousarray(delta, np.float64),
@@ -325,7 +333,7 @@ class InvertedPlaces:
     """
 
     def __init__(self, places: SparsePlaces, tree: ChowLiuTree, pzge=0.39, pzgne=0.0):
-        if places.values is not None and len(places.values):
+        if places.continuous:
             raise ValueError('the inverted index holds single-observation (binary) places')
         self.places, self.tree, self.pzge, self.pzgne = places, tree, pzge, pzgne
         v = len(tree.parent)

@@ -83,6 +83,28 @@ def test_epochs_on_state_change_and_after_d_max():
     assert not agent.at_goal and agent.s_k is None and agent.goal_time is None
 
 
+def test_the_agent_stops_exactly_in_the_states_the_planner_calls_goals():
+    goal = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
+    agent = SMDPAgent(default_primitives(), LearnerConfig(epsilon=0.0, r_state=0.05), goal)
+    agent.step(0.0, seen(0.5, 0.40), False)
+    agent.step(1.0, seen(0.5, 0.74), False)      # a new state, 0.11 from the goal: a goal
+    assert agent.at_goal
+    agent.reset_episode()
+    agent.step(2.0, seen(0.5, 0.40), False)
+    # 0.15 from the goal, but within r_state of the goal state's prototype: that state
+    agent.step(3.0, seen(0.5, 0.70), False)
+    _, terminal = goal.rewards(*agent.graph.prototype_arrays())
+    assert agent.at_goal == bool(terminal[agent.current_state]) is True
+    # and the other way: an observation inside the radius (0.115 away), in a state whose
+    # prototype is not (0.15 away): the planner's view wins, the robot does not stop
+    agent = SMDPAgent(default_primitives(), LearnerConfig(epsilon=0.0, r_state=0.05), goal)
+    agent.step(0.0, seen(0.5, 0.40), False)
+    agent.step(1.0, seen(0.5, 0.70), False)
+    s = agent.current_state
+    agent.step(2.0, seen(0.5, 0.735), False)
+    assert agent.current_state == s and not agent.at_goal
+
+
 @pytest.mark.parametrize('epoch_cost', [0.0, 0.5])
 def test_the_smdp_agent_exploits_what_it_learned(epoch_cost):
     """After the goal was reached once by one action, the agent chooses it again; the

@@ -105,3 +105,19 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     # stamped inside the recorded run's simulated time
     assert states >= 2 and epochs >= 2, (states, epochs, learner.log()[-2000:])
     assert t_first - 0.5 <= t_min <= t_max <= t_last + 0.5, (t_min, t_max, t_first, t_last)
+
+
+@pytest.mark.parametrize('msgtype', ['os/msg/system', 'subprocess/Popen', 'sensor_msgs/srv/X',
+                                     'sensor_msgs/msg/__loader__', 'not a type'])
+def test_a_bag_cannot_make_us_import_what_is_not_a_message_package(msgtype):
+    from smc_msg_bridge.bag import BagError, message_class
+    with pytest.raises(BagError, match='not a ROS 2 message type'):
+        message_class(msgtype)
+
+
+def test_message_types_of_the_common_interfaces_resolve():
+    from sensor_msgs.msg import Image
+
+    from smc_msg_bridge.bag import message_class
+    assert message_class('sensor_msgs/msg/Image') is Image
+    assert message_class('sensor_msgs/Image') is Image

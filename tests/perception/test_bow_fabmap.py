@@ -228,6 +228,22 @@ def test_dense_sparse_and_numpy_likelihoods_agree(density):
     np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, cont), ref, rtol=1e-9)
 
 
+def test_many_observation_places_that_never_differ_from_their_default_row():
+    # e.g. states whose every observation was empty: no listed word at all
+    rng = np.random.default_rng(3)
+    Z, _ = sample_tree_data(rng, 40, 200, flip=0.3)
+    tree = fm.train_chow_liu(Z)
+    counts = np.array([1, 2, 3])
+    G = fm.absent_generators(tree, 3)[counts]
+    places = fm.SparsePlaces.from_generators(G, counts, tree)
+    assert len(places.words) == 0 and places.continuous
+    np.testing.assert_allclose(places.dense(), G)
+    t0, t1 = fm.query_terms(Z[0], tree)
+    ref = fm.loglik_dense_numpy(t0, t1, G)
+    np.testing.assert_allclose(fm.loglik_sparse(t0, t1, places), ref, rtol=1e-12)
+    np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, places), ref, rtol=1e-12)
+
+
 def test_the_right_place_wins_and_a_new_scene_is_new():
     rng = np.random.default_rng(11)
     v = 300
@@ -277,3 +293,16 @@ def test_c_boundary_refuses_foreign_byte_order_and_overflowing_sizes():
     # little-endian spelled out is this machine's order (x86, ARM): accepted
     _bow.l2_nearest(np.zeros(8, '<f4'), words, 8, out_i, out_d)
     assert out_i[0] == 0
+
+
+def test_an_index_whose_probed_lists_are_empty_still_finds_the_nearest_word():
+    rng = np.random.default_rng(2)
+    words = rng.integers(0, 256, (50, 32), dtype=np.uint8)
+    coarse = np.vstack([words[:1], np.zeros((1, 32), np.uint8)])
+    # centre 1 has an empty list; a query equal to it probes only that list
+    index = bow.HammingIndex(words, coarse, np.array([0, 50, 50], np.int32),
+                             np.arange(50, dtype=np.int32), nprobe=1)
+    q = np.zeros((1, 32), np.uint8)
+    exact = bow.hamming_nearest(q, words)
+    for got in (index.nearest(q), index.nearest_numpy(q)):
+        assert got[0][0] == exact[0][0] >= 0 and got[1][0] == exact[1][0]
