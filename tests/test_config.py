@@ -8,13 +8,29 @@ from smc_ros.models.exploration import ExplorerConfig
 from smc_ros.perception.colour import ColourConfig
 
 
-def test_the_core_reads_the_nodes_parameter_file():
-    params = load_node_params(CONFIG, 'learner_node')
-    assert params['use_sim_time'] is True and params['rate'] == 10.0
+def test_the_core_reads_a_nodes_parameter_file(tmp_path):
+    # values that differ from every default, so only reading the file can produce them
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    rate: 4.0\n'
+                 'learner_node:\n  ros__parameters:\n    rate: 7\n    hold_max: 9.5\n'
+                 '    primitive_names: [a, b]\n    primitive_v: [0.1, -0.1]\n'
+                 '    primitive_omega: [0.0, 0.0]\n'
+                 'perception_node:\n  ros__parameters:\n    colour:\n      hue_bins: 9\n')
+    params = load_node_params(str(f), 'learner_node')
+    assert params['use_sim_time'] is True and params['rate'] == 7      # node over /**
     cfg = from_params(ExplorerConfig, params)
-    assert cfg.rate == 10.0 and cfg.hold_max == 3.0
-    colour = from_params(ColourConfig, load_node_params(CONFIG, 'perception_node'), 'colour.')
-    assert colour.hue_bins == 12
+    assert (cfg.rate, cfg.hold_max) == (7.0, 9.5) and isinstance(cfg.rate, float)
+    assert [p.name for p in cfg.primitives()] == ['a', 'b']
+    assert ExplorerConfig().rate != 7.0 and ExplorerConfig().hold_max != 9.5
+    colour = from_params(ColourConfig, load_node_params(str(f), 'perception_node'), 'colour.')
+    assert colour.hue_bins == 9 != ColourConfig().hue_bins
+    assert load_node_params(str(f), 'sim_node')['rate'] == 4.0          # /** alone
+
+
+def test_the_shipped_parameter_files_make_valid_configurations():
+    for node, cls, prefix in (('learner_node', ExplorerConfig, ''),
+                              ('perception_node', ColourConfig, 'colour.')):
+        from_params(cls, load_node_params(CONFIG, node), prefix)    # raises if invalid
 
 
 def test_a_broken_parameter_file_is_a_clear_error(tmp_path):

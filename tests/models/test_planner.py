@@ -131,6 +131,48 @@ def test_c_value_iteration_equals_the_numpy_reference(seed):
         np.testing.assert_allclose(c.Q, ref.Q, rtol=1e-12, atol=1e-15)
 
 
+def _textbook_value_iteration(links, S, A, R, terminal, gamma, q_untried, epoch_cost, tol):
+    """The module docstring's equation, written out with dicts (shares nothing with the
+    planner): Q(s,a) = sum_s' n/N gamma^(y+c) [R(s') + (1 - terminal(s')) V(s')]."""
+    out = {}
+    for s, a, s2, n, y in links:
+        out.setdefault((s, a), []).append((s2, n, y))
+    V = [0.0] * S
+    while True:
+        Q = [[0.0] * A for _ in range(S)]
+        for s in range(S):
+            for a in range(A):
+                if (s, a) not in out:
+                    Q[s][a] = q_untried
+                    continue
+                N = sum(n for _, n, _ in out[(s, a)])
+                Q[s][a] = sum(n / N * gamma ** (y + epoch_cost) *
+                              (R[s2] + (0.0 if terminal[s2] else V[s2]))
+                              for s2, n, y in out[(s, a)])
+        V2 = [0.0 if terminal[s] else max(Q[s]) for s in range(S)]
+        if max(abs(a - b) for a, b in zip(V, V2)) < tol:
+            return np.array(V2), np.array(Q)
+        V = V2
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_value_iteration_equals_a_textbook_implementation_with_an_epoch_cost(seed):
+    rng = np.random.default_rng(100 + seed)
+    S, A, L = 12, 3, 40
+    src, dst, act = rng.integers(0, S, L), rng.integers(0, S, L), rng.integers(0, A, L)
+    n, y = rng.integers(1, 5, L), rng.uniform(0.1, 5, L)
+    R = np.where(rng.random(S) < 0.2, 1.0, 0.0)
+    terminal = R > 0
+    links = list(zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()))
+    V_ref, Q_ref = _textbook_value_iteration(links, S, A, R, terminal, 0.9, 0.4, 0.7, 1e-12)
+    plan = value_iteration(src, act, dst, n, y, S, A, R, terminal, 0.9, q_untried=0.4,
+                           tol=1e-12, max_sweeps=10000, epoch_cost=0.7)
+    assert plan.converged
+    np.testing.assert_allclose(plan.V, V_ref, atol=1e-10)
+    live = ~terminal
+    np.testing.assert_allclose(plan.Q[live], Q_ref[live], atol=1e-10)
+
+
 def test_c_sweeps_refuse_buffers_of_the_wrong_element_type():
     from smc_ros.models import _planner
     ns, na = 2, 1

@@ -33,9 +33,15 @@ def test_loop_across_processes(start_node, probe):
     from smc_msg_bridge.observation import cloud_to_observation
     from smc_ros.perception.observation import stamp_seconds
 
-    images, odoms, cmds, observations = [], [], [], []
-    probe.create_subscription(Image, 'camera/image_raw',
-                              lambda m: images.append((time.monotonic(), m)), qos.IMAGE_SUB)
+    images, odoms, cmds, observations, image_stamps = [], [], [], [], set()
+
+    def on_image(m):
+        images.append((time.monotonic(), m))
+        image_stamps.add((m.header.stamp.sec, m.header.stamp.nanosec))
+
+    # reliable, as the perception node: every frame the sim sends is seen here too
+    probe.create_subscription(Image, 'camera/image_raw', on_image,
+                              qos.image_sub('reliable', 10))
     probe.create_subscription(Odometry, 'odom',
                               lambda m: odoms.append((time.monotonic(), m)), qos.SENSOR_SUB)
     probe.create_subscription(Twist, 'cmd_vel',
@@ -61,11 +67,11 @@ def test_loop_across_processes(start_node, probe):
     assert (img.encoding, img.width, img.height) == ('rgb8', 160, 120)
     assert img.header.frame_id == 'camera_optical_frame'
 
-    # the observation carries its image's stamp
-    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in images}
-    obs = observations[-1]
-    assert (obs.header.stamp.sec, obs.header.stamp.nanosec) in stamps or len(observations) > 10
-    cloud_to_observation(obs)       # parses
+    # every observation carries the stamp of an image the sim sent
+    seen = [(o.header.stamp.sec, o.header.stamp.nanosec) for o in observations]
+    assert len(seen) > 10 and all(s in image_stamps for s in seen), \
+        [s for s in seen if s not in image_stamps][:5]
+    cloud_to_observation(observations[-1])       # parses
 
     # 2. odometry moves under the learner's commands
     odoms.clear()

@@ -27,7 +27,11 @@ def test_a_trained_vocabulary_quantises_views_and_recognises_a_revisited_place(v
         for k in range(8):                      # experiment seeds, not the training ones
             obs, _ = world.reset(seed=k)
             places.append(perc.observe(obs['image']).bag(300))
-            obs, *_ = world.step((0.05, 0.0))   # a step on: the same place, slightly moved
+            start = np.array(world.robot_pose())
+            for _ in range(5):                  # 0.5 s on: ~10 cm forward, ~5 deg turned
+                obs, *_ = world.step((0.2, 0.2))
+            moved = np.array(world.robot_pose()) - start
+            assert np.hypot(*moved[:2]) > 0.08 and abs(moved[2]) > 0.07
             queries.append(perc.observe(obs['image']).bag(300))
     finally:
         world.close()

@@ -140,7 +140,18 @@ def test_chow_liu_recovers_the_generating_tree():
     edges = {frozenset((q, int(p))) for q, p in enumerate(tree.parent) if q != p}
     truth = {frozenset((q, int(p))) for q, p in enumerate(parent) if q != p}
     assert edges == truth and len(edges) == 11
-    assert (tree.marginal >= 0.01).all() and (tree.marginal <= 0.99).all()
+    # the tables are the smoothed frequencies, 0.98 f + 0.01, each counted here by hand
+    for q in range(12):
+        p = int(tree.parent[q])
+        assert tree.marginal[q] == pytest.approx(0.98 * Z[:, q].mean() + 0.01, abs=1e-12)
+        if p == q:
+            assert tree.cond1[q] == tree.cond0[q] == tree.marginal[q]
+            continue
+        on, off = Z[:, p], ~Z[:, p]
+        assert tree.cond1[q] == pytest.approx(0.98 * Z[on, q].mean() + 0.01, abs=1e-12)
+        assert tree.cond0[q] == pytest.approx(0.98 * Z[off, q].mean() + 0.01, abs=1e-12)
+        # a word that copies its parent (flip 0.1) is far likelier on when the parent is
+        assert tree.cond1[q] > 0.8 and tree.cond0[q] < 0.2
 
 
 def test_mutual_information_matches_its_definition():
@@ -181,16 +192,20 @@ def test_tiny_case_by_brute_force_enumeration_over_the_generators():
             pe = np.prod([g[q] if e[q] else 1 - g[q] for q in range(5)])
             pz = 1.0
             for q in range(5):
-                s, zp = z[q], z[tree.parent[q]]
-                rate = pzge if e[q] else pzgne
-                pse = rate if s else 1 - rate
-                pqp = tree.cond1[q] if zp else tree.cond0[q]
-                pzs_p = pqp if s else 1 - pqp
-                pz_s = tree.marginal[q] if s else 1 - tree.marginal[q]
-                # the root's conditionals equal its marginal, so this is its detector term
-                beta = (1 - pz_s) * pse * pzs_p
-                alpha = pz_s * (1 - pse) * (1 - pzs_p)
-                pz *= beta / (alpha + beta)
+                # p(z_q = s | e_q, z_p) ∝ p(s | e_q) p(s | z_p) / p(s): the detector and
+                # the tree combined by Bayes' rule (Cummins & Newman 2008, eq. 9),
+                # normalised over both values of s, each factor read from its table
+                zp = z[tree.parent[q]]
+
+                def joint(s):
+                    det = (pzge if e[q] else pzgne) if s else \
+                        (1 - pzge if e[q] else 1 - pzgne)
+                    given_parent = (tree.cond1[q] if zp else tree.cond0[q])
+                    given_parent = given_parent if s else 1 - given_parent
+                    prior = tree.marginal[q] if s else 1 - tree.marginal[q]
+                    return det * given_parent / prior
+
+                pz *= joint(z[q]) / (joint(True) + joint(False))
             p += pe * pz
         assert ll == pytest.approx(math.log(p), rel=1e-12)
         total += p
