@@ -9,7 +9,7 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test bench experiments venv clean
+.PHONY: all demo test bench faults experiments venv clean
 
 all: test
 
@@ -42,6 +42,11 @@ test: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(PY) bench/run.py
+
+# The long fault suite (tests/faults/): SIGKILL storms, 30 stall trials, 10,000 random
+# messages per input topic, a one-hour simulated soak; prints what it measured (~15 min).
+faults: $(VENV)/.installed
+	$(PYTEST) -q -s -m faults tests/faults
 
 # The three Ch.4 studies as the issue measures them: 10 seeds, 20 runs, 120 s (~1.5 h on
 # 2 cores). Results in results/<study>/ (runs.csv, summary.json, plots).

@@ -9,6 +9,7 @@ with ``config/sim.yaml`` (``use_sim_time: true``), as in the field.
 import signal
 import time
 
+from conftest import FakeSensors
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -16,56 +17,6 @@ pytestmark = pytest.mark.ros
 
 def _fields(status):
     return {kv.key: kv.value for kv in status.values}
-
-
-class FakeSensors:
-    """Publishes clock, beam and observations from the probe's own timer."""
-
-    def __init__(self, probe):
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import PointCloud2, Range
-
-        from smc_msg_bridge import qos
-        self.probe = probe
-        self.pub_clock = probe.create_publisher(Clock, '/clock', 10)
-        self.pub_beam = probe.create_publisher(Range, 'ir_bump', qos.SENSOR_PUB)
-        self.pub_obs = probe.create_publisher(PointCloud2, 'smc/observation', qos.SENSOR_PUB)
-        self.t0 = time.monotonic()
-        self.ticks = 0
-        self.beam_on = True
-        self.extra = []          # (stamp seconds) observations to send once, out of turn
-        probe.create_timer(0.02, self._tick)
-
-    def now(self) -> float:
-        return 100.0 + time.monotonic() - self.t0        # sim time, well away from 0
-
-    def _tick(self):
-        from builtin_interfaces.msg import Time
-        from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import Header
-
-        from smc_msg_bridge.beam import beam_to_range
-        from smc_msg_bridge.observation import observation_to_cloud
-        from smc_ros.perception.observation import ColourComponent, ColourObservation, ros_time
-        t = self.now()
-        sec, nsec = ros_time(t)
-        stamp = Time(sec=sec, nanosec=nsec)
-        self.pub_clock.publish(Clock(clock=stamp))
-        if self.beam_on:
-            self.pub_beam.publish(beam_to_range(False, stamp))
-        self.ticks += 1
-        if self.ticks % 5 == 0:
-            u = 0.05 + 0.9 * ((self.ticks // 5) % 10) / 9       # a new state each time
-            comp = ColourComponent(0, 0.0, 0.9, 0.8, u, 0.5, 0.02, 0.1, 0.1)
-            self.pub_obs.publish(observation_to_cloud(
-                ColourObservation(t, (comp,)), Header(stamp=stamp, frame_id='camera')))
-        while self.extra:
-            ts = self.extra.pop()
-            sec, nsec = ros_time(ts) if ts < 2 ** 31 else (2 ** 31 - 1, 0)
-            comp = ColourComponent(0, 0.0, 0.9, 0.8, 0.5, 0.5, 0.02, 0.1, 0.1)
-            self.pub_obs.publish(observation_to_cloud(
-                ColourObservation(ts, (comp,)),
-                Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera')))
 
 
 @pytest.fixture
