@@ -6,6 +6,7 @@ perception_node:
       hue_bins: 12
       min_saturation: 0.5
       min_area: 0.002
+      blur_px: 3            # a real camera's noise splits regions without it (docs/parameters.md)
 
 learner_node:
   ros__parameters:

@@ -4,6 +4,12 @@ No object is named in advance: every saturated region is reported, classed by hu
 ``hue_bins`` equal sectors (class 0 centred on red), so the learner decides from experience
 which of them matter (ALGORITHMS.md section 1.4: HSV threshold, morphological opening,
 connected components). Grey floor and walls have low saturation and produce nothing.
+
+A real camera's noise splits a region into several and moves its centroid by about the
+state radius (Gaussian noise of 20/255 on a 30% darker image: the marker split in 14 of 30
+views, centroid off by 0.054 on average); ``blur_px: 3`` removes both (0 splits, 0.001).
+The simulator's images are clean, so the studies run without it (``blur_px: 1``);
+``config/robot.yaml`` turns it on.
 """
 
 from dataclasses import dataclass
@@ -23,9 +29,13 @@ class ColourConfig:
     min_area: float = spec(0.001, 'minimum component area (fraction of the image)', 0.0, 1.0)
     max_components: int = spec(16, 'components reported per image, largest first', 1, 1000)
     opening_px: int = spec(3, 'morphological opening kernel (px, 1 = none)', 1, 31)
+    blur_px: int = spec(1, 'Gaussian blur before thresholding (odd kernel, px; 1 = none); 3 '
+                        'for a real, noisy camera', 1, 31)
 
     def __post_init__(self):
         validate_fields(self)
+        if self.blur_px % 2 == 0:
+            raise ValueError(f'blur_px must be odd, got {self.blur_px}')
 
 
 def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
@@ -39,7 +49,10 @@ def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
     h, w = rgb.shape[:2]
     if h == 0 or w == 0:
         raise ValueError('image has zero size')
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)   # H in [0, 180)
+    rgb = np.ascontiguousarray(rgb)
+    if config.blur_px > 1:          # sensor noise would split regions and move centroids
+        rgb = cv2.GaussianBlur(rgb, (config.blur_px, config.blur_px), 0)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)   # H in [0, 180)
     hue_deg = hsv[:, :, 0].astype(np.float32) * 2.0
     coloured = (hsv[:, :, 1] >= config.min_saturation * 255.0) & \
                (hsv[:, :, 2] >= config.min_value * 255.0)

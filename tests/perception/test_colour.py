@@ -52,3 +52,22 @@ def test_perceives_the_simulated_marker():
         assert find_components(obs['image']).components == ()
     finally:
         w.close()
+
+
+def test_a_blur_keeps_a_noisy_darker_marker_whole_and_in_place():
+    rng = np.random.default_rng(4)
+    img = np.full((120, 160, 3), 110, np.uint8)
+    img[50:70, 70:86] = (230, 20, 20)                            # the marker, 320 px
+    clean = find_components(img).components[0]
+    hits, shifts = 0, []
+    for _ in range(20):
+        noisy = np.clip(img * 0.7 + rng.normal(0, 20, img.shape), 0, 255).astype(np.uint8)
+        raw = [c for c in find_components(noisy).components if c.label == 0]
+        blurred = [c for c in find_components(noisy, ColourConfig(blur_px=3)).components
+                   if c.label == 0]
+        hits += len(blurred) == 1
+        shifts.append(np.hypot(blurred[0].u - clean.u, blurred[0].v - clean.v))
+        assert len(raw) >= 1
+    assert hits == 20 and max(shifts) < 0.01
+    with pytest.raises(ValueError, match='odd'):
+        ColourConfig(blur_px=4)
