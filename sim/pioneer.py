@@ -7,7 +7,7 @@ Commands are clamped to the manual's limits, 1.4 m/s and 300 deg/s.
 
 The robot carries a forward camera and an infrared break-beam across the opening of a
 gripper at the front (the Pioneer 2-DOF gripper's paddles, fixed open here: gripping is a
-reflex outside the learned model, ALGORITHMS.md section 1.3). The beam is a ray between the
+reflex outside the learned model, docs/algorithms.md section 2). The beam is a ray between the
 paddle tips; it is broken when any body other than the robot crosses it.
 """
 

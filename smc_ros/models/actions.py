@@ -1,6 +1,6 @@
 """Motor primitives: the SMDP's actions, each a constant twist held until the next epoch.
 
-The default set is ALGORITHMS.md section 1.3's {forward, backward, rotate left, rotate
+The default set is docs/algorithms.md section 2's {forward, backward, rotate left, rotate
 right} at 0.15 m/s and 0.4 rad/s; configuration may give any other set.
 """
 

@@ -2,7 +2,7 @@
 
 Every agent has one interface: ``step(t, observation, beam) -> MotorPrimitive`` called at
 camera rate with the observation's stamp ``t`` (seconds), and ``reset_episode()`` between
-runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md 1.3/1.4):
+runs. They share the state generation and the decision-epoch rule (docs/algorithms.md 2-3):
 
 * the observation is o = (v, x, y, h): v = 1 when any coloured component is in view
   (none is named in advance), (x, y) the largest one's centroid, h the IR beam;
@@ -13,7 +13,7 @@ runs. They share the state generation and the decision-epoch rule (ALGORITHMS.md
 
 :class:`SMDPAgent` plans with semi-Markov value iteration (``smc_ros.models.planner``) after every
 epoch (warm-started; each epoch charged ``epoch_cost`` seconds on top of its duration, a
-choice of ours that ALGORITHMS.md does not make: without it the learned policy dithers
+choice of ours that the thesis does not make: without it the learned policy dithers
 between neighbouring states; docs/learner.md has the measurement), explores with
 optimism for untried actions fed through the iteration plus epsilon-greedy, or optionally
 "random until the first success"; ``policy='random'`` makes it the random baseline on the
@@ -50,7 +50,7 @@ class LearnerConfig:
     gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
     epoch_cost: float = spec(0.5, 'seconds charged per decision epoch in the discount '
                              'gamma^(tau + epoch_cost); > 0 stops chains of short hops '
-                             'looking free (0 = the form of ALGORITHMS.md)', 0.0, 60.0)
+                             'looking free (0 = the plain form)', 0.0, 60.0)
     q_untried: float = spec(0.5, 'optimistic value of an untried action', -100.0, 100.0)
     epsilon: float = spec(0.05, 'probability of a random action at an epoch', 0.0, 1.0)
     tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)

@@ -1,4 +1,4 @@
-"""The experience graph of the generative SMDP (thesis Ch.4; ALGORITHMS.md sections 0.5, 1.4).
+"""The experience graph of the generative SMDP (thesis Ch.4; docs/algorithms.md sections 1, 3).
 
 States are generated online from the observation o = (v, x, y, h): v whether a coloured
 component is in view, (x, y) the largest component's normalised image centroid, h the IR

@@ -1,7 +1,7 @@
 """Semi-Markov value iteration on the experience graph, and goal condition functions.
 
 With discount gamma per second and the link's mean transition time y as the duration
-(ALGORITHMS.md section 1.3: E[gamma^tau] ~ gamma^y), for every state s and action a
+(docs/algorithms.md section 4: E[gamma^tau] ~ gamma^y), for every state s and action a
 
     Q(s, a) = sum_s' T(s'|s, a) * gamma^y(s,a,s') * [ R(s') + (1 - terminal(s')) * V(s') ]
     V(s)    = max_a Q(s, a)       (V(s) = 0 for a terminal state: the episode ended there)
@@ -15,7 +15,7 @@ cost of options (Harb et al., AAAI 2018). It is a choice of ours, not the thesis
 ``LearnerConfig.epoch_cost``. An (s, a) never tried has no links; it gets the optimistic value
 ``q_untried`` *inside* the iteration, so optimism propagates to the states that lead to
 untried actions (the kinematic prototype found this clearly better than optimism in the
-current state only, ALGORITHMS.md section 1.4).
+current state only, docs/algorithms.md section 4).
 
 Stopping rule: sweep (synchronous Bellman backups) until max |V_new - V| < ``tol`` or
 ``max_sweeps``; the result says which. Warm start: pass the previous V (new states start

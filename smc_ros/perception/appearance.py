@@ -1,4 +1,4 @@
-"""Appearance features for the natural scenes (thesis Ch.6/7; ALGORITHMS.md section 1.6).
+"""Appearance features for the natural scenes (thesis Ch.6/7; docs/algorithms.md section 6).
 
 MSER regions on the grey image (OpenCV defaults, as OpenFABMAP's settings) become keypoints
 at their centroids with a size from their area; ORB descriptors are computed there (binary,

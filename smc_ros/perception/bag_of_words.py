@@ -1,4 +1,4 @@
-"""Visual vocabularies and nearest-word quantisation (ALGORITHMS.md sections 2.2-2.3).
+"""Visual vocabularies and nearest-word quantisation (docs/algorithms.md section 7).
 
 Binary descriptors (ORB, 32 bytes) are compared by Hamming distance, float descriptors by
 L2. Quantisation runs in C (``smc_ros.perception._bow``: hardware popcount, GIL released)

@@ -2,7 +2,7 @@
 
 No object is named in advance: every saturated region is reported, classed by hue into
 ``hue_bins`` equal sectors (class 0 centred on red), so the learner decides from experience
-which of them matter (ALGORITHMS.md section 1.4: HSV threshold, morphological opening,
+which of them matter (docs/algorithms.md section 5: HSV threshold, morphological opening,
 connected components). Grey floor and walls have low saturation and produce nothing.
 
 A real camera's noise splits a region into several and moves its centroid by about the

@@ -1,4 +1,4 @@
-"""FAB-MAP (Cummins & Newman) as OpenFABMAP implements it, ALGORITHMS.md sections 2.4-2.8,
+"""FAB-MAP (Cummins & Newman) as OpenFABMAP implements it, docs/algorithms.md section 8,
 with OpenFABMAP's notation: ``pzge`` = P(z=1|e=1), ``pzgne`` = P(z=1|e=0).
 
 * :func:`train_chow_liu`: the Chow-Liu tree from binary training BoWs. Pairwise joint counts
@@ -7,11 +7,11 @@ with OpenFABMAP's notation: ``pzge`` = P(z=1|e=1), ``pzgne`` = P(z=1|e=0).
   Probabilities get OpenFABMAP's smoothing (0.98 f + 0.01, so all lie in [0.01, 0.99]).
   The root is the first word of the highest-MI edge.
 * :func:`query_terms`: for a query Z, t_e[q] = p(z_q | e_q = e, z_p(q)) (the sensor-and-tree
-  combination of section 2.6), O(V) per query. Then for any place L with generator
+  combination of docs/algorithms.md section 8), O(V) per query. Then for any place L with generator
   probabilities g_L, log p(Z|L) = sum_q log(t0[q] + g_L[q] (t1[q] - t0[q])).
 * Place models: :func:`generator_from_observation` (OpenFABMAP's naive-Bayes inversion for
   one image) and :func:`update_generator` (the recursive per-word update for a state seen
-  many times, section 2.5, which OpenFABMAP lacks).
+  many times, docs/algorithms.md section 8, which OpenFABMAP lacks).
 * Likelihoods of all places: dense (FabMap1, the reference) and sparse, exact: a place
   differs from a default generator row only at its listed words, so
   log p(Z|L) = base[k_L] + sum over its words of a per-word correction.
@@ -153,7 +153,8 @@ def train_chow_liu(Z) -> ChowLiuTree:
 
 
 def query_terms(z, tree: ChowLiuTree, pzge=0.39, pzgne=0.0, naive_bayes=False):
-    """(t0, t1): t_e[q] = p(z_q | e_q = e, z_p(q)) for the query ``z`` (section 2.6)."""
+    """(t0, t1): t_e[q] = p(z_q | e_q = e, z_p(q)) for the query ``z``
+    (docs/algorithms.md section 8)."""
     z = np.asarray(z).astype(bool)
     if z.shape != tree.parent.shape:
         raise ValueError(f'query has {z.size} words, the tree {tree.parent.size}')
@@ -180,7 +181,8 @@ def generator_from_observation(zl, tree: ChowLiuTree, pzge=0.39, pzgne=0.0):
 
 
 def update_generator(g, z, pzge=0.39, pzgne=0.0):
-    """The recursive per-word update P(e|L, Z^k) ~ P(z^k|e) P(e|L, Z^(k-1)) (section 2.5)."""
+    """The recursive per-word update P(e|L, Z^k) ~ P(z^k|e) P(e|L, Z^(k-1))
+    (docs/algorithms.md section 8)."""
     z = np.asarray(z).astype(bool)
     a = np.where(z, pzge, 1.0 - pzge) * g
     b = np.where(z, pzgne, 1.0 - pzgne) * (1.0 - g)
