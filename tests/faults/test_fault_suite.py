@@ -17,7 +17,7 @@ import pytest
 
 from smc_ros.models.model_store import read_links
 
-pytestmark = [pytest.mark.ros, pytest.mark.faults]
+pytestmark = [pytest.mark.ros, pytest.mark.faults, pytest.mark.timeout(1200)]
 
 
 def _fields(status):
@@ -223,7 +223,10 @@ def _rss_kb(pid):
 
 def test_an_hour_of_simulated_learning_keeps_memory_flat(start_node, probe, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
-    diags = []
+    from rosgraph_msgs.msg import Clock
+    diags, clock = [], [0.0]
+    probe.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
+        0, m.clock.sec + 1e-9 * m.clock.nanosec), 10)
     probe.create_subscription(DiagnosticArray, '/diagnostics',
                               lambda m: diags.append(_fields(m.status[0]))
                               if m.status[0].name.endswith('learner') else None, 10)
@@ -232,23 +235,85 @@ def test_an_hour_of_simulated_learning_keeps_memory_flat(start_node, probe, tmp_
     learner = start_node('smc_ros.nodes.learner_node', '-p',
                          f'learner_node:model_path:={tmp_path / "soak.sqlite"}')
     probe.spin_until(lambda: diags, 60, 'the learner reporting')
-    samples = []                                         # (wall s, sim s, states, rss kB)
-    t0 = time.monotonic()
-    while True:
+    samples = []                                         # (wall s, states, rss kB)
+    t0, sim0 = time.monotonic(), clock[0]
+    while clock[0] - sim0 < 3600.0 and time.monotonic() - t0 < 1000.0:
         probe.spin_for(5.0)
-        d = diags[-1]
-        stamp = float(d['stamp']) if d['stamp'] != '-' else None
-        samples.append((time.monotonic() - t0, int(d['states']), _rss_kb(learner.proc.pid)))
-        if time.monotonic() - t0 > 3600 / 8 + 30:
-            break
+        samples.append((time.monotonic() - t0, int(diags[-1]['states']),
+                        _rss_kb(learner.proc.pid)))
+    simulated = clock[0] - sim0
     states = np.array([s for _, s, _ in samples])
     rss = np.array([r for *_, r in samples], float)
     # from when the model has 90% of the states it ends with
     level = int(np.argmax(states >= 0.9 * states[-1]))
     tail = rss[level:]
     spread = (tail.max() - tail.min()) / tail.mean()
-    print(f'soak: {samples[-1][0]:.0f} s wall (~1 h simulated), states {states[0]}->'
+    print(f'soak: {samples[-1][0]:.0f} s wall, {simulated:.0f} s simulated, states {states[0]}->'
           f'{states[-1]}, learner RSS {rss[0] / 1024:.1f}->{rss[-1] / 1024:.1f} MiB; from '
           f'{samples[level][0]:.0f} s on it stayed within {100 * spread:.1f}% '
-          f'({tail.min() / 1024:.1f}-{tail.max() / 1024:.1f} MiB); last stamp {stamp}')
-    assert len(tail) >= 10 and spread <= 0.10
+          f'({tail.min() / 1024:.1f}-{tail.max() / 1024:.1f} MiB)')
+    assert simulated >= 3600.0 and len(tail) >= 10 and spread <= 0.10
+
+
+class _NoisyEyes:
+    """A camera relay: Gaussian noise of 20/255 on a 30% darker image."""
+
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, img):
+        x = img.astype(np.float32) * 0.7 + self.rng.normal(0.0, 20.0, img.shape)
+        return np.clip(x, 0, 255).astype(np.uint8)
+
+
+def test_noisy_eyes_still_find_the_marker_and_a_trained_model_still_reaches_the_goal(
+        tmp_path):
+    from smc_ros.perception.colour import ColourConfig, find_components
+    from smc_ros.studies.fast_path import FastPath
+    from smc_ros.studies.protocol import Job, run_episode, stages_of, StudyConfig
+
+    study = StudyConfig(runs=20)
+    job = Job('ch4-study1', 0, 'smdp', study, str(tmp_path))
+    (stage,) = stages_of(job)
+    path = FastPath(study)
+    model = str(tmp_path / 'trained.sqlite')
+    try:
+        path.begin_stage(job, stage, model)             # train on clean images
+        for r in range(study.runs):
+            run_episode(path, 1000 * job.seed + r, study, True)
+            path.after_run()
+        path.end_stage()
+
+        eyes, found, in_view, reached = _NoisyEyes(7), 0, 0, 0
+        noisy_cfg = ColourConfig(blur_px=3)
+        decide = path.decide
+
+        def noisy_decide(t):
+            img = eyes(path._obs['image'])
+            obs = find_components(img, noisy_cfg, stamp=t)
+            path._prim = path.agent.step(t, obs, path._obs['beam'])
+
+        path.decide = noisy_decide
+        path.begin_stage(job, stage, model)             # the trained model, noisy eyes
+        runs = 10
+        for r in range(runs):
+            reached += run_episode(path, 500_000 + r, study, True)['reached']
+            path.after_run()
+        path.end_stage()
+        # how often the marker, in view by ground truth, is found in the noisy image
+        path.decide = decide
+        for seed in range(200):
+            obs, info = path.world.reset(seed=600_000 + seed)
+            if 'marker' not in info['in_view']:
+                continue
+            in_view += 1
+            comps = find_components(eyes(obs['image']), noisy_cfg).components
+            clean = find_components(obs['image']).components
+            found += bool(comps and clean and comps[0].label == clean[0].label and
+                          np.hypot(comps[0].u - clean[0].u, comps[0].v - clean[0].v) < 0.05)
+    finally:
+        path.close()
+    print(f'noisy eyes (blur_px 3): the marker found, largest and within 0.05 of its clean '
+          f'centroid, in {found} of {in_view} views; the trained model reached the goal in '
+          f'{reached} of {runs} runs')
+    assert found >= 0.8 * in_view and reached > runs / 2
