@@ -270,7 +270,7 @@ def test_noisy_eyes_still_find_the_marker_and_a_trained_model_still_reaches_the_
         tmp_path):
     from smc_ros.perception.colour import ColourConfig, find_components
     from smc_ros.studies.fast_path import FastPath
-    from smc_ros.studies.protocol import Job, run_episode, stages_of, StudyConfig
+    from smc_ros.studies.protocol import Job, StudyConfig, run_episode, stages_of
 
     study = StudyConfig(runs=20)
     job = Job('ch4-study1', 0, 'smdp', study, str(tmp_path))
