@@ -67,8 +67,11 @@ def test_loop_across_processes(start_node, probe):
     assert (img.encoding, img.width, img.height) == ('rgb8', 160, 120)
     assert img.header.frame_id == 'camera_optical_frame'
 
-    # every observation carries the stamp of an image the sim sent
+    # every observation carries the stamp of an image the sim sent (from the first image
+    # this probe saw: discovery may match it after the perception node)
+    first = min(image_stamps)
     seen = [(o.header.stamp.sec, o.header.stamp.nanosec) for o in observations]
+    seen = [s for s in seen if s >= first]
     assert len(seen) > 10 and all(s in image_stamps for s in seen), \
         [s for s in seen if s not in image_stamps][:5]
     cloud_to_observation(observations[-1])       # parses
