@@ -278,17 +278,17 @@ def bench_likelihood():
                 t_s = best_of(lambda: fm.loglik_sparse(t0, t1, places), 5)
                 inv = fm.InvertedPlaces(places, tree)
                 t_i = best_of(lambda: inv.loglik(z, t0, t1), 5)
+                words = np.flatnonzero(z)
+                t_w = best_of(lambda: inv.loglik_words(words), 5)
                 label = f'likelihood V={v} M={m} {int(density * 100)}% present'
+                G = places.dense()                    # dense at every size (5000 x 10000: 400 MB)
+                t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)
+                t_n = best_of(lambda: fm.loglik_dense_numpy(t0, t1, G), 1)
+                row(f'{label}: C inverted, from word ids, terms included', t_w * 1e3, 'ms',
+                    'C dense', t_d / t_w)
                 row(f'{label}: C inverted index', t_i * 1e3, 'ms', 'C sparse', t_s / t_i)
-                if True:          # dense too, at every size (5000 x 10000: 400 MB)
-                    G = places.dense()
-                    t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)
-                    t_n = best_of(lambda: fm.loglik_dense_numpy(t0, t1, G), 1)
-                    row(f'{label}: C sparse', t_s * 1e3, 'ms', 'C dense', t_d / t_s)
-                    row(f'{label}: C dense', t_d * 1e3, 'ms', 'numpy dense', t_n / t_d)
-                else:
-                    t_n = best_of(lambda: fm.loglik_sparse_numpy(t0, t1, places), 2)
-                    row(f'{label}: C sparse', t_s * 1e3, 'ms', 'numpy sparse', t_n / t_s)
+                row(f'{label}: C sparse', t_s * 1e3, 'ms', 'C dense', t_d / t_s)
+                row(f'{label}: C dense', t_d * 1e3, 'ms', 'numpy dense', t_n / t_d)
 
 
 def bench_chow_liu():

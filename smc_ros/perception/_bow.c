@@ -518,28 +518,35 @@ fabmap_inverted(PyObject *self, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "inverted index buffer sizes disagree");
         goto fail;
     }
-    for (Py_ssize_t q = 0; q < v; q++)
-        if (wp[q + 1] < wp[q]) {
-            PyErr_SetString(PyExc_ValueError, "word_ptr must not decrease");
-            goto fail;
-        }
-    for (Py_ssize_t j = 0; j < nnz; j++)
-        if (pp[j] < 0 || pp[j] >= m) {
-            PyErr_SetString(PyExc_ValueError, "a place index is out of range");
-            goto fail;
-        }
-    for (Py_ssize_t a = 0; a < na; a++)
-        if (ap[a] < 0 || ap[a] >= v) {
-            PyErr_SetString(PyExc_ValueError, "an affected word is out of range");
-            goto fail;
-        }
+    /* Only what this query visits is checked: each affected word, its list's bounds, and
+     * each place index read from it (one compare per posting, in the loop). A whole-index
+     * pass here cost 90-95% of a query at V = 10,000; the index is checked once when
+     * built. On a bad entry nothing more is added and ValueError is raised (``out`` then
+     * holds a partial sum and must not be used). */
+    int bad = 0;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t a = 0; a < na; a++) {
+    for (Py_ssize_t a = 0; a < na && !bad; a++) {
+        const int32_t q = ap[a];
+        if (q < 0 || q >= v || wp[q] < 0 || wp[q] > wp[q + 1] || wp[q + 1] > nnz) {
+            bad = 1;
+            break;
+        }
         const double c = cp[a];
-        for (int64_t j = wp[ap[a]]; j < wp[ap[a] + 1]; j++)
-            op[pp[j]] += c;
+        for (int64_t j = wp[q]; j < wp[q + 1]; j++) {
+            const int32_t l = pp[j];
+            if (l < 0 || l >= m) {
+                bad = 2;
+                break;
+            }
+            op[l] += c;
+        }
     }
     Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, bad == 1 ? "an affected word or its list is out of "
+                        "range" : "a place index is out of range");
+        goto fail;
+    }
     release_all(specs, 5);
     Py_RETURN_NONE;
 fail:

@@ -327,11 +327,13 @@ class InvertedPlaces:
     """Places seen once each, indexed by word (FabMap2-like, exact).
 
     For the "null" query (nothing seen) every term is fixed, so each place's sum
-    S_L = sum over its words of delta0[q] is computed once, when the place is added. A real
-    query changes the terms only of the words it contains or whose Chow-Liu parent it
-    contains (``affected``); the likelihood of every place is then
-    base(Z) + S_L + sum over affected words q in L of (delta_Z[q] - delta0[q]), visiting
-    only the inverted lists of the affected words.
+    S_L = sum over its words of delta0[q], and the null query's base, are computed once,
+    when the index is built. A real query changes the terms only of the words it contains
+    or whose Chow-Liu parent it contains (``affected``); the likelihood of every place is
+    then base(Z) + S_L + sum over affected words q in L of (delta_Z[q] - delta0[q]), with
+    base(Z) = base(0) + the affected words' change. A query costs what it touches: its
+    affected words (their terms, computed for them alone) and their postings (in C, which
+    checks only the lists it visits; the index is checked here, once, and then read-only).
     """
 
     def __init__(self, places: SparsePlaces, tree: ChowLiuTree, pzge=0.39, pzgne=0.0):
@@ -339,8 +341,12 @@ class InvertedPlaces:
             raise ValueError('the inverted index holds single-observation (binary) places')
         self.places, self.tree, self.pzge, self.pzgne = places, tree, pzge, pzgne
         v = len(tree.parent)
+        self.g0 = np.ascontiguousarray(places.defaults[0], np.float64)
+        self.g1 = np.ascontiguousarray(places.present, np.float64)
         t0, t1 = query_terms(np.zeros(v, bool), tree, pzge, pzgne)
-        self.delta0 = self._delta(t0, t1)
+        self.delta0 = self._delta(t0, t1, slice(None))
+        self.base_term0 = np.log(t0 + self.g0 * (t1 - t0))
+        self.base0 = float(self.base_term0.sum())
         rows = np.repeat(np.arange(places.num_places), np.diff(places.indptr))
         self.S = np.bincount(rows, weights=self.delta0[places.words],
                              minlength=places.num_places)
@@ -348,28 +354,97 @@ class InvertedPlaces:
         self.word_places = rows[order].astype(np.int32)
         self.word_ptr = np.zeros(v + 1, np.int64)
         self.word_ptr[1:] = np.cumsum(np.bincount(places.words, minlength=v))
+        # children of each word (for the affected set of a word list), CSR
+        kids = np.flatnonzero(tree.parent != np.arange(v))
+        korder = np.argsort(tree.parent[kids], kind='stable')
+        self.child = kids[korder].astype(np.int32)
+        self.child_ptr = np.zeros(v + 1, np.int64)
+        self.child_ptr[1:] = np.cumsum(np.bincount(tree.parent[kids], minlength=v))
+        self._check()
+        for a in (self.S, self.word_places, self.word_ptr, self.child, self.child_ptr,
+                  self.delta0, self.base_term0, self.g0, self.g1):
+            a.setflags(write=False)
 
-    def _delta(self, t0, t1):
+    def _check(self):
+        """The index's structure, once: lists in order, every posting a real place."""
+        m, ptr = self.places.num_places, self.word_ptr
+        if ptr[0] != 0 or ptr[-1] != len(self.word_places) or (np.diff(ptr) < 0).any():
+            raise ValueError('inverted index lists are not in order')
+        if len(self.word_places) and (self.word_places.min() < 0 or
+                                      self.word_places.max() >= m):
+            raise ValueError('inverted index names a place that does not exist')
+
+    def _delta(self, t0, t1, idx):
         d = t1 - t0
-        return np.log(t0 + self.places.present * d) - np.log(t0 + self.places.defaults[0] * d)
+        return np.log(t0 + self.places.present[idx] * d) - \
+            np.log(t0 + self.places.defaults[0][idx] * d)
 
     def affected(self, z) -> np.ndarray:
+        """The words whose terms a query ``z`` (bool [V]) changes: present, or with a
+        present parent."""
         z = np.asarray(z, bool)
         return np.flatnonzero(z | z[self.tree.parent]).astype(np.int32)
 
-    def loglik(self, z, t0=None, t1=None) -> np.ndarray:
-        z = np.asarray(z, bool)
-        if t0 is None:
-            t0, t1 = query_terms(z, self.tree, self.pzge, self.pzgne)
-        base = float(np.log(t0 + self.places.defaults[0] * (t1 - t0)).sum())
-        aff = self.affected(z)
-        d = t1[aff] - t0[aff]
-        corr = (np.log(t0[aff] + self.places.present[aff] * d)
-                - np.log(t0[aff] + self.places.defaults[0][aff] * d)) - self.delta0[aff]
+    def affected_words(self, present) -> np.ndarray:
+        """The same from the present word ids alone (no V-sized work)."""
+        present = np.unique(np.asarray(present, np.int64))
+        if len(present) and (present[0] < 0 or present[-1] >= len(self.tree.parent)):
+            raise ValueError('a present word is outside the vocabulary')
+        starts, ends = self.child_ptr[present], self.child_ptr[present + 1]
+        kids = np.concatenate([self.child[a:b] for a, b in zip(starts, ends)]) \
+            if len(present) else np.zeros(0, np.int32)
+        return np.union1d(present, kids).astype(np.int32)
+
+    def _terms(self, aff, present_mask):
+        """(t0, t1) at the affected words only, for a query whose present words among
+        ``aff`` and their parents are given by ``present_mask(word ids)``."""
+        tree = self.tree
+        s = present_mask(aff)
+        zp = present_mask(tree.parent[aff])
+        marg = tree.marginal[aff]
+        pz_s = np.where(s, marg, 1.0 - marg)
+        pzp = np.where(zp, tree.cond1[aff], tree.cond0[aff])
+        pzp_s = np.where(s, pzp, 1.0 - pzp)
+        out = []
+        for rate in (self.pzgne, self.pzge):
+            pse = np.where(s, rate, 1.0 - rate)
+            beta = (1.0 - pz_s) * pse * pzp_s
+            alpha = pz_s * (1.0 - pse) * (1.0 - pzp_s)
+            out.append(beta / (alpha + beta))
+        return out[0], out[1]
+
+    def _loglik(self, aff, t0a, t1a) -> np.ndarray:
+        d = t1a - t0a
+        base = self.base0 + float((np.log(t0a + self.g0[aff] * d)
+                                   - self.base_term0[aff]).sum())
+        corr = (np.log(t0a + self.g1[aff] * d) - np.log(t0a + self.g0[aff] * d)) \
+            - self.delta0[aff]
         out = base + self.S
         _bow.fabmap_inverted(out, aff, np.ascontiguousarray(corr), self.word_ptr,
                              self.word_places)
         return out
+
+    def loglik(self, z, t0=None, t1=None) -> np.ndarray:
+        """log p(Z | L) of every place for the query ``z`` (bool [V])."""
+        z = np.asarray(z, bool)
+        aff = self.affected(z)
+        if t0 is None:
+            t0a, t1a = self._terms(aff, lambda q: z[q])
+        else:
+            t0a, t1a = np.asarray(t0)[aff], np.asarray(t1)[aff]
+        return self._loglik(aff, t0a, t1a)
+
+    def loglik_words(self, present) -> np.ndarray:
+        """The same from the ids of the present words: costs what the query touches."""
+        aff = self.affected_words(present)
+        ids = np.unique(np.asarray(present, np.int64))
+
+        def mask(q):
+            pos = np.searchsorted(ids, q)
+            return (pos < len(ids)) & (ids[np.minimum(pos, len(ids) - 1)] == q) \
+                if len(ids) else np.zeros(len(q), bool)
+        t0a, t1a = self._terms(aff, mask)
+        return self._loglik(aff, t0a, t1a)
 
 
 # --- the new-place term and the posterior -----------------------------------------------

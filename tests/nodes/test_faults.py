@@ -124,22 +124,30 @@ def test_a_640x480_camera_at_30_hz_is_perceived_or_every_loss_counted(start_node
     frame = np.zeros((480, 640, 3), np.uint8)
     frame[200:280, 300:340] = (230, 20, 20)
     sent, t0 = [0], time.monotonic()
+    WARM, N = 15, 150                     # warm-up frames (matching, the period), measured
 
     def publish():
-        if sent[0] < 150:                 # 5 s at 30 Hz
+        if sent[0] < WARM + N:            # 0.5 s, then 5 s at 30 Hz
             sec, nsec = ros_time(1.0 + sent[0] / 30)
             from builtin_interfaces.msg import Time
             pub.publish(array_to_image(frame, 'rgb8', Time(sec=sec, nanosec=nsec), 'camera'))
             sent[0] += 1
 
+    def counted():
+        return int(diags[-1]['frames']) + int(diags[-1]['lost']) if diags else 0
+
     probe.create_timer(1 / 30, publish)
-    probe.spin_until(lambda: sent[0] >= 150, 20, '150 frames sent')
+    probe.spin_until(lambda: sent[0] >= WARM and counted() >= 1, 20, 'the first frames')
+    start, n_start = counted(), sent[0]
+    probe.spin_until(lambda: sent[0] >= WARM + N, 20, f'{N} frames sent')
+    expected = start + (WARM + N - n_start)
     try:
-        probe.spin_until(lambda: diags and int(diags[-1]['frames']) +
-                         int(diags[-1]['lost']) >= 149, 10, 'frames perceived or counted lost')
+        # every frame sent after the first ones arrived is perceived or counted lost
+        probe.spin_until(lambda: counted() >= expected, 10, 'frames perceived or counted')
     except AssertionError as exc:
-        raise AssertionError(f'{exc}; last diagnostics {diags[-1:]}') from None
+        raise AssertionError(f'{exc} ({expected} expected); last diagnostics {diags[-1:]}') \
+            from None
     frames, lost = int(diags[-1]['frames']), int(diags[-1]['lost'])
-    print(f'640x480 at 30 Hz: {frames} of 150 perceived, {lost} counted lost, '
+    print(f'640x480 at 30 Hz: {frames} of {sent[0]} perceived, {lost} counted lost, '
           f'{time.monotonic() - t0:.1f} s')
     assert perception.proc.poll() is None

@@ -227,7 +227,11 @@ def test_dense_sparse_and_numpy_likelihoods_agree(density):
     np.testing.assert_allclose(fm.loglik_dense(t0, t1, G), ref, rtol=1e-9)
     np.testing.assert_allclose(fm.loglik_sparse(t0, t1, places), ref, rtol=1e-9)
     np.testing.assert_allclose(fm.loglik_sparse_numpy(t0, t1, places), ref, rtol=1e-9)
-    np.testing.assert_allclose(fm.InvertedPlaces(places, tree).loglik(z), ref, rtol=1e-9)
+    inv = fm.InvertedPlaces(places, tree)
+    np.testing.assert_allclose(inv.loglik(z), ref, rtol=1e-9)
+    np.testing.assert_allclose(inv.loglik_words(np.flatnonzero(z)), ref, rtol=1e-9)
+    np.testing.assert_allclose(inv.loglik(z, t0, t1), ref, rtol=1e-9)
+    np.testing.assert_array_equal(inv.affected_words(np.flatnonzero(z)), inv.affected(z))
     # states seen several times: continuous generators by the recursive update
     counts = rng.integers(1, 5, m)
     Gc = np.empty((m, v))
@@ -321,3 +325,25 @@ def test_an_index_whose_probed_lists_are_empty_still_finds_the_nearest_word():
     exact = bow.hamming_nearest(q, words)
     for got in (index.nearest(q), index.nearest_numpy(q)):
         assert got[0][0] == exact[0][0] >= 0 and got[1][0] == exact[1][0]
+
+
+def test_the_inverted_index_is_checked_once_and_each_query_only_where_it_reads():
+    rng = np.random.default_rng(8)
+    Z, _ = sample_tree_data(rng, 60, 200, flip=0.3)
+    tree = fm.train_chow_liu(Z)
+    inv = fm.InvertedPlaces(fm.SparsePlaces.from_observations(Z[:30], tree), tree)
+    with pytest.raises(ValueError):                  # the index is read-only once built
+        inv.word_places[0] = 10 ** 6
+    with pytest.raises(ValueError, match='outside the vocabulary'):
+        inv.loglik_words([60])
+    # a corrupt list is found when a query reads it, not by a pass over the whole index
+    places = np.array(inv.word_places)
+    q = int(np.flatnonzero(np.diff(inv.word_ptr))[0])
+    places[inv.word_ptr[q]] = 999
+    out = np.zeros(30)
+    with pytest.raises(ValueError, match='place index is out of range'):
+        _bow.fabmap_inverted(out, np.array([q], np.int32), np.ones(1), inv.word_ptr, places)
+    other = int(np.flatnonzero(np.diff(inv.word_ptr))[-1])
+    _bow.fabmap_inverted(out, np.array([other], np.int32), np.ones(1), inv.word_ptr, places)
+    with pytest.raises(ValueError, match='affected word'):
+        _bow.fabmap_inverted(out, np.array([60], np.int32), np.ones(1), inv.word_ptr, places)
