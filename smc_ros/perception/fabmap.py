@@ -390,10 +390,12 @@ class InvertedPlaces:
         present = np.unique(np.asarray(present, np.int64))
         if len(present) and (present[0] < 0 or present[-1] >= len(self.tree.parent)):
             raise ValueError('a present word is outside the vocabulary')
-        starts, ends = self.child_ptr[present], self.child_ptr[present + 1]
-        kids = np.concatenate([self.child[a:b] for a, b in zip(starts, ends)]) \
-            if len(present) else np.zeros(0, np.int32)
-        return np.union1d(present, kids).astype(np.int32)
+        starts = self.child_ptr[present]
+        counts = self.child_ptr[present + 1] - starts
+        # the children lists of the present words, gathered without a Python loop
+        offsets = np.repeat(starts - np.cumsum(counts) + counts, counts) + \
+            np.arange(int(counts.sum()))
+        return np.union1d(present, self.child[offsets]).astype(np.int32)
 
     def _terms(self, aff, present_mask):
         """(t0, t1) at the affected words only, for a query whose present words among
