@@ -26,7 +26,8 @@ FLAGS = ['-O3', '-Wall', '-Wextra', '-std=c11']
 if platform.machine() in ('x86_64', 'AMD64'):
     FLAGS.append('-mpopcnt')      # hardware popcount for the Hamming distances
 
-# the core's C hot loops, each beside the Python that wraps it
+# the core's C hot loops, each beside the Python that wraps it; smc_ros/buffer_checks.h
+# holds the boundary checks both share
 EXTENSIONS = [('perception', '_bow'), ('models', '_planner')]
 PACKAGES = ['smc_ros', 'smc_ros.perception', 'smc_ros.models', 'smc_ros.studies',
             'smc_ros.nodes']
@@ -34,6 +35,8 @@ PACKAGES = ['smc_ros', 'smc_ros.perception', 'smc_ros.models', 'smc_ros.studies'
 setup(
     ext_modules=[Extension(f'smc_ros.{sub}.{name}', sources=[os.path.relpath(
         os.path.join(HERE, 'smc_ros', sub, f'{name}.c'), os.getcwd())],
+        include_dirs=[os.path.relpath(os.path.join(HERE, 'smc_ros'), os.getcwd())],
+        depends=[os.path.relpath(os.path.join(HERE, 'smc_ros', 'buffer_checks.h'), os.getcwd())],
         extra_compile_args=FLAGS) for sub, name in EXTENSIONS],
     packages=PACKAGES + ['smc_sim', 'smc_msg_bridge'],
     package_dir={**{p: p.replace('.', '/') for p in PACKAGES}, 'smc_sim': 'sim',

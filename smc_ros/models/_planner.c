@@ -12,34 +12,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
-
-/* A C-contiguous buffer of `itemsize`-byte elements of struct code `code` (an int64 'q'
- * also as 'l'), in this machine's byte order; else a TypeError naming it. */
-static int
-buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writable,
-    const char *name)
-{
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, view, flags) < 0) {
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    const char *fmt = view->format ? view->format : "B";
-    const char *c = fmt;
-    const uint16_t probe = 1;
-    if (*c == '@' || *c == '=' || (*c == '<' && *(const uint8_t *)&probe == 1))
-        c++;
-    int ok = c[0] != '\0' && c[1] == '\0' && view->itemsize == itemsize &&
-             (c[0] == code || (code == 'q' && c[0] == 'l'));
-    if (!ok) {
-        PyErr_Format(PyExc_TypeError, "%s has element format '%s' (%zd B), expected '%c' (%zd B)",
-                     name, fmt, view->itemsize, code, itemsize);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
+#include "buffer_checks.h"
 
 static PyObject *
 sweeps(PyObject *self, PyObject *args)
@@ -56,7 +29,7 @@ sweeps(PyObject *self, PyObject *args)
     static const char codes[] = {'q', 'q', 'd', 'd', 'd', 'B', 'd', 'd'};
     Py_buffer b[8];
     for (int k = 0; k < 8; k++) {
-        if (buf(o[k], &b[k], codes[k], sizes[k], k >= 6, names[k]) < 0) {
+        if (get_buf(o[k], &b[k], codes[k], sizes[k], k >= 6, names[k]) < 0) {
             while (k-- > 0)
                 PyBuffer_Release(&b[k]);
             return NULL;
@@ -68,10 +41,8 @@ sweeps(PyObject *self, PyObject *args)
     const double *w = b[2].buf, *R = b[3].buf, *cont = b[4].buf;
     const uint8_t *untried = b[5].buf;
     double *V = b[6].buf, *Q = b[7].buf, *Vn = NULL;
-    if (na >= 1 && __builtin_mul_overflow(ns, na, &nsa)) {
-        PyErr_Format(PyExc_ValueError, "states x actions overflows (%zd x %zd)", ns, na);
+    if (na >= 1 && checked_mul(ns, na, &nsa, "states x actions") < 0)
         goto done;
-    }
     if (na < 1 || max_sweeps < 1 || !(tol > 0) || b[1].len / 8 != nl || b[2].len / 8 != nl ||
         b[4].len / 8 != ns || b[5].len != nsa || b[6].len / 8 != ns ||
         b[7].len / 8 != nsa) {

@@ -13,50 +13,9 @@
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#include "buffer_checks.h"
 
 /* --- buffer helpers ------------------------------------------------------------------- */
-
-/* a * b into *out, or a ValueError naming `what` when it does not fit in Py_ssize_t */
-static int
-checked_mul(Py_ssize_t a, Py_ssize_t b, Py_ssize_t *out, const char *what)
-{
-    if (a < 0 || b < 0 || __builtin_mul_overflow(a, b, out)) {
-        PyErr_Format(PyExc_ValueError, "%s overflows (%zd x %zd)", what, a, b);
-        return -1;
-    }
-    return 0;
-}
-
-static int
-get_buf(PyObject *obj, Py_buffer *view, char code, Py_ssize_t itemsize, int writable,
-        const char *name)
-{
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, view, flags) < 0) {
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    const char *fmt = view->format ? view->format : "B";
-    /* one element code, optionally after a byte-order mark that means this machine's
-     * order: '@' and '=' always, '<' on a little-endian host; '>' and '!' never */
-    const char *c = fmt;
-    const uint16_t probe = 1;
-    int little = *(const uint8_t *)&probe == 1;
-    if (*c == '@' || *c == '=' || (*c == '<' && little))
-        c++;
-    int ok = c[0] != '\0' && c[1] == '\0' && view->itemsize == itemsize &&
-             (c[0] == code || (code == 'q' && c[0] == 'l' && itemsize == 8) ||
-              (code == 'i' && c[0] == 'l' && itemsize == 4));
-    if (!ok) {
-        PyErr_Format(PyExc_TypeError, "%s has element format '%s' (%zd B), expected '%c' (%zd B)",
-                     name, fmt, view->itemsize, code, itemsize);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
-
 
 typedef struct {
     PyObject *obj;

@@ -294,6 +294,7 @@ def test_c_sources_compile_with_warnings_as_errors(tmp_path, source):
     out = subprocess.run([cc, '-O2', '-Wall', '-Wextra', '-Werror', '-std=c11', '-fPIC',
                           '-c', os.path.join(REPO, 'smc_ros', source),
                           '-I', sysconfig.get_paths()['include'],
+                          '-I', os.path.join(REPO, 'smc_ros'),
                           '-o', str(tmp_path / 'x.o')], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
 
