@@ -14,12 +14,24 @@
                                                   natural arena (views no study uses)
 """
 
+import os
 import sys
 
 COMMANDS = ('demo', 'experiment', 'bag', 'train-vocabulary')
 
 
 def main(argv=None):
+    try:
+        code = _main(argv)
+        sys.stdout.flush()              # here, where a closed pipe is caught, not at exit
+        return code
+    except BrokenPipeError:             # 'smc-ros --help | head': the reader left; say nothing
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+def _main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ('-h', '--help'):
         print(__doc__.strip())
@@ -47,9 +59,10 @@ def experiment(argv) -> int:
     from smc_ros.studies.runner import SchedulerError, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 study in simulation')
-    ap.add_argument('study', choices=STUDIES)
+    ap.add_argument('study', choices=STUDIES, help='which study (docs/studies.md)')
     ap.add_argument('--seeds', type=int, default=10, help='whole studies, one per seed (10)')
-    ap.add_argument('--first-seed', type=int, default=0)
+    ap.add_argument('--first-seed', type=int, default=0,
+                    help='seed of the first study; seeds run first..first+N-1 (0)')
     ap.add_argument('--out', required=True, help='output directory')
     ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
@@ -131,15 +144,21 @@ def bag(argv) -> int:
     rec = sub.add_parser('record', help='record topics into a new bag directory')
     rec.add_argument('--out', required=True, help='bag directory to create')
     rec.add_argument('--duration', type=float, default=10.0, help='wall seconds (10)')
-    rec.add_argument('--topics', nargs='+', default=list(rosbag.DEFAULT_TOPICS))
-    rec.add_argument('--storage', choices=rosbag.STORAGES, default='mcap')
-    rec.add_argument('--discovery-timeout', type=float, default=10.0)
+    rec.add_argument('--topics', nargs='+', default=list(rosbag.DEFAULT_TOPICS),
+                     help='topics to record (camera, camera_info, ir_bump, odom, cmd_vel, '
+                     '/clock)')
+    rec.add_argument('--storage', choices=rosbag.STORAGES, default='mcap',
+                     help='rosbag2 storage plugin (mcap)')
+    rec.add_argument('--discovery-timeout', type=float, default=10.0,
+                     help='seconds to wait for the topics to appear (10)')
     pl = sub.add_parser('play', help='publish a bag with its recorded timing')
     pl.add_argument('bag', help='bag directory')
     pl.add_argument('--rate', type=float, default=1.0, help='playback speed factor (1)')
     pl.add_argument('--topics', nargs='+', default=None, help='only these (default all)')
-    pl.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO')
-    pl.add_argument('--subscriber-timeout', type=float, default=10.0)
+    pl.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
+                    help='publish a recorded topic under another name')
+    pl.add_argument('--subscriber-timeout', type=float, default=10.0,
+                    help='seconds to wait for a subscriber before playing (10)')
     args = ap.parse_args(argv)
     log = lambda line: print(f'smc-ros bag: {line}', file=sys.stderr)      # noqa: E731
     try:

@@ -102,6 +102,7 @@ class LearnerNode(Node):
         self.action = None
         self.dropped = 0
         self.held = 0             # observations not acted on while an input was stale
+        self._last_stamp = None
         self.decisions = 0
         self.decision_ms = 0.0
         self._stale = None
@@ -183,9 +184,13 @@ class LearnerNode(Node):
                                        f'so far) after {a.epochs} epochs; holding still')
         self.decision_ms = (time.perf_counter() - t0) * 1e3
         self.decisions += 1
+        self._last_stamp = t
         self.pub_status.publish(self.status(t))
 
     def status(self, t=None) -> DiagnosticStatus:
+        """The learner's state; ``stamp`` is the observation stamp of ``t`` or, by default,
+        of the last decision ('-' before any)."""
+        t = self._last_stamp if t is None else t
         fields = {'stamp': f'{t:.3f}' if t is not None else '-',
                   'action': self.action.name if self.action else 'none'}
         a = self.agent

@@ -27,7 +27,8 @@ def _parse(argv):
     ap = argparse.ArgumentParser(prog='smc-ros demo', description=__doc__.split('\n')[0])
     ap.add_argument('--duration', type=float, default=60.0, help='simulated seconds (60)')
     ap.add_argument('--out', default='runs', help='parent folder of the run directory')
-    ap.add_argument('--params', default=None, help='ROS 2 parameter file (config/sim.yaml)')
+    ap.add_argument('--params-file', '--params', dest='params', default=None,
+                    help='ROS 2 parameter file (config/sim.yaml); --params is the old spelling')
     ap.add_argument('--seed', type=int, default=None, help='override sim and learner seeds')
     ap.add_argument('--real-time-factor', type=float, default=1.0,
                     help='simulated seconds per wall second (1.0)')

@@ -7,6 +7,7 @@ import matplotlib
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
@@ -45,7 +46,8 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     seeds = len({r.seed for r in rows})
     axes[0].set_ylabel('time marker in view (s)' if study_name == 'ch4-study3'
                        else 'time to goal (s)')
-    axes[0].set_title(f'{study_name}: median and IQR over {seeds} seeds')
+    axes[0].set_title(f'{study_name}: median and IQR over {seeds} seed'
+                      f'{"" if seeds == 1 else "s"}')
     axes[1].set_ylabel('collisions per run (mean)' if study_name == 'ch4-study3'
                        else 'fraction of runs reaching the goal')
     axes[1].set_title('collisions with the marker' if study_name == 'ch4-study3'
@@ -54,6 +56,7 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     axes[2].set_title('model size after each run')
     for ax in axes:
         ax.set_xlabel('run')
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()

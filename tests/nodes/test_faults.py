@@ -56,6 +56,8 @@ def test_an_observation_stamped_in_the_future_is_refused_and_freezes_nothing(lea
 def test_a_silent_beam_stops_the_robot_and_teaches_the_model_nothing(learner_rig):
     probe, sensors, learner, statuses, cmds, diags = learner_rig
     probe.spin_until(lambda: len(diags) >= 2, 5, 'diagnostics')
+    # /diagnostics carries the stamp of the last decision (in the sensors' sim time)
+    assert abs(float(diags[-1]['stamp']) - sensors.now()) < 3.0
     sensors.beam_on = False
     t_off = time.monotonic()
     probe.spin_until(lambda: 'inputs stale (ir_bump)' in learner.log(), 5, 'the beam going '
@@ -121,6 +123,7 @@ def test_a_640x480_camera_at_30_hz_is_perceived_or_every_loss_counted(start_node
     # wall time (no params file, so no use_sim_time): nothing here publishes /clock
     perception = start_node('smc_ros.nodes.perception_node', params_file=None)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'perception subscribing')
+    assert probe.count_publishers('smc/words') == 0          # colour mode makes no words
     frame = np.zeros((480, 640, 3), np.uint8)
     frame[200:280, 300:340] = (230, 20, 20)
     sent, t0 = [0], time.monotonic()

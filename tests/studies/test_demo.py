@@ -15,7 +15,7 @@ pytestmark = pytest.mark.ros
 def test_demo_writes_its_run_directory(tmp_path, ros_env):
     smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
     out = subprocess.run([smc, 'demo', '--duration', '6', '--out', str(tmp_path),
-                          '--params', CONFIG, '--seed', '3'], env=ros_env,
+                          '--params-file', CONFIG, '--seed', '3'], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
     (run,) = [p for p in tmp_path.iterdir() if p.name.startswith('demo-')]

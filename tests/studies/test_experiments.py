@@ -42,6 +42,14 @@ def test_same_seed_same_study(tmp_path):
     assert a['policies'] == b['policies']
 
 
+def test_cli_help_piped_into_head_ends_quietly():
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    for args in ('--help', 'experiment --help'):
+        out = subprocess.run(f'{smc} {args} | head -1', shell=True, capture_output=True,
+                             text=True, timeout=60)
+        assert out.stdout.strip() and 'Traceback' not in out.stderr, out.stderr
+
+
 def test_cli_refuses_bad_arguments(tmp_path):
     smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
     out = subprocess.run([smc, 'experiment', 'ch9', '--out', str(tmp_path)],
