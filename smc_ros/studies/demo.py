@@ -49,7 +49,7 @@ def find_params(explicit):
     for c in candidates:
         if os.path.isfile(c):
             return c
-    raise SystemExit(f'no config/sim.yaml found (looked in {candidates}); pass --params')
+    raise SystemExit(f'no config/sim.yaml found (looked in {candidates}); pass --params-file')
 
 
 @dataclass(frozen=True)
