@@ -1,5 +1,5 @@
 # A real Pioneer 3-DX with a ROS 2 driver: wall time, gentler exploration.
-perception_node:
+/**/perception_node:
   ros__parameters:
     use_sim_time: false
     colour:
@@ -8,7 +8,7 @@ perception_node:
       min_area: 0.002
       blur_px: 3            # a real camera's noise splits regions without it (docs/parameters.md)
 
-learner_node:
+/**/learner_node:
   ros__parameters:
     use_sim_time: false
     rate: 10.0

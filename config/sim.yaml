@@ -6,7 +6,7 @@
   ros__parameters:
     use_sim_time: true          # the sim node publishes /clock; its own timer is steady-clock
 
-sim_node:
+/**/sim_node:
   ros__parameters:
     control_rate: 50.0
     camera_rate: 15.0
@@ -19,14 +19,14 @@ sim_node:
       image_height: 120
       hfov_deg: 60.0
 
-perception_node:
+/**/perception_node:
   ros__parameters:
     colour:
       hue_bins: 12
       min_saturation: 0.45
       min_area: 0.001
 
-learner_node:
+/**/learner_node:
   ros__parameters:
     rate: 10.0
     input_timeout: 1.0

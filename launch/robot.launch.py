@@ -23,8 +23,12 @@ def generate_launch_description():
     params = LaunchConfiguration('params_file')
     ns = LaunchConfiguration('namespace')
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', default_value=default_params),
-        DeclareLaunchArgument('namespace', default_value=''),
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='ROS 2 parameter file; sections keyed /**/NODE: '
+                              'so that they apply in any namespace'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of every node and its relative topics '
+                              '(e.g. robot1: /robot1/cmd_vel)'),
         Node(package='smc_ros', executable='perception_node', name='perception_node',
              namespace=ns, parameters=[params, {'use_sim_time': False}], output='screen'),
         Node(package='smc_ros', executable='learner_node', name='learner_node', namespace=ns,

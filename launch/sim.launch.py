@@ -19,9 +19,14 @@ def generate_launch_description():
     ns = LaunchConfiguration('namespace')
     sim_time = {'use_sim_time': LaunchConfiguration('use_sim_time')}
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', default_value=default_params),
-        DeclareLaunchArgument('namespace', default_value=''),
-        DeclareLaunchArgument('use_sim_time', default_value='true'),
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='ROS 2 parameter file; sections keyed /**/NODE: '
+                              'so that they apply in any namespace'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of every node and its relative topics '
+                              '(e.g. robot1: /robot1/cmd_vel)'),
+        DeclareLaunchArgument('use_sim_time', default_value='true',
+                              description='perception and learner follow the sim clock (/clock)'),
         Node(package='smc_ros', executable='sim_node', name='sim_node', namespace=ns,
              parameters=[params, {'use_sim_time': False}], output='screen'),
         Node(package='smc_ros', executable='perception_node', name='perception_node',

@@ -49,7 +49,8 @@ def validate_fields(obj) -> None:
 
 
 def load_node_params(path: str, node_name: str) -> dict:
-    """The ``ros__parameters`` of ``node_name`` in a ROS 2 parameter file, merged over ``/**``.
+    """The ``ros__parameters`` of ``node_name`` in a ROS 2 parameter file, merged over ``/**``
+    and ``/**/node_name``.
 
     Nested keys are flattened with dots, as ROS does (``planner: {gamma: 0.9}`` ->
     ``planner.gamma``).
@@ -59,7 +60,9 @@ def load_node_params(path: str, node_name: str) -> dict:
     if not isinstance(doc, dict):
         raise ValueError(f'{path}: not a ROS 2 parameter file (top level is not a mapping)')
     merged = {}
-    for key in ('/**', node_name, '/' + node_name):
+    # '/**/NODE' applies to NODE in any namespace (the form config/*.yaml use), NODE and
+    # '/NODE' to it in the root namespace; later keys win, as the more specific do in rcl
+    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
         section = doc.get(key)
         if section is None:
             continue

@@ -5,10 +5,12 @@ topics (never a fixed sleep) and measures what a user watching the topics would 
 """
 
 import math
+import os
 import re
 import signal
 import time
 
+from conftest import REPO
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -179,3 +181,23 @@ def test_bad_parameter_is_refused_by_name(start_node):
     assert code == 2
     assert "arena must be one of ['single_object', 'multi_object', 'natural'], got 'moon'" \
         in sim.log()
+
+
+def test_a_namespaced_node_takes_its_values_from_the_shipped_parameter_file_form(
+        start_node, probe, tmp_path):
+    # config/*.yaml key their sections '/**/NODE:' so a namespace does not lose them
+    from rcl_interfaces.srv import GetParameters
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    use_sim_time: false\n'
+                      '/**/learner_node:\n  ros__parameters:\n    goal_pause: 42.0\n'
+                      '    learner:\n      epsilon: 0.25\n')
+    start_node('smc_ros.nodes.learner_node', '-r', '__ns:=/robot1', params_file=str(params))
+    client = probe.create_client(GetParameters, '/robot1/learner_node/get_parameters')
+    probe.spin_until(client.service_is_ready, 30, 'the namespaced learner')
+    future = client.call_async(GetParameters.Request(names=['goal_pause', 'learner.epsilon']))
+    probe.spin_until(future.done, 10, 'its parameters')
+    values = [v.double_value for v in future.result().values]
+    assert values == [42.0, 0.25]
+    with open(os.path.join(REPO, 'config', 'sim.yaml')) as f:
+        keys = [line.split(':')[0] for line in f if line[:1] not in (' ', '#', '\n')]
+    assert keys == ['/**', '/**/sim_node', '/**/perception_node', '/**/learner_node']
