@@ -78,11 +78,40 @@ def _subscriber_qos(topic: str):
     return qos.COMMAND if topic.endswith('cmd_vel') else qos.SENSOR_SUB
 
 
+class _Stop:
+    """A stop request that a signal handler may set.
+
+    Not a ``threading.Event``: its ``set()`` takes a plain lock, and a handler that runs
+    while the main thread is inside ``wait()`` holding that lock deadlocks the process (a
+    replay hung on SIGTERM now and then). Setting a bool is safe; ``wait`` sleeps in short
+    steps, which a signal interrupts."""
+
+    STEP = 0.02
+
+    def __init__(self):
+        self._set = False
+
+    def set(self, *_):
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def wait(self, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not self._set:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            time.sleep(min(self.STEP, left))
+        return self._set
+
+
 @contextlib.contextmanager
 def _ros(context):
-    """A context (ours, unless given) and an event set by SIGINT or SIGTERM, so Ctrl-C or
-    a kill ends a recording or a replay cleanly, with the bag closed."""
-    stop = threading.Event()
+    """A context (ours, unless given) and a stop request set by SIGINT or SIGTERM, so
+    Ctrl-C or a kill ends a recording or a replay cleanly, with the bag closed."""
+    stop = _Stop()
     own = context is None
     previous = {}
     if own:
@@ -90,7 +119,7 @@ def _ros(context):
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, lambda *_: stop.set())
+                previous[sig] = signal.signal(sig, stop.set)
     try:
         yield context, stop
     finally:

@@ -121,3 +121,23 @@ def test_message_types_of_the_common_interfaces_resolve():
     from smc_msg_bridge.bag import message_class
     assert message_class('sensor_msgs/msg/Image') is Image
     assert message_class('sensor_msgs/Image') is Image
+
+
+def test_the_stop_request_is_safe_to_set_from_a_signal_handler():
+    # a threading.Event set from a handler can deadlock the main thread inside wait()
+    import threading
+
+    from smc_msg_bridge.bag import _Stop
+    stop = _Stop()
+    t0 = time.monotonic()
+    assert stop.wait(0.1) is False and time.monotonic() - t0 >= 0.1
+    previous = signal.signal(signal.SIGUSR1, stop.set)
+    try:
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGUSR1)).start()
+        t0 = time.monotonic()
+        for _ in range(10 ** 6):                 # signals landing anywhere in the waits
+            if stop.wait(0.001):
+                break
+        assert stop.is_set() and time.monotonic() - t0 < 2.0
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
