@@ -53,6 +53,26 @@ class InputWatchdog:
                 if last is None or t - last > self.timeout]
 
 
+class StaleGate:
+    """The rule a learner keeps while its inputs are stale: the robot holds still and
+    nothing is learned, and going stale interrupts the epoch in progress (the robot stops,
+    so what it sees next is not the outcome of the action it chose). ``agent`` is anything
+    with ``interrupt()``, or None for a learner without a model."""
+
+    def __init__(self, watchdog: InputWatchdog, agent=None):
+        self.watchdog, self.agent = watchdog, agent
+        self.stale = None             # the stale inputs at the last check (None: never checked)
+
+    def check(self, t: float) -> tuple:
+        """(stale inputs at ``t``, whether that changed since the last check)."""
+        stale = self.watchdog.stale(t)
+        changed = stale != self.stale
+        if changed and stale and self.agent is not None:
+            self.agent.interrupt()
+        self.stale = stale
+        return stale, changed
+
+
 @dataclass(frozen=True)
 class ExplorerConfig:
     """The learner node's loop: command rate, input timeout, motor primitives, and the

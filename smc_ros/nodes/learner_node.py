@@ -37,7 +37,12 @@ from smc_ros.config import spec, validate_fields
 from smc_ros.models.agent import LearnerConfig, make_agent
 from smc_ros.models.beam_sync import BeamSync, stamp_problem
 from smc_ros.models.experience_graph import layout
-from smc_ros.models.exploration import ExplorerConfig, HoldRandomPrimitive, InputWatchdog
+from smc_ros.models.exploration import (
+    ExplorerConfig,
+    HoldRandomPrimitive,
+    InputWatchdog,
+    StaleGate,
+)
 from smc_ros.models.model_store import ModelStore
 from smc_ros.models.planner import Goal
 from smc_ros.perception.observation import stamp_seconds
@@ -86,6 +91,7 @@ class LearnerNode(Node):
             self.agent = make_agent(primitives, self.lcfg, self.goal, graph=graph,
                                     store=self.store)
         self.watchdog = InputWatchdog(('observation', 'ir_bump'), c.input_timeout)
+        self.gate = StaleGate(self.watchdog, self.agent)
         self.sync = BeamSync(self.ncfg.beam_slop, max_age=c.input_timeout)
         self.pub = self.create_publisher(Twist, 'cmd_vel', qos.COMMAND)
         self.pub_status = self.create_publisher(DiagnosticStatus, 'smc/status', qos.SENSOR_PUB)
@@ -105,7 +111,6 @@ class LearnerNode(Node):
         self._last_stamp = None
         self.decisions = 0
         self.decision_ms = 0.0
-        self._stale = None
         names = ', '.join(p.name for p in primitives)
         if self.agent is None:
             self.get_logger().info(f'exploring (no model) with [{names}] held '
@@ -163,7 +168,7 @@ class LearnerNode(Node):
     # --- deciding --------------------------------------------------------------------------
 
     def _decide(self, t, obs, beam):
-        if self._hold_still(self.watchdog.stale(self._now())):
+        if self._hold_still(self._now()):
             self.held += 1            # cmd_vel is zero: nothing the robot does now is learned
             return
         t0 = time.perf_counter()
@@ -203,26 +208,24 @@ class LearnerNode(Node):
                           goals=a.goals_reached, episode=a.episode)
         fields.update(decision_ms=f'{self.decision_ms:.3f}', dropped=self.dropped,
                       unpaired=self.sync.dropped, held=self.held)
-        level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
+        level = DiagnosticStatus.WARN if self.gate.stale else DiagnosticStatus.OK
         return status_message(f'{self.get_name()}: learner', fields, level)
 
-    def _hold_still(self, stale) -> bool:
-        """Track the inputs' freshness; True while any is stale. Going stale interrupts the
-        epoch in progress (the robot stops, so the chosen action is not what it does)."""
-        if stale != self._stale:
-            if stale:
-                self.get_logger().warning(f'inputs stale ({", ".join(stale)}): holding still, '
-                                          'the epoch in progress dropped')
-                if self.agent is not None:
-                    self.agent.interrupt()
-                self.action = None
-            elif self._stale is not None:
-                self.get_logger().info('inputs fresh: acting')
-            self._stale = stale
+    def _hold_still(self, now) -> bool:
+        """True while an input is stale (``StaleGate``: the epoch in progress is dropped on
+        going stale); says so once per change."""
+        was = self.gate.stale
+        stale, changed = self.gate.check(now)
+        if changed and stale:
+            self.get_logger().warning(f'inputs stale ({", ".join(stale)}): holding still, '
+                                      'the epoch in progress dropped')
+            self.action = None
+        elif changed and was is not None:
+            self.get_logger().info('inputs fresh: acting')
         return bool(stale)
 
     def _tick(self):
-        stale = self._hold_still(self.watchdog.stale(self._now()))
+        stale = self._hold_still(self._now())
         if stale or self.action is None or self.action.name == 'stop':
             self.pub.publish(zero_twist())
             return

@@ -344,7 +344,8 @@ class InvertedPlaces:
         self.g0 = np.ascontiguousarray(places.defaults[0], np.float64)
         self.g1 = np.ascontiguousarray(places.present, np.float64)
         t0, t1 = query_terms(np.zeros(v, bool), tree, pzge, pzgne)
-        self.delta0 = self._delta(t0, t1, slice(None))
+        d0 = t1 - t0
+        self.delta0 = np.log(t0 + self.g1 * d0) - np.log(t0 + self.g0 * d0)
         self.base_term0 = np.log(t0 + self.g0 * (t1 - t0))
         self.base0 = float(self.base_term0.sum())
         rows = np.repeat(np.arange(places.num_places), np.diff(places.indptr))
@@ -373,11 +374,6 @@ class InvertedPlaces:
         if len(self.word_places) and (self.word_places.min() < 0 or
                                       self.word_places.max() >= m):
             raise ValueError('inverted index names a place that does not exist')
-
-    def _delta(self, t0, t1, idx):
-        d = t1 - t0
-        return np.log(t0 + self.places.present[idx] * d) - \
-            np.log(t0 + self.places.defaults[0][idx] * d)
 
     def affected(self, z) -> np.ndarray:
         """The words whose terms a query ``z`` (bool [V]) changes: present, or with a

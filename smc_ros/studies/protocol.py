@@ -14,7 +14,7 @@ truth (marker in view, marker touching the robot) sampled once per camera period
 simulated time. The learners never see it.
 """
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 import os
 import shutil
 from typing import Optional, Protocol
@@ -63,13 +63,6 @@ class RunRecord:
 
 
 COLUMNS = tuple(f.name for f in fields(RunRecord))
-
-
-def record_from_csv(row: dict) -> RunRecord:
-    """A :class:`RunRecord` from a ``runs.csv`` row read back as strings."""
-    types = {f.name: f.type for f in fields(RunRecord)}
-    return RunRecord(**{k: types[k](v) if isinstance(types[k], type) else v
-                        for k, v in row.items()})
 
 
 def policies_of(study_name):
@@ -273,6 +266,3 @@ def runs_per_job(job: Job) -> int:
     """Runs a job makes (for a progress bar): ``runs`` per stage."""
     return job.study.runs * len(stages_of(job))
 
-
-def as_row(record: RunRecord) -> dict:
-    return asdict(record)

@@ -39,3 +39,26 @@ def test_primitive_lists_are_checked():
         ExplorerConfig(hold_min=3.0, hold_max=1.0)
     with pytest.raises(ValueError, match='primitive_v must be in'):
         ExplorerConfig(primitive_v=(0.1, 9.0, 0.0, 0.0))
+
+
+def test_going_stale_interrupts_the_epoch_once_and_fresh_inputs_do_not():
+    from smc_ros.models.exploration import StaleGate
+
+    class Agent:
+        interrupts = 0
+
+        def interrupt(self):
+            self.interrupts += 1
+
+    agent = Agent()
+    dog = InputWatchdog(('observation', 'ir_bump'), timeout=1.0)
+    gate = StaleGate(dog, agent)
+    assert gate.check(0.0) == (['observation', 'ir_bump'], True)   # never heard: stale
+    assert agent.interrupts == 1
+    dog.seen('observation', 0.5)
+    dog.seen('ir_bump', 0.5)
+    assert gate.check(1.0) == ([], True) and agent.interrupts == 1
+    assert gate.check(1.2) == ([], False)
+    dog.seen('observation', 2.0)
+    assert gate.check(2.0) == (['ir_bump'], True) and agent.interrupts == 2
+    assert gate.check(2.1) == (['ir_bump'], False) and agent.interrupts == 2
