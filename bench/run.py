@@ -3,7 +3,12 @@ in the same run. It measures and prints; it never fails on a time.
 
 rows: physics steps/s and real-time factor; camera render fps at two resolutions; image
 rate and latency between two processes over DDS; bridge conversion time per image against
-a per-element Python conversion.
+a per-element Python conversion; value iteration and decision latency; quantisation; FAB-MAP
+likelihoods (dense, sparse, the inverted index at M = 5,000 and 100,000 places), adding a
+place and updating a state against rebuilding the index, memory per place; Chow-Liu
+training time and peak memory, dense and pruned.
+
+``python bench/run.py likelihood chow_liu`` runs only the named parts.
 """
 
 import os
@@ -264,6 +269,27 @@ def bench_quantise():
                 f'({agree:.1f}% agree)', t_ivf * 1e3, 'ms', 'C brute force', t_c / t_ivf)
 
 
+def per_call(fn, number, repeats=5):
+    """Best of ``repeats`` mean times of ``number`` calls (fast calls are timed in batches)."""
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / number)
+    return best
+
+
+def random_places(rng, m, v, density, chunk=5000):
+    """CSR word lists of ``m`` random binary places (no M x V matrix held at once)."""
+    ptr, words = [np.zeros(1, np.int64)], []
+    for i0 in range(0, m, chunk):
+        r, c = np.nonzero(rng.random((min(chunk, m - i0), v)) < density)
+        ptr.append(ptr[-1][-1] + np.cumsum(np.bincount(r, minlength=min(chunk, m - i0))))
+        words.append(c.astype(np.int32))
+    return np.concatenate(ptr), np.concatenate(words)
+
+
 def bench_likelihood():
     from smc_ros.perception import fabmap as fm
     rng = np.random.default_rng(0)
@@ -275,29 +301,90 @@ def bench_likelihood():
                 places = fm.SparsePlaces.from_observations(rng.random((m, v)) < density, tree)
                 z = rng.random(v) < density
                 t0, t1 = fm.query_terms(z, tree)
-                t_s = best_of(lambda: fm.loglik_sparse(t0, t1, places), 5)
+                t_s = per_call(lambda: fm.loglik_sparse(t0, t1, places), 3)
                 inv = fm.InvertedPlaces(places, tree)
-                t_i = best_of(lambda: inv.loglik(z, t0, t1), 5)
                 words = np.flatnonzero(z)
-                t_w = best_of(lambda: inv.loglik_words(words), 5)
+                t_w = per_call(lambda: inv.loglik_words(words), 50)
                 label = f'likelihood V={v} M={m} {int(density * 100)}% present'
                 G = places.dense()                    # dense at every size (5000 x 10000: 400 MB)
-                t_d = best_of(lambda: fm.loglik_dense(t0, t1, G), 3)
-                t_n = best_of(lambda: fm.loglik_dense_numpy(t0, t1, G), 1)
+                t_d = per_call(lambda: fm.loglik_dense(t0, t1, G), 1, 3)
+                t_n = per_call(lambda: fm.loglik_dense_numpy(t0, t1, G), 1, 1)
                 row(f'{label}: C inverted, from word ids, terms included', t_w * 1e3, 'ms',
                     'C dense', t_d / t_w)
-                row(f'{label}: C inverted index', t_i * 1e3, 'ms', 'C sparse', t_s / t_i)
                 row(f'{label}: C sparse', t_s * 1e3, 'ms', 'C dense', t_d / t_s)
                 row(f'{label}: C dense', t_d * 1e3, 'ms', 'numpy dense', t_n / t_d)
+                if v == 10000 and m == 5000:
+                    bench_growth(fm, rng, tree, places, inv, density)
+    bench_many_places(fm, rng, tree)
+
+
+def bench_growth(fm, rng, tree, places, inv, density):
+    """Adding a place and updating a state, against rebuilding the index (the previous
+    form: a new place meant a new index)."""
+    v = len(tree.parent)
+    t_rebuild = per_call(lambda: fm.InvertedPlaces(places, tree), 1, 3)
+    new = [np.flatnonzero(rng.random(v) < density) for _ in range(200)]
+    it = iter(new)
+    t_add = per_call(lambda: inv.add(next(it)), 40)
+    label = f'V={v} M=5000 {int(density * 100)}%'
+    row(f'{label}: add one place', t_add * 1e3, 'ms', 'index rebuilt', t_rebuild / t_add)
+    scene = rng.random(v) < density     # a state re-observed: 80% of its words, 1% noise
+
+    def view():
+        return np.flatnonzero((scene & (rng.random(v) < 0.8)) | (rng.random(v) < 0.01))
+    state = inv.add(view())
+    for _ in range(9):
+        inv.observe(state, view())
+    views = iter([view() for _ in range(100)])
+    t_obs = per_call(lambda: inv.observe(state, next(views)), 20)
+    row(f'{label}: a 10-observation state gains one', t_obs * 1e3, 'ms', 'index rebuilt',
+        t_rebuild / t_obs)
+
+
+def bench_many_places(fm, rng, tree, m=100000, density=0.05):
+    v = len(tree.parent)
+    ptr, words = random_places(rng, m, v, density)
+    one = fm.SparsePlaces.from_observations(np.zeros((1, v), bool), tree)
+    places = fm.SparsePlaces(ptr, words, one.defaults, np.zeros(m, np.int32), np.empty(0),
+                             one.present)
+    inv = fm.InvertedPlaces(places, tree)
+    del words
+    z = np.flatnonzero(rng.random(v) < density)
+    t_w = per_call(lambda: inv.loglik_words(z), 10)
+    t0, t1 = fm.query_terms(np.isin(np.arange(v), z), tree)
+    t_s = per_call(lambda: fm.loglik_sparse(t0, t1, places), 1, 3)
+    label = f'likelihood V={v} M={m} {int(density * 100)}% present'
+    row(f'{label}: C inverted, from word ids, terms included', t_w * 1e3, 'ms', 'C sparse',
+        t_s / t_w)
+    row(f'index memory per place, M={m} {int(density * 100)}% present', inv.nbytes() / m,
+        'B/place')
 
 
 def bench_chow_liu():
+    import tracemalloc
+
     from smc_ros.perception import fabmap as fm
     rng = np.random.default_rng(0)
     for v in (1000, 5000, 10000):
         Z = rng.random((500, v)) < 0.05
-        t = best_of(lambda: fm.train_chow_liu(Z), 1)
+        tracemalloc.start()
+        t = per_call(lambda: fm.train_chow_liu(Z), 1, 1)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        mi = fm.mutual_information(Z)
+        t_prim = per_call(lambda: fm.maximum_spanning_tree(mi), 1, 1)
+        t_prim_np = per_call(lambda: fm.maximum_spanning_tree_numpy(mi), 1, 1)
         row(f'Chow-Liu training V={v} from 500 images', t, 's')
+        row(f'Chow-Liu training V={v}: peak memory', peak / 2 ** 20, 'MiB')
+        row(f'Chow-Liu V={v}: spanning tree (Prim in C)', t_prim, 's', 'Prim in numpy',
+            t_prim_np / t_prim)
+        if v == 10000:
+            tracemalloc.start()
+            t_p = per_call(lambda: fm.train_chow_liu(Z, lower_bound=0.005), 1, 1)
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            row(f'Chow-Liu V={v}, pairs below 0.005 nats pruned', t_p, 's', 'dense', t / t_p)
+            row(f'Chow-Liu V={v}, pruned: peak memory', peak / 2 ** 20, 'MiB')
 
 
 def bench_perception():
@@ -339,8 +426,10 @@ def bench_perception():
 def main():
     print('smc_ros bench: world, bridge, transport, planner, decisions, bag of words',
           flush=True)
-    for part in (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
-                 bench_quantise, bench_likelihood, bench_chow_liu, bench_perception):
+    parts = (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
+             bench_quantise, bench_likelihood, bench_chow_liu, bench_perception)
+    chosen = [p for p in parts if not sys.argv[1:] or p.__name__[6:] in sys.argv[1:]]
+    for part in chosen:
         print(f'  running {part.__name__} ...', flush=True)
         part()
     width = max(len(r[0]) for r in ROWS)

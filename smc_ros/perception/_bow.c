@@ -372,17 +372,20 @@ fail:
     return NULL;
 }
 
-/* --- mutual_information(n11 f32[V*V] pair counts, counts i32[V], n, out f32[V*V])
+/* --- mutual_information(n11 f32[R*V] pair counts of words row0..row0+R-1 with all V words,
+ *                        counts i32[V], n, out f32[R*V], row0)
  * I(a,b) = (1/n) [sum_cells T(n_ij) - T(n_a) - T(n - n_a) - T(n_b) - T(n - n_b) + T(n)],
- * T(k) = k ln k tabulated for k = 0..n; out may be n11 itself (in place). */
+ * T(k) = k ln k tabulated for k = 0..n; out may be n11 itself (in place); I(a,a) = 0.
+ * A block of rows at a time keeps Chow-Liu training's memory to one block when the caller
+ * prunes (fabmap.train_chow_liu). */
 
 static PyObject *
 mutual_information(PyObject *self, PyObject *args)
 {
     PyObject *o_n11, *o_c, *o_out;
-    Py_ssize_t n;
+    Py_ssize_t n, row0;
     (void)self;
-    if (!PyArg_ParseTuple(args, "OOnO", &o_n11, &o_c, &n, &o_out))
+    if (!PyArg_ParseTuple(args, "OOnOn", &o_n11, &o_c, &n, &o_out, &row0))
         return NULL;
     if (n <= 0 || n > (1 << 24)) {
         PyErr_SetString(PyExc_ValueError, "n must be in 1..2^24");
@@ -398,13 +401,13 @@ mutual_information(PyObject *self, PyObject *args)
     const int32_t *c = bc.buf;
     float *out = bo.buf;
     double *T = NULL;
-    Py_ssize_t vv;
-    if (checked_mul(v, v, &vv, "words x words") < 0) {
+    Py_ssize_t r = v > 0 ? b11.len / 4 / v : 0, rv;
+    if (checked_mul(r, v, &rv, "rows x words") < 0) {
         release_all(specs, 3);
         return NULL;
     }
-    if (b11.len / 4 != vv || bo.len / 4 != vv) {
-        PyErr_SetString(PyExc_ValueError, "pair counts, counts and out sizes disagree");
+    if (v == 0 || b11.len / 4 != rv || bo.len / 4 != rv || row0 < 0 || row0 > v - r) {
+        PyErr_SetString(PyExc_ValueError, "pair counts, counts, out sizes and row0 disagree");
         goto fail;
     }
     for (Py_ssize_t i = 0; i < v; i++)
@@ -420,11 +423,12 @@ mutual_information(PyObject *self, PyObject *args)
     for (Py_ssize_t k = 1; k <= n; k++)
         T[k] = (double)k * log((double)k);
     const double inv = 1.0 / (double)n, tn = T[n];
-    for (Py_ssize_t i = 0; i < v && !bad; i++) {
+    for (Py_ssize_t r_ = 0; r_ < r && !bad; r_++) {
+        const Py_ssize_t i = row0 + r_;
         const int ci = c[i];
         const double mi_ = T[ci] + T[n - ci];
-        const float *row = c11 + i * v;
-        float *orow = out + i * v;
+        const float *row = c11 + r_ * v;
+        float *orow = out + r_ * v;
         for (Py_ssize_t j = 0; j < v; j++) {
             const long n11 = lrintf(row[j]);
             const int cj = c[j];
@@ -449,68 +453,243 @@ fail:
     return NULL;
 }
 
-/* --- fabmap_inverted(out f64[M] (holds base + S_L on entry), affected i32[A], corr f64[A],
- *                     word_ptr i64[V+1], word_places i32[nnz])
- * FabMap2-like exact update through the inverted index: out[L] += corr[a] for every place
- * L holding the affected word affected[a]. */
+/* --- fabmap_postings(out f64[M], affected i32[A], a0 f64[A], a1 f64[A],
+ *                     head i64[V], blk_start i64[B], blk_fill i64[B], blk_next i64[B],
+ *                     place i32[P], value f64[P or 0], dflt f64[P or 0], c0 f64[P or 0])
+ * The FabMap2-like exact update through the block-chained inverted index of
+ * fabmap.InvertedPlaces. Word q's postings are the blocks head[q], blk_next[head[q]], ...
+ * (-1 ends a chain); block b holds postings blk_start[b] .. blk_start[b] + blk_fill[b] - 1.
+ * A posting whose place is negative was removed (a place re-listed when its generator
+ * gained an observation) and is skipped.
+ *   binary (value empty):  out[place] += a0[a]                       (a per-word constant)
+ *   continuous:            out[place] += log(a0 + value a1) - log(a0 + dflt a1) - c0
+ * with a0 = t0 and a1 = t1 - t0 of the affected word in the continuous case. */
 
 static PyObject *
-fabmap_inverted(PyObject *self, PyObject *args)
+fabmap_postings(PyObject *self, PyObject *args)
 {
-    PyObject *o_out, *o_aff, *o_corr, *o_ptr, *o_places;
+    PyObject *o[12];
     (void)self;
-    if (!PyArg_ParseTuple(args, "OOOOO", &o_out, &o_aff, &o_corr, &o_ptr, &o_places))
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9], &o[10], &o[11]))
         return NULL;
-    Py_buffer out, aff, corr, ptr, places;
-    BufSpec specs[] = {{o_out, &out, 'd', 8, 1, "out"}, {o_aff, &aff, 'i', 4, 0, "affected"},
-                       {o_corr, &corr, 'd', 8, 0, "corrections"},
-                       {o_ptr, &ptr, 'q', 8, 0, "word_ptr"},
-                       {o_places, &places, 'i', 4, 0, "word_places"}};
-    if (get_all(specs, 5) < 0)
+    Py_buffer out, aff, a0, a1, head, bstart, bfill, bnext, place, val, dflt, c0;
+    BufSpec specs[] = {{o[0], &out, 'd', 8, 1, "out"}, {o[1], &aff, 'i', 4, 0, "affected"},
+                       {o[2], &a0, 'd', 8, 0, "a0"}, {o[3], &a1, 'd', 8, 0, "a1"},
+                       {o[4], &head, 'q', 8, 0, "head"}, {o[5], &bstart, 'q', 8, 0, "blk_start"},
+                       {o[6], &bfill, 'q', 8, 0, "blk_fill"}, {o[7], &bnext, 'q', 8, 0, "blk_next"},
+                       {o[8], &place, 'i', 4, 0, "place"}, {o[9], &val, 'd', 8, 0, "value"},
+                       {o[10], &dflt, 'd', 8, 0, "dflt"}, {o[11], &c0, 'd', 8, 0, "c0"}};
+    if (get_all(specs, 12) < 0)
         return NULL;
-    Py_ssize_t m = out.len / 8, na = aff.len / 4, v = ptr.len / 8 - 1, nnz = places.len / 4;
-    const int32_t *ap = aff.buf, *pp = places.buf;
-    const int64_t *wp = ptr.buf;
-    const double *cp = corr.buf;
-    double *op = out.buf;
-    if (v < 1 || corr.len / 8 != na || wp[0] != 0 || wp[v] != nnz) {
-        PyErr_SetString(PyExc_ValueError, "inverted index buffer sizes disagree");
-        goto fail;
+    const Py_ssize_t m = out.len / 8, na = aff.len / 4, v = head.len / 8,
+                     nb = bstart.len / 8, np_ = place.len / 4;
+    const int continuous = val.len > 0;
+    if (a0.len / 8 != na || (continuous && a1.len / 8 != na) || bfill.len / 8 != nb ||
+        bnext.len / 8 != nb || (continuous && (val.len / 8 != np_ || dflt.len / 8 != np_ ||
+                                               c0.len / 8 != np_))) {
+        PyErr_SetString(PyExc_ValueError, "posting buffer sizes disagree");
+        release_all(specs, 12);
+        return NULL;
     }
-    /* Only what this query visits is checked: each affected word, its list's bounds, and
-     * each place index read from it (one compare per posting, in the loop). A whole-index
-     * pass here cost 90-95% of a query at V = 10,000; the index is checked once when
-     * built. On a bad entry nothing more is added and ValueError is raised (``out`` then
-     * holds a partial sum and must not be used). */
+    const int32_t *ap = aff.buf, *pp = place.buf;
+    const int64_t *hp = head.buf, *sp = bstart.buf, *fp = bfill.buf, *xp = bnext.buf;
+    const double *c_a = a0.buf, *c_b = a1.buf, *vp = val.buf, *dp = dflt.buf, *zp = c0.buf;
+    double *op = out.buf;
+    /* Only what this query visits is checked: each affected word, each block of its chain
+     * (in range, its postings inside the pool, the chain no longer than the block count, so
+     * a cycle cannot loop forever), each place read. On a bad entry ValueError is raised
+     * and ``out`` holds a partial sum that must not be used. */
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t a = 0; a < na && !bad; a++) {
         const int32_t q = ap[a];
-        if (q < 0 || q >= v || wp[q] < 0 || wp[q] > wp[q + 1] || wp[q + 1] > nnz) {
-            bad = 1;
-            break;
-        }
-        const double c = cp[a];
-        for (int64_t j = wp[q]; j < wp[q + 1]; j++) {
-            const int32_t l = pp[j];
-            if (l < 0 || l >= m) {
-                bad = 2;
-                break;
+        if (q < 0 || q >= v) { bad = 1; break; }
+        const double x = c_a[a], d = continuous ? c_b[a] : 0.0;
+        Py_ssize_t steps = 0;
+        for (int64_t blk = hp[q]; blk >= 0 && !bad; blk = xp[blk]) {
+            if (blk >= nb || ++steps > nb || sp[blk] < 0 || fp[blk] < 0 ||
+                sp[blk] > np_ - fp[blk]) { bad = 2; break; }
+            const int64_t j0 = sp[blk], j1 = sp[blk] + fp[blk];
+            for (int64_t j = j0; j < j1; j++) {
+                const int32_t l = pp[j];
+                if (l < 0)
+                    continue;
+                if (l >= m) { bad = 3; break; }
+                op[l] += continuous ? log(x + vp[j] * d) - log(x + dp[j] * d) - zp[j] : x;
             }
-            op[l] += c;
         }
     }
     Py_END_ALLOW_THREADS
     if (bad) {
-        PyErr_SetString(PyExc_ValueError, bad == 1 ? "an affected word or its list is out of "
-                        "range" : "a place index is out of range");
-        goto fail;
+        PyErr_SetString(PyExc_ValueError, bad == 1 ? "an affected word is out of range" :
+                        bad == 2 ? "a posting block is out of range or its chain loops" :
+                        "a place index is out of range");
+        release_all(specs, 12);
+        return NULL;
     }
-    release_all(specs, 5);
+    release_all(specs, 12);
     Py_RETURN_NONE;
-fail:
-    release_all(specs, 5);
-    return NULL;
+}
+
+/* --- max_spanning_tree(W f32[V*V] or f64[V*V], parent out i64[V])
+ * Prim's algorithm on a dense symmetric weight matrix, O(V^2), rooted at the first vertex
+ * (row-major) of the heaviest off-diagonal edge; a vertex joins at the first of the
+ * heaviest candidates and a parent changes only for a strictly heavier edge, exactly as
+ * fabmap.maximum_spanning_tree_numpy, which the tests hold it equal to. */
+
+/* One pass per added vertex over the vertices still outside (kept in a compact list, so
+ * the pass never tests membership): relax each by the new vertex's row and pick the next,
+ * the heaviest with ties to the lowest index, as numpy's argmax does. */
+#define PRIM_BODY(T)                                                                     \
+    do {                                                                                 \
+        const T *w = (const T *)wb.buf;                                                  \
+        Py_ssize_t root = 0;                                                             \
+        double top = -INFINITY;                                                          \
+        for (Py_ssize_t i = 0; i < v; i++)                                               \
+            for (Py_ssize_t j = 0; j < v; j++)                                           \
+                if (i != j && (double)w[i * v + j] > top) { top = w[i * v + j]; root = i; } \
+        Py_ssize_t nout = 0;                                                             \
+        for (Py_ssize_t i = 0; i < v; i++) {                                             \
+            par[i] = root;                                                               \
+            best[i] = -INFINITY;                                                         \
+            if (i != root)                                                               \
+                out[nout++] = i;                                                         \
+        }                                                                                \
+        Py_ssize_t q = root;                                                             \
+        while (nout > 0) {                                                               \
+            const T *row = w + q * v;                                                    \
+            Py_ssize_t pick = -1, at = 0;                                                \
+            double bq = -INFINITY;                                                       \
+            for (Py_ssize_t k = 0; k < nout; k++) {                                      \
+                const Py_ssize_t i = out[k];                                             \
+                const double x = (double)row[i];                                         \
+                if (x > best[i]) { best[i] = x; par[i] = q; }                            \
+                if (pick < 0 || best[i] > bq || (best[i] == bq && i < pick)) {           \
+                    pick = i; bq = best[i]; at = k;                                      \
+                }                                                                        \
+            }                                                                            \
+            out[at] = out[--nout];                                                       \
+            q = pick;                                                                    \
+        }                                                                                \
+    } while (0)
+
+static PyObject *
+max_spanning_tree(PyObject *self, PyObject *args)
+{
+    PyObject *o_w, *o_par;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OO", &o_w, &o_par))
+        return NULL;
+    Py_buffer wb, pb;
+    int is_f32 = 1;
+    if (get_buf(o_w, &wb, 'f', 4, 0, "weights") < 0) {
+        PyErr_Clear();
+        is_f32 = 0;
+        if (get_buf(o_w, &wb, 'd', 8, 0, "weights (float32 or float64)") < 0)
+            return NULL;
+    }
+    if (get_buf(o_par, &pb, 'q', 8, 1, "parent") < 0) {
+        PyBuffer_Release(&wb);
+        return NULL;
+    }
+    const Py_ssize_t v = pb.len / 8;
+    Py_ssize_t vv;
+    if (checked_mul(v, v, &vv, "words x words") < 0 || v < 1 || wb.len / wb.itemsize != vv) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "weights must be V x V for a parent array of V");
+        PyBuffer_Release(&wb);
+        PyBuffer_Release(&pb);
+        return NULL;
+    }
+    int64_t *par = pb.buf;
+    Py_ssize_t *out = PyMem_RawMalloc((size_t)v * sizeof(Py_ssize_t));
+    double *best = PyMem_RawMalloc((size_t)v * sizeof(double));
+    if (!out || !best) {
+        PyMem_RawFree(out);
+        PyMem_RawFree(best);
+        PyBuffer_Release(&wb);
+        PyBuffer_Release(&pb);
+        return PyErr_NoMemory();
+    }
+    Py_BEGIN_ALLOW_THREADS
+    if (v == 1)
+        par[0] = 0;
+    else if (is_f32)
+        PRIM_BODY(float);
+    else
+        PRIM_BODY(double);
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(out);
+    PyMem_RawFree(best);
+    PyBuffer_Release(&wb);
+    PyBuffer_Release(&pb);
+    Py_RETURN_NONE;
+}
+
+/* --- kruskal_forest(ei i32[E], ej i32[E], keep u8[E] out, v)
+ * Edges already sorted heaviest first: keep[e] = 1 when edge e joins two components
+ * (union-find with path halving and union by size). Returns the number kept. */
+
+static PyObject *
+kruskal_forest(PyObject *self, PyObject *args)
+{
+    PyObject *o_i, *o_j, *o_k;
+    Py_ssize_t v;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "OOOn", &o_i, &o_j, &o_k, &v))
+        return NULL;
+    if (v < 1 || v > INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "v must be in 1..2^31-1");
+        return NULL;
+    }
+    Py_buffer bi, bj, bk;
+    BufSpec specs[] = {{o_i, &bi, 'i', 4, 0, "edge_i"}, {o_j, &bj, 'i', 4, 0, "edge_j"},
+                       {o_k, &bk, 'B', 1, 1, "keep"}};
+    if (get_all(specs, 3) < 0)
+        return NULL;
+    const Py_ssize_t ne = bi.len / 4;
+    const int32_t *ei = bi.buf, *ej = bj.buf;
+    uint8_t *keep = bk.buf;
+    if (bj.len / 4 != ne || bk.len != ne) {
+        PyErr_SetString(PyExc_ValueError, "edge arrays disagree in length");
+        release_all(specs, 3);
+        return NULL;
+    }
+    for (Py_ssize_t e = 0; e < ne; e++)
+        if (ei[e] < 0 || ei[e] >= v || ej[e] < 0 || ej[e] >= v) {
+            PyErr_SetString(PyExc_ValueError, "an edge names a word outside 0..v-1");
+            release_all(specs, 3);
+            return NULL;
+        }
+    int32_t *up = PyMem_RawMalloc((size_t)v * sizeof(int32_t));
+    int32_t *size = PyMem_RawMalloc((size_t)v * sizeof(int32_t));
+    if (!up || !size) {
+        PyMem_RawFree(up);
+        PyMem_RawFree(size);
+        release_all(specs, 3);
+        return PyErr_NoMemory();
+    }
+    Py_ssize_t kept = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < v; i++) { up[i] = (int32_t)i; size[i] = 1; }
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        int32_t a = ei[e], b = ej[e];
+        while (up[a] != a) { up[a] = up[up[a]]; a = up[a]; }
+        while (up[b] != b) { up[b] = up[up[b]]; b = up[b]; }
+        keep[e] = a != b;
+        if (a == b)
+            continue;
+        if (size[a] < size[b]) { int32_t t = a; a = b; b = t; }
+        up[b] = a;
+        size[a] += size[b];
+        kept++;
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(up);
+    PyMem_RawFree(size);
+    release_all(specs, 3);
+    return PyLong_FromSsize_t(kept);
 }
 
 static PyMethodDef methods[] = {
@@ -525,10 +704,17 @@ static PyMethodDef methods[] = {
      "fabmap_dense(t0, t1, generators, out): log p(Z|L) for every row of generators"},
     {"fabmap_sparse", fabmap_sparse, METH_VARARGS,
      "fabmap_sparse(base, delta, place_default, indptr, words, values, t0, t1, defaults, out)"},
-    {"fabmap_inverted", fabmap_inverted, METH_VARARGS,
-     "fabmap_inverted(out, affected, corrections, word_ptr, word_places): FabMap2-like update"},
+    {"fabmap_postings", fabmap_postings, METH_VARARGS,
+     "fabmap_postings(out, affected, a0, a1, head, blk_start, blk_fill, blk_next, place, "
+     "value, dflt, c0): FabMap2-like update through a block-chained inverted index"},
     {"mutual_information", mutual_information, METH_VARARGS,
-     "mutual_information(pair_counts, counts, n, out): V x V mutual information from counts"},
+     "mutual_information(pair_counts, counts, n, out, row0): mutual information of a block of "
+     "rows with every word, from counts"},
+    {"max_spanning_tree", max_spanning_tree, METH_VARARGS,
+     "max_spanning_tree(weights, parent): Prim's maximum spanning tree of a dense matrix"},
+    {"kruskal_forest", kruskal_forest, METH_VARARGS,
+     "kruskal_forest(edge_i, edge_j, keep, v): the edges (sorted heaviest first) of a maximum "
+     "spanning forest"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -328,23 +328,139 @@ def test_an_index_whose_probed_lists_are_empty_still_finds_the_nearest_word():
         assert got[0][0] == exact[0][0] >= 0 and got[1][0] == exact[1][0]
 
 
-def test_the_inverted_index_is_checked_once_and_each_query_only_where_it_reads():
+def test_the_inverted_index_is_checked_only_where_a_query_reads():
     rng = np.random.default_rng(8)
     Z, _ = sample_tree_data(rng, 60, 200, flip=0.3)
     tree = fm.train_chow_liu(Z)
     inv = fm.InvertedPlaces(fm.SparsePlaces.from_observations(Z[:30], tree), tree)
-    with pytest.raises(ValueError):                  # the index is read-only once built
-        inv.word_places[0] = 10 ** 6
     with pytest.raises(ValueError, match='outside the vocabulary'):
         inv.loglik_words([60])
+    pool = inv._bin
+    args = (pool.head, pool.blk_start.view, pool.blk_fill.view, pool.blk_next.view)
+    empty = np.empty(0)
+
+    def run(words, place, head=pool.head, nxt=pool.blk_next.view):
+        _bow.fabmap_postings(np.zeros(30), np.asarray(words, np.int32), np.ones(len(words)),
+                             empty, head, args[1], args[2], nxt, place, empty, empty, empty)
+    used = np.flatnonzero(pool.length)
+    q, other = int(used[0]), int(used[-1])
     # a corrupt list is found when a query reads it, not by a pass over the whole index
-    places = np.array(inv.word_places)
-    q = int(np.flatnonzero(np.diff(inv.word_ptr))[0])
-    places[inv.word_ptr[q]] = 999
-    out = np.zeros(30)
+    places = np.array(pool.place.view)
+    places[pool.blk_start.buf[pool.head[q]]] = 999
     with pytest.raises(ValueError, match='place index is out of range'):
-        _bow.fabmap_inverted(out, np.array([q], np.int32), np.ones(1), inv.word_ptr, places)
-    other = int(np.flatnonzero(np.diff(inv.word_ptr))[-1])
-    _bow.fabmap_inverted(out, np.array([other], np.int32), np.ones(1), inv.word_ptr, places)
+        run([q], places)
+    run([other], places)
     with pytest.raises(ValueError, match='affected word'):
-        _bow.fabmap_inverted(out, np.array([60], np.int32), np.ones(1), inv.word_ptr, places)
+        run([60], places)
+    # a block chain that loops back on itself is refused, not followed forever
+    nxt = np.array(pool.blk_next.view)
+    nxt[pool.head[q]] = pool.head[q]
+    with pytest.raises(ValueError, match='chain loops'):
+        run([q], pool.place.view, nxt=nxt)
+    head = np.array(pool.head)
+    head[q] = 10 ** 6
+    with pytest.raises(ValueError, match='block is out of range'):
+        run([q], pool.place.view, head=head)
+
+
+def assert_matches_dense(inv, tree, G, rng, density):
+    """Generators and likelihoods equal the dense reference (FabMap1 on the matrix G)."""
+    np.testing.assert_allclose(inv.dense(), G, rtol=1e-12, atol=1e-15)
+    for _ in range(3):
+        z = rng.random(len(tree.parent)) < density
+        t0, t1 = fm.query_terms(z, tree, inv.pzge, inv.pzgne)
+        ref = fm.loglik_dense_numpy(t0, t1, G)
+        np.testing.assert_allclose(inv.loglik_words(np.flatnonzero(z)), ref, rtol=1e-9)
+        np.testing.assert_allclose(inv.loglik(z), ref, rtol=1e-9)
+
+
+@pytest.mark.parametrize('pzgne', [0.0, 0.05])
+def test_places_added_and_states_updated_in_place_stay_exact(pzgne):
+    rng = np.random.default_rng(21)
+    v, density = 200, 0.1
+    Z, _ = sample_tree_data(rng, v, 400, flip=0.3)
+    Z &= rng.random(Z.shape) < 0.3
+    tree = fm.train_chow_liu(Z)
+    first = rng.random((25, v)) < density
+    history = [[z] for z in first]
+    inv = fm.InvertedPlaces(fm.SparsePlaces.from_observations(first, tree, pzgne=pzgne),
+                            tree, pzgne=pzgne)
+
+    def hand():
+        rows = []
+        for obs in history:
+            g = tree.marginal.copy()
+            for z in obs:
+                g = fm.update_generator(g, z, pzgne=pzgne)
+            rows.append(g)
+        return np.asarray(rows)
+    for _ in range(15):                                   # new places, one at a time
+        z = rng.random(v) < density
+        assert inv.add(np.flatnonzero(z)) == len(history)
+        history.append([z])
+    assert_matches_dense(inv, tree, hand(), rng, density)
+    # places seen once become states seen many times; states gain more; enough removed
+    # postings to make the index reclaim them
+    for _ in range(400):
+        L = int(rng.integers(len(history)))
+        z = rng.random(v) < density
+        inv.observe(L, np.flatnonzero(z))
+        history[L].append(z)
+    assert inv.compactions >= 1 and inv._cont.dead <= max(4096, inv._cont.live)
+    G = hand()
+    assert_matches_dense(inv, tree, G, rng, density)
+    # a state given by its generator, and an index built in bulk from many-observation states
+    L = inv.add_generator(G[3], len(history[3]))
+    history.append(list(history[3]))
+    assert_matches_dense(inv, tree, hand(), rng, density)
+    counts = np.array([len(h) for h in history])
+    bulk = fm.InvertedPlaces(fm.SparsePlaces.from_generators(hand(), counts, tree, pzgne=pzgne),
+                             tree, pzgne=pzgne)
+    assert_matches_dense(bulk, tree, hand(), rng, density)
+    bulk.observe(0, np.flatnonzero(first[0]))
+    history[0].append(first[0])
+    assert_matches_dense(bulk, tree, hand(), rng, density)
+    with pytest.raises(IndexError):
+        inv.observe(len(history) + 5, [1])
+    with pytest.raises(ValueError, match='outside the vocabulary'):
+        inv.add([v])
+
+
+def test_the_spanning_tree_in_c_equals_prim_in_numpy_ties_included():
+    rng = np.random.default_rng(4)
+    for W in (rng.random((60, 60)), rng.integers(0, 3, (60, 60)).astype(np.float64),
+              fm.mutual_information(rng.random((100, 80)) < 0.2)):
+        W = np.maximum(W, W.T)
+        np.testing.assert_array_equal(fm.maximum_spanning_tree(W),
+                                      fm.maximum_spanning_tree_numpy(W))
+    assert fm.maximum_spanning_tree(np.zeros((1, 1))).tolist() == [0]
+
+
+def test_pruned_chow_liu_is_the_dense_tree_when_nothing_needed_is_pruned():
+    rng = np.random.default_rng(5)
+    Z, truth = sample_tree_data(rng, 40, 3000, flip=0.15)
+    Z = np.hstack([Z, rng.random((3000, 5)) < 0.3])     # 5 words linked to nothing
+    dense = fm.train_chow_liu(Z)
+    # blocks of 7 rows: the block-wise information equals the whole matrix
+    np.testing.assert_allclose(fm.mutual_information(Z, (7, 14)),
+                               fm.mutual_information(Z)[7:14], rtol=1e-6, atol=1e-7)
+    for bound in (0.0, 1e-6):
+        pruned = fm.train_chow_liu(Z, lower_bound=bound, block=7)
+        np.testing.assert_array_equal(pruned.parent, dense.parent)
+        np.testing.assert_allclose(pruned.cond1, dense.cond1)
+    # a bound above the independent words' information: they hang from the root, the
+    # true tree is kept
+    pruned = fm.train_chow_liu(Z, lower_bound=0.05, block=7)
+    edges = {frozenset((q, int(p))) for q, p in enumerate(pruned.parent[:40]) if q != p}
+    assert edges == {frozenset((q, int(p))) for q, p in enumerate(truth) if q != p}
+    assert set(pruned.parent[40:].tolist()) <= {pruned.root} | set(range(40, 45))
+    assert (pruned.parent == np.arange(45)).sum() == 1            # one root: a tree
+    with pytest.raises(ValueError, match='lower_bound'):
+        fm.train_chow_liu(Z, lower_bound=-1.0)
+    # the union-find's boundary: an edge naming a word past the vocabulary is refused
+    with pytest.raises(ValueError, match='outside 0..v-1'):
+        _bow.kruskal_forest(np.array([0], np.int32), np.array([5], np.int32),
+                            np.zeros(1, np.uint8), 5)
+    keep = np.zeros(3, np.uint8)
+    assert _bow.kruskal_forest(np.array([0, 1, 0], np.int32), np.array([1, 2, 2], np.int32),
+                               keep, 3) == 2 and keep.tolist() == [1, 1, 0]
