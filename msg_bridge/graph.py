@@ -18,16 +18,22 @@ def _value_colour(t: float) -> ColorRGBA:
     return ColorRGBA(r=t, g=0.2 + 0.7 * t, b=1.0 - t, a=1.0)
 
 
-def graph_markers(positions, values, src, dst, current, stamp, frame_id) -> MarkerArray:
+def graph_markers(positions, values, src, dst, current, stamp, frame_id, ns='',
+                  clear=True) -> MarkerArray:
+    """One graph as markers in namespaces ``states``, ``links``, ``current`` (each under
+    ``ns/`` when given: the distributed model draws every component's graph in its own);
+    ``clear`` starts the array with a DELETEALL."""
     arr = MarkerArray()
-    arr.markers.append(Marker(action=Marker.DELETEALL))
+    if clear:
+        arr.markers.append(Marker(action=Marker.DELETEALL))
+    prefix = f'{ns}/' if ns else ''
     pts = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in positions]
     vals = np.asarray(values, float)
     lo, hi = (float(vals.min()), float(vals.max())) if len(vals) else (0.0, 1.0)
     span = hi - lo if hi > lo else 1.0
 
-    def marker(ns, kind, scale):
-        m = Marker(ns=ns, id=0, type=kind, action=Marker.ADD)
+    def marker(name, kind, scale):
+        m = Marker(ns=prefix + name, id=0, type=kind, action=Marker.ADD)
         m.header.stamp = stamp
         m.header.frame_id = frame_id
         m.pose.orientation.w = 1.0

@@ -4,6 +4,8 @@
   (a light cylinder the robot can push).
 * ``multi_object`` (Ch.5): the same marker, each wall a distinct colour and a coloured floor,
   so several stimuli are in view at once.
+* ``multi_object_cyan`` (Ch.5's bootstrapping): ``multi_object`` with the marker painted
+  cyan, a hue no wall or floor has, so the learner meets a new component.
 * ``natural`` (Ch.6/7): procedurally textured walls and several textured objects, so feature
   detectors (MSER, ORB) find structure; the textures are fixed (seeded by the arena, not by
   ``reset``), so the scene looks the same in every run.
@@ -17,7 +19,7 @@ import os
 
 import numpy as np
 
-ARENAS = ('single_object', 'multi_object', 'natural')
+ARENAS = ('single_object', 'multi_object', 'multi_object_cyan', 'natural')
 
 WALL_HEIGHT = 0.5
 WALL_THICKNESS = 0.05
@@ -55,10 +57,12 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
     half = arena_size / 2.0
     if name == 'single_object':
         return ArenaLayout(name, half, (GREY,) * 4, (0.45, 0.45, 0.45, 1.0), (MARKER,))
-    if name == 'multi_object':
+    if name in ('multi_object', 'multi_object_cyan'):
         walls = ((0.1, 0.3, 0.9, 1.0), (0.1, 0.75, 0.2, 1.0),
                  (0.95, 0.85, 0.1, 1.0), (0.7, 0.2, 0.8, 1.0))
-        return ArenaLayout(name, half, walls, (0.55, 0.4, 0.25, 1.0), (MARKER,))
+        marker = MARKER if name == 'multi_object' else \
+            ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (0.08, 0.85, 0.85, 1.0))
+        return ArenaLayout(name, half, walls, (0.55, 0.4, 0.25, 1.0), (marker,))
     if name == 'natural':
         objects = (
             ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (1, 1, 1, 1), texture=True),

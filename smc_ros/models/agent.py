@@ -37,6 +37,7 @@ from .planner import Goal, value_iteration
 
 POLICIES = ('smdp', 'random', 'qlearning', 'explore')
 EXPLORATION = ('optimistic', 'random_until_success')
+MODELS = ('single', 'distributed', 'combinatorial')
 
 
 @dataclass(frozen=True)
@@ -57,9 +58,31 @@ class LearnerConfig:
     max_sweeps: int = spec(500, 'value iteration sweep limit', 1, 100000)
     alpha: float = spec(0.2, 'qlearning: learning rate', 0.0001, 1.0)
     seed: int = spec(0, 'seed of the action choices', 0, 2 ** 31 - 1)
+    model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
+                      'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
+                      'over the joint observation)', choices=MODELS)
+    arbitration: str = spec('max', 'distributed: the action of the component promising most '
+                            '(max: argmax_a max_k Q_k), of the summed Q over visible '
+                            'components (sum), of the component whose model has learned the '
+                            'most value (learned: untried actions not counted in choosing '
+                            'it; it then explores its own), or of the product of every '
+                            "component's learned Q (product: evidence combined as if "
+                            'independent)', choices=('max', 'sum', 'learned', 'product'))
+    epoch_trigger: str = spec('steering', 'distributed: an epoch when the steering '
+                              'component changes state, any component enters or leaves view '
+                              'or the beam changes (steering), or when any component changes '
+                              'state (any)', choices=('steering', 'any'))
+    bootstrap: str = spec('none', 'distributed: a new component starts from a copy of the '
+                          'component with the highest affordance (best) or empty (none)',
+                          choices=('none', 'best'))
+    bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '
+                                  'scaled by this (at least 1)', 0.0, 1.0)
 
     def __post_init__(self):
         validate_fields(self)
+        if self.model != 'single' and self.policy not in ('smdp', 'random'):
+            raise ValueError(f'model {self.model!r} runs with policy smdp or random, got '
+                             f'{self.policy!r}')
 
 
 def sense(observation, beam: bool) -> tuple:
@@ -120,7 +143,7 @@ class _EpochAgent(ABC):
             raise ValueError(f'observation time must be finite, got {t}')
         if self.at_goal:
             return STOP
-        o = sense(observation, beam)
+        o = self._sense(observation, beam)
         self.last_observation = o
         s, created = self.graph.state_for(*o)
         self.current_state = s
@@ -166,6 +189,14 @@ class _EpochAgent(ABC):
     @property
     def action(self):
         return None if self.a_k is None or self.at_goal else self.primitives[self.a_k]
+
+    def _sense(self, observation, beam) -> tuple:
+        """What the graph's states are made of (Ch.4: the largest component and the beam)."""
+        return sense(observation, beam)
+
+    def model_size(self) -> tuple:
+        """(states, links) of the learned model."""
+        return self.graph.num_states, self.graph.num_links
 
     def _random_action(self) -> int:
         return int(self.rng.integers(len(self.primitives)))

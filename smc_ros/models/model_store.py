@@ -1,14 +1,26 @@
 """The learned model in SQLite: one small transaction per decision epoch.
 
-Schema (version 1)::
+Schema (version 2)::
 
-    meta(key TEXT PRIMARY KEY, value TEXT)     schema_version, kind, actions (JSON), r_state
-    states(id INTEGER PRIMARY KEY, v, x, y, h) prototypes; x, y NULL when v = 0
-    links(src, action, dst, n, y)              PRIMARY KEY (src, action, dst)
-    epochs(k INTEGER PRIMARY KEY, t, episode, src, action, dst, tau)   the experience log
+    meta(key TEXT PRIMARY KEY, value TEXT)    schema_version, kind, model, actions (JSON),
+                                              r_state, last_opened
+    components(name TEXT PRIMARY KEY, r_state REAL)   '' is the single (Ch.4) model; the
+                                              distributed model's are hue<k> (Ch.5)
+    states(component, id, v, x, y, h)         prototypes; x, y NULL when v = 0;
+                                              PRIMARY KEY (component, id)
+    links(component, src, action, dst, n, y)  PRIMARY KEY (component, src, action, dst)
+    epochs(k, component, t, episode, src, action, dst, tau)   the experience log, one row per
+                                              component that recorded a link at epoch k
+    decisions(k INTEGER PRIMARY KEY, winner)  the distributed model: who steered at epoch k
 
-Every epoch writes the states created since the last commit, the updated link and the
-epoch row in one transaction (WAL journal, synchronous=NORMAL: durable when the process
+``meta.model`` says which learner wrote the file (``single`` or ``distributed``); a file is
+opened only by the same kind of learner. A version-1 file (today's single models before
+Ch.5) is migrated in place inside one transaction when it is first opened for writing: a
+process killed during the migration leaves the version-1 file as it was; a file that cannot
+be written is refused with the reason before anything changes.
+
+Every epoch writes the states created since the last commit, the updated links and the
+epoch rows in one transaction (WAL journal, synchronous=NORMAL: durable when the process
 dies; an OS crash or power cut may lose the last epochs), so a process killed at any
 moment leaves every earlier epoch on disk. Checkpoints of the WAL are taken by
 :meth:`ModelStore.checkpoint` between decisions, not inside them. An existing file opens
@@ -27,7 +39,8 @@ import sqlite3
 
 from .experience_graph import ExperienceGraph, Prototype
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+STORED_MODELS = ('single', 'distributed')
 KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
 
@@ -50,13 +63,15 @@ class ModelStore:
     def __init__(self, path: str, conn: sqlite3.Connection):
         self.path = path
         self._conn = conn
-        self._saved_states = conn.execute('SELECT COUNT(*) FROM states').fetchone()[0]
+        self._saved = dict(conn.execute('SELECT component, COUNT(*) FROM states '
+                                        'GROUP BY component'))
 
     # --- opening ---------------------------------------------------------------------------
 
     @classmethod
-    def open(cls, path: str, actions, r_state: float):
-        """Open ``path`` (creating it if missing); return (store, graph with its contents).
+    def open(cls, path: str, actions, r_state: float, model: str = 'single'):
+        """Open ``path`` (creating it if missing); return (store, contents): for a
+        ``single`` model the graph, for a ``distributed`` one {component: graph}.
 
         A new file is built under a temporary name and renamed into place only once its
         schema is committed, so a process killed while creating it leaves no half-made model
@@ -64,6 +79,9 @@ class ModelStore:
         version, holds nothing learned and is built afresh). A directory, a missing folder
         or a file that cannot be written is refused before anything is learned."""
         actions = tuple(actions)
+        if model not in STORED_MODELS:
+            raise ModelFileError(f'a {model!r} model is not kept in a file (kept: '
+                                 f'{list(STORED_MODELS)}); leave model_path empty')
         if os.path.isdir(path):
             raise ModelFileError(f'{path} is a directory, not a model file')
         folder = os.path.dirname(os.path.abspath(path))
@@ -78,14 +96,15 @@ class ModelStore:
             if cls._blank(path):
                 exists = False
         if not exists:
-            cls._create_file(path, actions, r_state)
+            cls._create_file(path, actions, r_state, model)
         try:
             conn = sqlite3.connect(path, isolation_level=None)
             # check everything before anything could write to the file
             ok = conn.execute('PRAGMA quick_check').fetchone()[0]
             if ok != 'ok':
                 raise ModelFileError(f'{path} is corrupt ({ok}); refusing to use it')
-            graph = cls._load(path, conn, actions)
+            cls._migrate(path, conn)
+            graph = cls._load(path, conn, actions, model)
             conn.execute('PRAGMA journal_mode=WAL')
             conn.execute('PRAGMA synchronous=NORMAL')
             # checkpoints (the WAL copied back into the database, with an fsync) are taken
@@ -109,7 +128,7 @@ class ModelStore:
             return False                  # the full checks say what is wrong with it
 
     @classmethod
-    def _create_file(cls, path, actions, r_state):
+    def _create_file(cls, path, actions, r_state, model):
         for stale in glob.glob(glob.escape(path) + '.creating-*'):
             m = re.search(r'\.creating-(\d+)(-journal|-wal|-shm)?$', stale)
             if m and not _alive(int(m.group(1))):
@@ -121,7 +140,7 @@ class ModelStore:
         try:
             conn = sqlite3.connect(tmp, isolation_level=None)
             try:
-                cls._create(conn, actions, r_state)
+                cls._create(conn, actions, r_state, model)
             finally:
                 conn.close()
             os.replace(tmp, path)
@@ -149,28 +168,69 @@ class ModelStore:
             raise ModelFileError(f'{path} cannot be written ({exc}): learning would be lost; '
                                  f'make it writable or choose another model_path') from None
 
-    @staticmethod
-    def _create(conn, actions, r_state):
-        tables = (
-            'CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)',
-            'CREATE TABLE states(id INTEGER PRIMARY KEY, v INTEGER NOT NULL, x REAL, y REAL, '
-            'h INTEGER NOT NULL)',
-            'CREATE TABLE links(src INTEGER NOT NULL, action INTEGER NOT NULL, '
-            'dst INTEGER NOT NULL, n INTEGER NOT NULL, y REAL NOT NULL, '
-            'PRIMARY KEY (src, action, dst))',
-            'CREATE TABLE epochs(k INTEGER PRIMARY KEY, t REAL NOT NULL, '
-            'episode INTEGER NOT NULL, src INTEGER, action INTEGER, dst INTEGER, tau REAL)',
-        )
+    TABLES = (
+        'CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)',
+        'CREATE TABLE components(name TEXT PRIMARY KEY, r_state REAL NOT NULL)',
+        'CREATE TABLE states(component TEXT NOT NULL, id INTEGER NOT NULL, v INTEGER NOT NULL, '
+        'x REAL, y REAL, h INTEGER NOT NULL, PRIMARY KEY (component, id))',
+        'CREATE TABLE links(component TEXT NOT NULL, src INTEGER NOT NULL, '
+        'action INTEGER NOT NULL, dst INTEGER NOT NULL, n INTEGER NOT NULL, y REAL NOT NULL, '
+        'PRIMARY KEY (component, src, action, dst))',
+        'CREATE TABLE epochs(k INTEGER NOT NULL, component TEXT NOT NULL, t REAL NOT NULL, '
+        'episode INTEGER NOT NULL, src INTEGER, action INTEGER, dst INTEGER, tau REAL, '
+        'PRIMARY KEY (k, component))',
+        'CREATE TABLE decisions(k INTEGER PRIMARY KEY, winner TEXT)',
+    )
+
+    @classmethod
+    def _create(cls, conn, actions, r_state, model):
         conn.execute('BEGIN IMMEDIATE')
-        for sql in tables:
+        for sql in cls.TABLES:
             conn.execute(sql)
         conn.executemany('INSERT INTO meta VALUES (?, ?)', [
-            ('schema_version', str(SCHEMA_VERSION)), ('kind', KIND),
+            ('schema_version', str(SCHEMA_VERSION)), ('kind', KIND), ('model', model),
             ('actions', json.dumps(list(actions))), ('r_state', repr(float(r_state)))])
+        if model == 'single':
+            conn.execute("INSERT INTO components VALUES ('', ?)", (float(r_state),))
         conn.execute('COMMIT')
 
+    @classmethod
+    def _migrate(cls, path, conn):
+        """Version 1 (one model, no components) to 2, in one transaction."""
+        try:
+            version = conn.execute("SELECT value FROM meta WHERE key = 'schema_version'") \
+                .fetchone()
+        except sqlite3.DatabaseError:
+            return                        # _load says what is wrong with the file
+        if version is None or version[0] != '1':
+            return
+        try:
+            conn.execute('BEGIN IMMEDIATE')
+            for old in ('states', 'links', 'epochs'):
+                conn.execute(f'ALTER TABLE {old} RENAME TO {old}_v1')
+            for sql in cls.TABLES[1:]:
+                conn.execute(sql)
+            conn.execute("INSERT INTO components SELECT '', CAST(value AS REAL) FROM meta "
+                         "WHERE key = 'r_state'")
+            conn.execute("INSERT INTO states SELECT '', id, v, x, y, h FROM states_v1")
+            conn.execute("INSERT INTO links SELECT '', src, action, dst, n, y FROM links_v1")
+            conn.execute("INSERT INTO epochs SELECT k, '', t, episode, src, action, dst, tau "
+                         "FROM epochs_v1")
+            for old in ('states', 'links', 'epochs'):
+                conn.execute(f'DROP TABLE {old}_v1')
+            conn.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'",
+                         (str(SCHEMA_VERSION),))
+            conn.execute("INSERT OR REPLACE INTO meta VALUES ('model', 'single')")
+            conn.execute('COMMIT')
+        except sqlite3.OperationalError as exc:
+            if conn.in_transaction:
+                conn.execute('ROLLBACK')
+            raise ModelFileError(f'{path} is a version-1 model and must be migrated to '
+                                 f'version {SCHEMA_VERSION}, which failed ({exc}); the file '
+                                 f'is unchanged') from None
+
     @staticmethod
-    def _load(path, conn, actions):
+    def _load(path, conn, actions, model):
         try:
             meta = dict(conn.execute('SELECT key, value FROM meta'))
         except sqlite3.DatabaseError:
@@ -181,50 +241,102 @@ class ModelStore:
         if meta.get('schema_version') != str(SCHEMA_VERSION):
             raise ModelFileError(f'{path} has schema version {meta.get("schema_version")}, '
                                  f'this smc_ros reads version {SCHEMA_VERSION}')
+        if meta.get('model') != model:
+            raise ModelFileError(f'{path} holds a {meta.get("model")!r} model; this learner '
+                                 f'is {model!r} (learner.model)')
         stored = tuple(json.loads(meta['actions']))
         if stored != actions:
             raise ModelFileError(f'{path} was learned with actions {list(stored)}, the '
                                  f'learner is configured with {list(actions)}')
-        graph = ExperienceGraph(stored, float(meta['r_state']))
-        for i, (sid, v, x, y, h) in enumerate(conn.execute(
-                'SELECT id, v, x, y, h FROM states ORDER BY id')):
-            if sid != i:
-                raise ModelFileError(f'{path}: state ids are not contiguous (missing {i})')
-            graph.add_state(Prototype(int(v), math.nan if x is None else x,
-                                      math.nan if y is None else y, int(h)))
-        for src, a, dst, n, y in conn.execute('SELECT src, action, dst, n, y FROM links'):
-            if not (0 <= src < graph.num_states and 0 <= dst < graph.num_states
-                    and 0 <= a < len(stored) and n > 0):
-                raise ModelFileError(f'{path}: invalid link ({src}, {a}, {dst}, n={n})')
-            graph.set_link(src, a, dst, n, y)
-        return graph
+        graphs = {name: ExperienceGraph(stored, float(r)) for name, r in
+                  conn.execute('SELECT name, r_state FROM components ORDER BY name')}
+        for comp, sid, v, x, y, h in conn.execute(
+                'SELECT component, id, v, x, y, h FROM states ORDER BY component, id'):
+            g = graphs.get(comp)
+            if g is None or sid != g.num_states:
+                raise ModelFileError(f'{path}: states of component {comp!r} are not '
+                                     f'contiguous or the component is not listed')
+            g.add_state(Prototype(int(v), math.nan if x is None else x,
+                                  math.nan if y is None else y, int(h)))
+        for comp, src, a, dst, n, y in conn.execute(
+                'SELECT component, src, action, dst, n, y FROM links'):
+            g = graphs.get(comp)
+            if g is None or not (0 <= src < g.num_states and 0 <= dst < g.num_states
+                                 and 0 <= a < len(stored) and n > 0):
+                raise ModelFileError(f'{path}: invalid link ({comp!r}, {src}, {a}, {dst}, '
+                                     f'n={n})')
+            g.set_link(src, a, dst, n, y)
+        if model == 'single':
+            if set(graphs) != {''}:
+                raise ModelFileError(f'{path}: a single model has exactly one component')
+            return graphs['']
+        return graphs
 
     # --- writing ---------------------------------------------------------------------------
 
-    def commit_epoch(self, graph: ExperienceGraph, link, k: int, t: float, episode: int,
-                     tau: float = None):
-        """Write new states, link ``link`` (an index into the graph, or None) and epoch k
-        (which lasted ``tau`` seconds)."""
-        new = graph.prototypes[self._saved_states:]
+    def _new_states(self, c, name, graph):
+        done = self._saved.get(name, 0)
+        c.executemany('INSERT INTO states VALUES (?, ?, ?, ?, ?, ?)', [
+            (name, done + i, p.v, None if not p.v else p.x, None if not p.v else p.y, p.h)
+            for i, p in enumerate(graph.prototypes[done:])])
+        return graph.num_states
+
+    @staticmethod
+    def _link(c, name, graph, link, k, t, episode, tau):
+        src, act, dst = int(graph.src[link]), int(graph.act[link]), int(graph.dst[link])
+        c.execute('INSERT INTO links VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT(component, src, '
+                  'action, dst) DO UPDATE SET n = excluded.n, y = excluded.y',
+                  (name, src, act, dst, int(graph.n[link]), float(graph.y[link])))
+        c.execute('INSERT INTO epochs VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
+                  (k, name, t, episode, src, act, dst, tau))
+
+    def _transaction(self, write):
         c = self._conn
         c.execute('BEGIN IMMEDIATE')
         try:
-            c.executemany('INSERT INTO states VALUES (?, ?, ?, ?, ?)', [
-                (self._saved_states + i, p.v, None if not p.v else p.x,
-                 None if not p.v else p.y, p.h) for i, p in enumerate(new)])
-            if link is not None:
-                src, act, dst = int(graph.src[link]), int(graph.act[link]), int(graph.dst[link])
-                n, y = int(graph.n[link]), float(graph.y[link])
-                c.execute('INSERT INTO links VALUES (?, ?, ?, ?, ?) ON CONFLICT(src, action, '
-                          'dst) DO UPDATE SET n = excluded.n, y = excluded.y',
-                          (src, act, dst, n, y))
-                c.execute('INSERT INTO epochs VALUES (?, ?, ?, ?, ?, ?, ?)',
-                          (k, t, episode, src, act, dst, tau))
+            saved = write(c)
             c.execute('COMMIT')
         except BaseException:
             c.execute('ROLLBACK')
             raise
-        self._saved_states += len(new)
+        self._saved.update(saved)
+
+    def commit_epoch(self, graph: ExperienceGraph, link, k: int, t: float, episode: int,
+                     tau: float = None):
+        """The single model: write new states, link ``link`` (an index into the graph, or
+        None) and epoch k (which lasted ``tau`` seconds)."""
+        def write(c):
+            done = self._new_states(c, '', graph)
+            if link is not None:
+                self._link(c, '', graph, link, k, t, episode, tau)
+            return {'': done}
+        self._transaction(write)
+
+    def add_component(self, name: str, graph: ExperienceGraph):
+        """The distributed model: a new component, with whatever its graph already holds
+        (a bootstrapped copy)."""
+        def write(c):
+            c.execute('INSERT INTO components VALUES (?, ?)', (name, graph.r_state))
+            done = self._new_states(c, name, graph)
+            src, act, dst, n, y = graph.links()
+            c.executemany('INSERT INTO links VALUES (?, ?, ?, ?, ?, ?)',
+                          [(name, *r) for r in zip(src.tolist(), act.tolist(), dst.tolist(),
+                                                   n.tolist(), y.tolist())])
+            return {name: done}
+        self._transaction(write)
+
+    def commit_epochs(self, agent, links: dict, k: int, t: float, episode: int, tau):
+        """The distributed model: every component's new states, its link at epoch k
+        (``links``: component -> link index) and the component that steered."""
+        def write(c):
+            saved = {}
+            for name, comp in agent.components.items():
+                saved[name] = self._new_states(c, name, comp.graph)
+                if name in links:
+                    self._link(c, name, comp.graph, links[name], k, t, episode, tau)
+            c.execute('INSERT OR REPLACE INTO decisions VALUES (?, ?)', (k, agent.winner))
+            return saved
+        self._transaction(write)
 
     def checkpoint(self):
         """Copy the write-ahead log into the database file (call between decisions: at the
@@ -232,20 +344,23 @@ class ModelStore:
         self._conn.execute('PRAGMA wal_checkpoint(PASSIVE)')
 
     def num_epochs(self) -> int:
-        return self._conn.execute('SELECT COUNT(*) FROM epochs').fetchone()[0]
+        return self._conn.execute('SELECT MAX(COALESCE((SELECT MAX(k) FROM epochs), 0), '
+                                  'COALESCE((SELECT MAX(k) FROM decisions), 0))').fetchone()[0]
 
     def close(self):
         self._conn.close()
 
 
-def read_links(path: str) -> dict:
-    """{(src, action, dst): (n, y)} of a model file (for tests and tools). Opening replays a
-    WAL left by a killed writer, as any reader would; nothing else is written."""
+def read_links(path: str, component: str = '') -> dict:
+    """{(src, action, dst): (n, y)} of one component of a model file ('' = the single
+    model; for tests and tools). Opening replays a WAL left by a killed writer, as any
+    reader would; nothing else is written."""
     if not os.path.exists(path):
         raise ModelFileError(f'no model file at {path}')
     conn = sqlite3.connect(path)
     try:
         return {(s, a, d): (n, y) for s, a, d, n, y in
-                conn.execute('SELECT src, action, dst, n, y FROM links')}
+                conn.execute('SELECT src, action, dst, n, y FROM links WHERE component = ?',
+                             (component,))}
     finally:
         conn.close()

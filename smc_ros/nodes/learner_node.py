@@ -34,8 +34,9 @@ from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
 from smc_ros.config import spec, validate_fields
-from smc_ros.models.agent import LearnerConfig, make_agent
+from smc_ros.models.agent import LearnerConfig
 from smc_ros.models.beam_sync import BeamSync, stamp_problem
+from smc_ros.models.distributed import open_learner
 from smc_ros.models.experience_graph import layout
 from smc_ros.models.exploration import (
     ExplorerConfig,
@@ -43,7 +44,6 @@ from smc_ros.models.exploration import (
     InputWatchdog,
     StaleGate,
 )
-from smc_ros.models.model_store import ModelStore
 from smc_ros.models.planner import Goal
 from smc_ros.perception.observation import stamp_seconds
 
@@ -83,13 +83,8 @@ class LearnerNode(Node):
             self.policy = HoldRandomPrimitive(primitives, c.hold_min, c.hold_max,
                                               self.lcfg.seed)
         else:
-            graph = None
-            if self.ncfg.model_path:
-                self.store, graph = ModelStore.open(self.ncfg.model_path,
-                                                    [p.name for p in primitives],
-                                                    self.lcfg.r_state)
-            self.agent = make_agent(primitives, self.lcfg, self.goal, graph=graph,
-                                    store=self.store)
+            self.agent, self.store = open_learner(primitives, self.lcfg, self.goal,
+                                                  self.ncfg.model_path or None)
         self.watchdog = InputWatchdog(('observation', 'ir_bump'), c.input_timeout)
         self.gate = StaleGate(self.watchdog, self.agent)
         self.sync = BeamSync(self.ncfg.beam_slop, max_age=c.input_timeout)
@@ -116,11 +111,12 @@ class LearnerNode(Node):
             self.get_logger().info(f'exploring (no model) with [{names}] held '
                                    f'{c.hold_min}-{c.hold_max} s; cmd_vel at {c.rate} Hz')
         else:
-            g = self.agent.graph
-            where = (f'model {self.ncfg.model_path} ({g.num_states} states, {g.num_links} '
+            n_states, n_links = self.agent.model_size()
+            where = (f'model {self.ncfg.model_path} ({n_states} states, {n_links} '
                      f'links, {self.agent.epochs} epochs)' if self.store else 'no model file')
-            self.get_logger().info(f'{self.lcfg.policy} learner, goal {self.goal.kind}, '
-                                   f'primitives [{names}], {where}; cmd_vel at {c.rate} Hz')
+            self.get_logger().info(f'{self.lcfg.policy} learner ({self.lcfg.model} model), '
+                                   f'goal {self.goal.kind}, primitives [{names}], {where}; '
+                                   f'cmd_vel at {c.rate} Hz')
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -200,11 +196,18 @@ class LearnerNode(Node):
                   'action': self.action.name if self.action else 'none'}
         a = self.agent
         if a is not None:
-            s = a.current_state
-            values = a.values()
-            fields.update(state=s if s is not None else '-', states=a.graph.num_states,
-                          links=a.graph.num_links, epochs=a.epochs,
-                          value=f'{values[s]:.4f}' if s is not None else '-',
+            n_states, n_links = a.model_size()
+            if hasattr(a, 'components'):        # distributed: the steering component's
+                k = a.winner
+                s = a.current_state.get(k) if k is not None else None
+                value = a.components[k].replan(a.goal, a.cfg).V[s] if s is not None else None
+                fields.update(winner=k or '-', components=len(a.components))
+            else:
+                s = a.current_state
+                value = a.values()[s] if s is not None else None
+            fields.update(state=s if s is not None else '-', states=n_states,
+                          links=n_links, epochs=a.epochs,
+                          value=f'{value:.4f}' if value is not None else '-',
                           goals=a.goals_reached, episode=a.episode)
         fields.update(decision_ms=f'{self.decision_ms:.3f}', dropped=self.dropped,
                       unpaired=self.sync.dropped, held=self.held)
@@ -232,14 +235,27 @@ class LearnerNode(Node):
         self.pub.publish(action_to_twist(self.action))
 
     def _publish_graph(self):
-        if self.agent is None or self.agent.graph.num_states == 0:
+        a = self.agent
+        if a is None or a.model_size()[0] == 0:
             return
-        g = self.agent.graph
+        stamp = self.get_clock().now().to_msg()
+        if hasattr(a, 'components'):      # each component in its namespace, side by side
+            arr, values = None, a.values()
+            for i, (name, c) in enumerate(sorted(a.components.items())):
+                pos = layout(c.graph)
+                pos[:, 1] += 2.5 * i
+                src, _, dst, _, _ = c.graph.links()
+                part = graph_markers(pos, values[name], src, dst, c.current, stamp,
+                                     self.ncfg.graph_frame, ns=name, clear=arr is None)
+                arr = part if arr is None else arr
+                if part is not arr:
+                    arr.markers += part.markers
+            self.pub_graph.publish(arr)
+            return
+        g = a.graph
         src, _, dst, _, _ = g.links()
-        self.pub_graph.publish(graph_markers(layout(g), self.agent.values(), src, dst,
-                                             self.agent.current_state,
-                                             self.get_clock().now().to_msg(),
-                                             self.ncfg.graph_frame))
+        self.pub_graph.publish(graph_markers(layout(g), a.values(), src, dst,
+                                             a.current_state, stamp, self.ncfg.graph_frame))
 
     def _publish_diagnostics(self):
         arr = DiagnosticArray()

@@ -38,6 +38,12 @@ class ColourConfig:
             raise ValueError(f'blur_px must be odd, got {self.blur_px}')
 
 
+def hue_class(hue_deg, hue_bins: int):
+    """The hue class (0..hue_bins-1, class 0 centred on red) of hues in degrees."""
+    sector = 360.0 / hue_bins
+    return (np.floor((np.asarray(hue_deg) + sector / 2.0) / sector).astype(np.int32)) % hue_bins
+
+
 def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
                     stamp: float = 0.0) -> ColourObservation:
     """Every saturated connected region of ``rgb`` (H x W x 3 uint8), largest first.
@@ -56,8 +62,7 @@ def find_components(rgb: np.ndarray, config: ColourConfig = ColourConfig(),
     hue_deg = hsv[:, :, 0].astype(np.float32) * 2.0
     coloured = (hsv[:, :, 1] >= config.min_saturation * 255.0) & \
                (hsv[:, :, 2] >= config.min_value * 255.0)
-    sector = 360.0 / config.hue_bins
-    classes = (np.floor((hue_deg + sector / 2.0) / sector).astype(np.int32)) % config.hue_bins
+    classes = hue_class(hue_deg, config.hue_bins)
     kernel = np.ones((config.opening_px, config.opening_px), np.uint8)
     min_px = max(1, int(np.ceil(config.min_area * h * w)))
     found = []

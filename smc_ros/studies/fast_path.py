@@ -9,9 +9,8 @@ observation stream); no ROS graph is involved, so jobs run side by side in worke
 
 from typing import Optional
 
-from ..models.agent import make_agent
+from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
-from ..models.model_store import ModelStore
 from ..perception.colour import ColourConfig, find_components
 from ..perception.observation import ros_time, stamp_seconds
 from .protocol import Job, JobResult, Stage, run_job
@@ -21,21 +20,24 @@ class FastPath:
     """One world, reused by every stage and run of a job (:class:`protocol.RunPath`)."""
 
     def __init__(self, study):
-        from smc_sim import PioneerWorld, WorldConfig
-        self.world = PioneerWorld(WorldConfig(arena=study.arena,
-                                              control_dt=1.0 / study.camera_rate))
+        self._study = study
+        self.world = self._world(study.arena)
         self.colour = ColourConfig()
         self.primitives = default_primitives()
         self.agent = self._store = None
         self._obs = self._info = self._prim = None
 
+    def _world(self, arena):
+        from smc_sim import PioneerWorld, WorldConfig
+        return PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / self._study.camera_rate))
+
     def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None:
-        graph = None
-        if model_path is not None:
-            self._store, graph = ModelStore.open(model_path, [p.name for p in self.primitives],
-                                                 stage.learner.r_state)
-        self.agent = make_agent(self.primitives, stage.learner, stage.goal, graph=graph,
-                                store=self._store)
+        arena = stage.arena or job.study.arena
+        if arena != self.world.config.arena:
+            self.world.close()
+            self.world = self._world(arena)
+        self.agent, self._store = open_learner(self.primitives, stage.learner, stage.goal,
+                                               model_path)
 
     def end_stage(self) -> None:
         if self._store is not None:
@@ -57,6 +59,12 @@ class FastPath:
     def truth(self) -> tuple:
         return 'marker' in self._info['in_view'], 'marker' in self._info['contacts']
 
+    def beam_broken_by(self) -> str:
+        return self._info.get('beam_broken_by') or ''
+
+    def component_objects(self) -> dict:
+        return component_objects(self.world.config.arena, self.colour)
+
     def expired(self) -> bool:
         return False
 
@@ -67,6 +75,28 @@ class FastPath:
     def close(self) -> None:
         self.end_stage()
         self.world.close()
+
+
+def component_objects(arena: str, colour: ColourConfig = ColourConfig()) -> dict:
+    """{component name: what it is in the arena} from the arena's paint (simulator truth,
+    for scoring only: the learner never sees it). A class painted on several bodies names
+    them all ('wall_0+wall_2')."""
+    import colorsys
+
+    from smc_sim import arenas
+
+    from ..models.distributed import component_name
+    from ..perception.colour import hue_class
+    spec = arenas.layout(arena, 4.0)
+    painted = [(f'wall_{i}', c) for i, c in enumerate(spec.wall_rgba)] + \
+        [('floor', spec.floor_rgba)] + [(o.name, o.rgba) for o in spec.objects]
+    out = {}
+    for name, rgba in painted:
+        h, s, v = colorsys.rgb_to_hsv(*rgba[:3])
+        if s >= colour.min_saturation and v >= colour.min_value:
+            k = component_name(int(hue_class(h * 360.0, colour.hue_bins)))
+            out[k] = f'{out[k]}+{name}' if k in out else name
+    return out
 
 
 def run_fast_job(job: Job, progress=None) -> JobResult:

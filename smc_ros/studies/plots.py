@@ -11,7 +11,9 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
-           'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue'}
+           'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue',
+           'distributed': 'tab:blue', 'combinatorial': 'tab:red',
+           'bootstrapped': 'tab:blue', 'fresh': 'tab:orange'}
 
 
 def _by_run(rows, policy, key, runs):
@@ -63,11 +65,41 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     fig.savefig(os.path.join(out_dir, 'learning_curves.png'), dpi=100)
     plt.close(fig)
     for name, snap in snapshots.items():
-        graph_figure(snap, os.path.join(out_dir, f'graph_{name}.png'), f'{study_name} seed 0: '
-                     f'{name.replace("_run", " after run ")}')
+        title = f'{study_name} seed 0: {name.replace("_run", " after run ")}'
+        if 'components' in snap:                 # the distributed model: one per component
+            for comp, csnap in sorted(snap['components'].items()):
+                graph_figure(csnap, os.path.join(out_dir, f'graph_{name}_{comp}.png'),
+                             f'{title}, component {comp} (A = {csnap["affordance"]:.2f})',
+                             what=comp)
+        else:
+            graph_figure(snap, os.path.join(out_dir, f'graph_{name}.png'), title)
 
 
-def graph_figure(snap, path, title):
+def affordance_figure(components, path, study_name):
+    """A_k and P(goal within 30 s) of every component, per seed, labelled by what it is in
+    the arena (Figs. 5.14-5.16)."""
+    rows = [c for c in components if c['object']]
+    objects = sorted({c['object'] for c in rows}, key=lambda o: (o != 'marker', o))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, key, label in ((axes[0], 'affordance', 'affordance A_k (mean V / R)'),
+                           (axes[1], 'reach_probability_30s', 'P(goal within 30 s)')):
+        data = [[c[key] for c in rows if c['object'] == o] for o in objects]
+        ax.boxplot(data, showfliers=False)
+        for i, d in enumerate(data, 1):
+            ax.scatter(np.full(len(d), i) + np.linspace(-0.1, 0.1, len(d)), d, s=10,
+                       color='tab:red' if objects[i - 1] == 'marker' else 'tab:gray', zorder=3)
+        ax.set_xticks(range(1, len(objects) + 1), objects, rotation=20, fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    seeds = len({c['seed'] for c in rows})
+    axes[0].set_title(f'{study_name}: each component after the last run, {seeds} seed'
+                      f'{"" if seeds == 1 else "s"}', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def graph_figure(snap, path, title, what='marker'):
     """States at their prototype image position (beam-broken states ringed; unseen-marker
     states in a column at the left), links as lines, coloured by value."""
     v, x, y, h = (np.asarray(snap[k]) for k in ('v', 'x', 'y', 'h'))
@@ -84,11 +116,11 @@ def graph_figure(snap, path, title):
     ax.scatter(px[h == 1], py[h == 1], facecolors='none', edgecolors='red', s=60,
                label='beam broken', zorder=3)
     ax.axvline(-0.05, color='0.5', lw=0.5)
-    ax.text(-0.15, 0.05, 'marker\nnot seen', ha='center', fontsize=7)
+    ax.text(-0.15, 0.05, f'{what}\nnot seen', ha='center', fontsize=7)
     ax.set_xlim(-0.25, 1.02)
     ax.set_ylim(1.02, -0.02)
-    ax.set_xlabel('marker x in image (prototype)')
-    ax.set_ylabel('marker y in image (prototype)')
+    ax.set_xlabel(f'{what} x in image (prototype)')
+    ax.set_ylabel(f'{what} y in image (prototype)')
     n_links = len(snap['src'])
     ax.set_title(f'{title}\n{len(v)} states, {n_links} links', fontsize=9)
     fig.colorbar(sc, ax=ax, label='V(s)')

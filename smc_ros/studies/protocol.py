@@ -14,7 +14,7 @@ truth (marker in view, marker touching the robot) sampled once per camera period
 simulated time. The learners never see it.
 """
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 import os
 import shutil
 from typing import Optional, Protocol
@@ -25,14 +25,18 @@ from ..config import spec, validate_fields
 from ..models.agent import LearnerConfig
 from ..models.planner import Goal
 
-STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3')
+STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap')
 GOAL_STUDY1 = Goal('beam')
 GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
 GOAL_STUDY3 = Goal('avoid', reward=-1.0)
-GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3}
+GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3,
+         'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1}
 POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch4-study2': ('smdp_fresh', 'smdp_reused'),
-            'ch4-study3': ('smdp', 'random')}
+            'ch4-study3': ('smdp', 'random'),
+            'ch5-distributed': ('distributed', 'combinatorial'),
+            'ch5-bootstrap': ('fresh', 'bootstrapped')}
+ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan'}
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 
 
@@ -41,7 +45,8 @@ class StudyConfig:
     runs: int = spec(20, 'runs per study', 1, 10000)
     time_limit: float = spec(120.0, 'simulated seconds per run', 1.0, 36000.0)
     camera_rate: float = spec(10.0, 'observations per simulated second', 1.0, 100.0)
-    arena: str = spec('single_object', 'arena', choices=('single_object', 'multi_object'))
+    arena: str = spec('single_object', 'arena (the Ch.5 studies choose theirs)',
+                      choices=('single_object', 'multi_object', 'multi_object_cyan'))
 
     def __post_init__(self):
         validate_fields(self)
@@ -58,8 +63,10 @@ class RunRecord:
     reached: int               # 1 if the goal was reached (0 for the non-terminal study 3)
     collisions: int            # times the marker began to touch the robot
     time_in_view_s: float      # simulated s with the marker in the camera's view
-    states: int                # model size after the run
+    states: int                # model size after the run (summed over components)
     links: int
+    steered: str = ''          # distributed: the component that won most epochs of the run
+    beam_by: str = ''          # what broke the beam at the goal (simulator truth, for scoring)
 
 
 COLUMNS = tuple(f.name for f in fields(RunRecord))
@@ -110,6 +117,7 @@ class Stage:
     learner: LearnerConfig
     model_file: Optional[str] = None
     copy_from: Optional[str] = None
+    arena: Optional[str] = None     # the study's arena unless given
 
     @property
     def scored(self) -> bool:
@@ -134,6 +142,19 @@ def stages_of(job: Job, prefix: str = '') -> list:
     if k == 'ch4-study3':          # nothing terminal: untried actions are not optimistic
         cfg = replace(base, policy='smdp' if job.policy == 'smdp' else 'random', q_untried=0.0)
         return [Stage(job.policy, GOAL_STUDY3, cfg)]
+    if k == 'ch5-distributed':
+        cfg = replace(base, policy='smdp', model=job.policy)
+        model = f'{prefix}ch5-seed{s}.sqlite' if job.policy == 'distributed' else None
+        return [Stage(job.policy, GOAL_STUDY1, cfg, model, arena='multi_object')]
+    if k == 'ch5-bootstrap':       # a marker of a new colour, from nothing or from the red one
+        cfg = replace(base, policy='smdp', model='distributed')
+        if job.policy == 'fresh':
+            return [Stage('fresh', GOAL_STUDY1, cfg, arena='multi_object_cyan')]
+        pre = f'{prefix}ch5-pretrain-seed{s}.sqlite'
+        return [Stage('pretrain', GOAL_STUDY1, cfg, pre, arena='multi_object'),
+                Stage('bootstrapped', GOAL_STUDY1, replace(cfg, bootstrap='best'),
+                      f'{prefix}ch5-bootstrapped-seed{s}.sqlite', copy_from=pre,
+                      arena='multi_object_cyan')]
     raise ValueError(f'study must be one of {STUDIES}, got {k!r}')
 
 
@@ -173,6 +194,13 @@ class RunPath(Protocol):
 
     def truth(self) -> tuple:
         """(marker in view, marker touching the robot) from the simulator, for scoring."""
+
+    def beam_broken_by(self) -> str:
+        """The simulator's name of what is across the beam now ('' when clear), for
+        scoring only."""
+
+    def component_objects(self) -> dict:
+        """{component name: arena body} from the simulator's paint, for scoring only."""
 
     def expired(self) -> bool:
         """True if the run must end early (the ROS path's wall-clock bound)."""
@@ -217,21 +245,38 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
             break
         t = path.advance()
         scorer.sample(t, *path.truth())
-    graph = path.agent.graph
+    states, links = path.agent.model_size()
+    steered = getattr(path.agent, 'steered', {})
     return {'time_to_goal_s': round(min(t, study.time_limit), 3), 'reached': int(reached),
             'collisions': scorer.collisions, 'time_in_view_s': round(scorer.in_view_s, 3),
-            'states': graph.num_states, 'links': graph.num_links}
+            'states': states, 'links': links,
+            'steered': max(sorted(steered), key=steered.get) if steered else '',
+            'beam_by': path.beam_broken_by() if reached else ''}
 
 
-def graph_snapshot(agent) -> dict:
-    """The learned graph as plain lists (graphs.json, the graph figures)."""
-    g = agent.graph
+def _snapshot(g, values) -> dict:
     v, x, y, h = g.prototype_arrays()
     src, act, dst, n, _ = g.links()
     return {'v': v.tolist(), 'x': np.nan_to_num(x, nan=-1).tolist(),
             'y': np.nan_to_num(y, nan=-1).tolist(), 'h': h.tolist(),
-            'value': agent.values().tolist(), 'src': src.tolist(), 'dst': dst.tolist(),
+            'value': values.tolist(), 'src': src.tolist(), 'dst': dst.tolist(),
             'act': act.tolist(), 'n': n.tolist()}
+
+
+def graph_snapshot(agent) -> dict:
+    """The learned graph as plain lists (graphs.json, the graph figures); the distributed
+    model's as {'components': {name: graph}} with each component's affordance."""
+    if hasattr(agent, 'components'):
+        from ..models.distributed import affordance
+        values = agent.values()
+        out = {}
+        for name, c in agent.components.items():
+            snap = _snapshot(c.graph, values[name])
+            snap['affordance'], snap['reach_probability'] = affordance(c, agent.goal,
+                                                                       agent.cfg)
+            out[name] = snap
+        return {'components': out}
+    return _snapshot(agent.graph, agent.values())
 
 
 @dataclass
@@ -239,6 +284,23 @@ class JobResult:
     rows: list                 # RunRecords of the scored stages
     pretrain_rows: list        # RunRecords of study 2's pre-training stage
     snapshots: dict            # '{label}_run{r}' -> graph_snapshot (seed 0 only)
+    components: list = field(default_factory=list)   # distributed: affordances at the end
+
+
+def component_rows(job: Job, stage: Stage, agent, objects: dict) -> list:
+    """One row per component of a distributed learner after its stage (components.csv):
+    its size, affordance A_k, probability of the goal within 30 s, and what it is in the
+    arena (``objects``, simulator truth, for scoring only)."""
+    from ..models.distributed import affordance
+    rows = []
+    for name, c in sorted(agent.components.items()):
+        a, p = affordance(c, agent.goal, agent.cfg)
+        rows.append({'seed': job.seed, 'policy': stage.label, 'component': name,
+                     'object': objects.get(name, ''), 'states': c.graph.num_states,
+                     'links': c.graph.num_links, 'affordance': round(a, 6),
+                     'reach_probability_30s': round(p, 6),
+                     'bootstrapped_from': agent.bootstrapped.get(name, '')})
+    return rows
 
 
 def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResult:
@@ -257,6 +319,9 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
                     result.snapshots[f'{stage.label}_run{r}'] = graph_snapshot(path.agent)
                 if progress is not None:
                     progress()
+            if stage.scored and hasattr(path.agent, 'components'):
+                result.components.extend(component_rows(job, stage, path.agent,
+                                                        path.component_objects()))
         finally:
             path.end_stage()
     return result

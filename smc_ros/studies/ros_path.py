@@ -26,6 +26,9 @@ def learner_parameters(stage: Stage, model_path: Optional[str]) -> list:
     return [Parameter('learner.policy', value=cfg.policy),
             Parameter('learner.seed', value=int(cfg.seed)),
             Parameter('learner.q_untried', value=float(cfg.q_untried)),
+            Parameter('learner.model', value=cfg.model),
+            Parameter('learner.arbitration', value=cfg.arbitration),
+            Parameter('learner.bootstrap', value=cfg.bootstrap),
             Parameter('goal.kind', value=goal.kind), Parameter('goal.x', value=goal.x),
             Parameter('goal.y', value=goal.y), Parameter('goal.radius', value=goal.radius),
             Parameter('goal.reward', value=goal.reward),
@@ -68,6 +71,9 @@ class RosPath:
 
     def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None:
         from ..nodes.learner_node import LearnerNode
+        if (stage.arena or job.study.arena) != self.study.arena:
+            raise ValueError(f'stage {stage.label} runs in {stage.arena}, the sim node in '
+                             f'{self.study.arena}: run this study on the fast path')
         self.learner = LearnerNode(parameter_overrides=learner_parameters(stage, model_path))
         self.executor.add_node(self.learner)
         self.agent = self.learner.agent
@@ -96,6 +102,13 @@ class RosPath:
     def truth(self) -> tuple:
         world = self.sim.world
         return 'marker' in world.in_view(), 'marker' in world.contacts()
+
+    def beam_broken_by(self) -> str:
+        return self.sim.world.beam_broken_by() or ''
+
+    def component_objects(self) -> dict:
+        from .fast_path import component_objects
+        return component_objects(self.study.arena, self.perception.cfg)
 
     def expired(self) -> bool:
         if time.monotonic() < self._wall_limit:

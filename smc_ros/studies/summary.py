@@ -26,18 +26,25 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     """Write the study's files from its jobs' results (in any order); return the summary."""
     from . import plots
     policies = policies_of(study_name)
-    rows, pretrain, snapshots = [], [], {}
+    rows, pretrain, snapshots, components = [], [], {}, []
     for res in results:
         rows.extend(res.rows)
         pretrain.extend(res.pretrain_rows)
         snapshots.update(res.snapshots)
+        components.extend(res.components)
+    components.sort(key=lambda c: (c['seed'], c['policy'], c['component']))
     rows.sort(key=lambda r: (r.seed, policies.index(r.policy), r.run))
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, 'runs.csv'), rows)
     if pretrain:
         write_csv(os.path.join(out_dir, 'pretrain_runs.csv'),
                   sorted(pretrain, key=lambda r: (r.seed, r.run)))
-    summary = summarise(study_name, rows, study)
+    if components:
+        with open(os.path.join(out_dir, 'components.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(components[0]))
+            w.writeheader()
+            w.writerows(components)
+    summary = summarise(study_name, rows, study, components)
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
     if learner is not None:
@@ -48,6 +55,9 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     with open(os.path.join(out_dir, 'graphs.json'), 'w') as f:
         json.dump(dict(sorted(snapshots.items())), f)
     plots.plot_study(study_name, rows, snapshots, out_dir, study)
+    if components:
+        plots.affordance_figure(components, os.path.join(out_dir, 'affordances.png'),
+                                study_name)
     return summary
 
 
@@ -55,7 +65,7 @@ def _median(values):
     return float(np.median(values)) if len(values) else math.nan
 
 
-def summarise(study_name, rows, study: StudyConfig) -> dict:
+def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     by = {}
     for r in rows:
         by.setdefault(r.policy, []).append(r)
@@ -97,6 +107,16 @@ def summarise(study_name, rows, study: StudyConfig) -> dict:
         out['criteria'] = {'reused_over_fresh_first5_mean_by_seed': ratios,
                            'seeds_at_most_0.60': good, 'seeds': len(ratios),
                            'median_ratio': float(np.median(list(ratios.values())))}
+    if study_name == 'ch5-distributed' and {'distributed', 'combinatorial'} <= \
+            set(out['policies']):
+        out['criteria'] = ch5_criteria(rows, study, out['policies'], components)
+    if study_name == 'ch5-bootstrap':
+        def pooled_mean(policy):
+            return float(np.mean([r.time_to_goal_s for r in rows
+                                  if r.policy == policy and r.run <= k]))
+        ratio = pooled_mean('bootstrapped') / pooled_mean('fresh')
+        out['criteria'] = {'bootstrapped_over_fresh_first5_pooled_mean': ratio,
+                           'ratio_at_most_0.60': ratio <= 0.60}
     if study_name == 'ch4-study3' and {'smdp', 'random'} <= set(out['policies']):
         s, rnd = out['policies']['smdp'], out['policies']['random']
         out['criteria'] = {
@@ -107,3 +127,39 @@ def summarise(study_name, rows, study: StudyConfig) -> dict:
             'both_below_random': s['time_in_view_fraction'] < rnd['time_in_view_fraction']
             and s['collisions_per_minute'] < rnd['collisions_per_minute']}
     return out
+
+
+def ch5_criteria(rows, study, policies, components) -> dict:
+    """The Ch.5 figures: learning, the marker breaking the beam, model sizes, affordances."""
+    k = min(5, study.runs)
+    d, c = policies['distributed'], policies['combinatorial']
+    late = [r for r in rows if r.policy == 'distributed' and r.run > study.runs - k]
+    by_marker = float(np.mean([r.reached and r.beam_by == 'marker' for r in late]))
+
+    def median_first10(policy):
+        return _median([r.time_to_goal_s for r in rows if r.policy == policy
+                        and r.run <= min(10, study.runs)])
+    size = c['final_states_median'] / max(d['final_states_median'], 1e-9)
+    seeds_ok, ratios = 0, {}
+    for seed in sorted({x['seed'] for x in components}):
+        mine = [x for x in components if x['seed'] == seed and x['policy'] == 'distributed']
+        marker = [x['affordance'] for x in mine if x['object'] == 'marker']
+        others = [x['affordance'] for x in mine if x['object'] and x['object'] != 'marker']
+        if marker and others:
+            ratio = marker[0] / max(max(others), 1e-12)
+            ratios[str(seed)] = round(ratio, 3)
+            seeds_ok += ratio >= 3.0
+    return {
+        'late_over_early_median_ratio': d['late_over_early_median_ratio'],
+        'ratio_at_most_0.30': d['late_over_early_median_ratio'] <= 0.30,
+        'reached_last5_by_the_marker': by_marker,
+        'reached_last5_by_the_marker_at_least_0.90': by_marker >= 0.90,
+        'combinatorial_over_distributed_final_states': size,
+        'states_at_least_3x': size >= 3.0,
+        'median_time_runs_first10_s': {'distributed': median_first10('distributed'),
+                                       'combinatorial': median_first10('combinatorial')},
+        'combinatorial_slower_first10':
+            median_first10('combinatorial') > median_first10('distributed'),
+        'marker_affordance_over_best_other_by_seed': ratios,
+        'seeds_marker_at_least_3x_every_other': seeds_ok,
+    }

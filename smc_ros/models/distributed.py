@@ -1,0 +1,483 @@
+"""The distributed SMDP over the scene's components, and its combinatorial baseline
+(thesis Ch.5; docs/algorithms.md section 9).
+
+**Components.** Perception reports every saturated region classed by hue; a *component* is
+one hue class (named ``hue<k>``), its observation o^k = (v^k, x^k, y^k) the largest region
+of that class (visible, centroid) and the shared beam h. Nothing names which class is the
+marker, a wall or the floor: the learner finds out which one affords the goal. A class
+first seen mid-run becomes a component then (open set).
+
+**Distributed SMDP** (:class:`DistributedAgent`). One generative SMDP per component, an
+:class:`~smc_ros.models.experience_graph.ExperienceGraph` on that component's (v, x, y, h),
+exactly as Ch.4. Decision epochs are global [choice, docs/algorithms.md 9]: an epoch
+happens when the steering component's state changes, when any component comes into or
+goes out of view or the beam changes, when a component is first seen, or after ``d_max``
+(``epoch_trigger: steering``; ``any``: whenever any component's state changes, which with
+six components in view means an epoch nearly every frame and a robot that never holds an
+action); then every component records a link from its state at the previous epoch to its
+state now (self-links included), with the same action and duration. A component made since the last
+epoch records no link until the next one. Arbitration: a* = argmax_a max_k Q_k(s^k, a)
+(``arbitration: max``), or argmax_a of the sum of Q_k over the visible components
+(``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a), is logged at every epoch.
+Each component plans with the Ch.4 value iteration (warm-started), the goal on its own
+prototypes (the beam is in every component's state, so the goal is shared).
+
+**Bootstrapping** (``bootstrap: best``): a new component's model starts as a copy of the
+existing component whose model promises the goal most surely from somewhere in view (the
+highest V_k over its visible states; [choice] not the mean A_k, which also counts every
+view of the marker from which the goal is far), its counts scaled by
+``bootstrap_scale`` (at least 1), so it acts on the copied policy at once and its own
+experience soon outweighs the copy.
+
+**Combinatorial SMDP** (:class:`CombinatorialAgent`, the baseline): one SMDP whose states
+are joint observations: a state matches when the set of visible components and h are equal
+and every visible component is within ``r_state`` of the prototype's position.
+
+**Affordances** (:func:`affordance`): A_k = mean over component k's visible states of
+V_k(s) / R_G, and the probability of reaching the goal within H seconds from them under
+k's greedy policy on k's own model (:func:`reach_probability`, dynamic programming over
+time steps of ``dt``).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .actions import STOP
+from .agent import SMDPAgent
+from .experience_graph import ExperienceGraph
+from .planner import value_iteration
+
+PRODUCT_FLOOR = 1e-3        # the product arbitration's floor on a learned Q (a veto)
+
+
+def component_name(label: int) -> str:
+    return f'hue{int(label)}'
+
+
+def sense_components(observation) -> dict:
+    """{component name: (x, y)} of the visible components (the largest region of each hue
+    class; components arrive largest first)."""
+    seen = {}
+    if observation is None:
+        return seen
+    for c in observation.components:
+        name = component_name(c.label)
+        if name not in seen:
+            seen[name] = (float(c.u), float(c.v))
+    return seen
+
+
+class Component:
+    """One component's SMDP: its graph, its plan, its current state."""
+
+    def __init__(self, name: str, graph: ExperienceGraph):
+        self.name = name
+        self.graph = graph
+        self._plans = {}           # 'plan' (optimistic) / 'known' -> (plan, graph version)
+        self.s = None              # state at the last epoch (the link's source)
+        self.current = None        # state of the latest observation
+
+    def replan(self, goal, cfg, optimistic=True):
+        """The component's plan, warm-started: with untried actions valued ``q_untried``
+        (``optimistic``, what exploration acts on) or 0 (what the model has learned: the
+        affordance and the ``learned`` arbitration read this one)."""
+        g = self.graph
+        key = 'plan' if optimistic else 'known'
+        plan, version = self._plans.get(key, (None, -1))
+        if plan is not None and version == g.version and plan.converged:
+            return plan
+        R, terminal = goal.rewards(*g.prototype_arrays())
+        V0 = plan.V if plan is not None else None
+        plan = value_iteration(*g.links(), g.num_states, len(g.actions), R, terminal,
+                               cfg.gamma, cfg.q_untried if optimistic else 0.0, V0, cfg.tol,
+                               cfg.max_sweeps, cfg.epoch_cost)
+        self._plans[key] = (plan, g.version)
+        return plan
+
+
+def copy_graph(src: ExperienceGraph, scale: float) -> ExperienceGraph:
+    """A copy of ``src`` with every link count scaled by ``scale`` (at least 1), the mean
+    durations kept."""
+    g = ExperienceGraph(src.actions, src.r_state)
+    for p in src.prototypes:
+        g.add_state(p)
+    for s, a, d, n, y in zip(*(x.tolist() for x in src.links())):
+        g.set_link(s, a, d, max(1, int(round(n * scale))), y)
+    return g
+
+
+class DistributedAgent:
+    """The distributed SMDP learner (module doc); the interface of the Ch.4 agents:
+    ``step(t, observation, beam)``, ``reset_episode()``, ``interrupt()``,
+    ``resume_after(t, pause)``, ``at_goal``, ``goals_reached``, ``epochs``."""
+
+    def __init__(self, primitives, config, goal, components=None, store=None):
+        if not primitives:
+            raise ValueError('need at least one motor primitive')
+        self.primitives = tuple(primitives)
+        self.cfg = config
+        self.goal = goal
+        self.store = store
+        self.names = tuple(p.name for p in self.primitives)
+        self.components = {}
+        for name, graph in (components or {}).items():
+            if graph.actions != self.names:
+                raise ValueError(f'component {name} was learned with actions '
+                                 f'{list(graph.actions)}, this learner has {list(self.names)}')
+            self.components[name] = Component(name, graph)
+        self.rng = np.random.default_rng(config.seed)
+        self.epochs = 0 if store is None else store.num_epochs()
+        self.goals_reached = 0
+        self.episode = 0
+        self.winner = None              # the component that chose the last action
+        self.steered = {}               # component -> epochs it won (this episode)
+        self.bootstrapped = {}          # component -> the one it was copied from
+        self.reset_episode()
+
+    # --- the Ch.4 agents' interface ------------------------------------------------------
+
+    def reset_episode(self):
+        for c in self.components.values():
+            c.s = c.current = None
+        self.a_k = None
+        self.t_k = None
+        self.at_goal = False
+        self.goal_time = None
+        self.last_observation = None
+        self.steered = {}
+        self.episode += 1
+
+    def interrupt(self):
+        for c in self.components.values():
+            c.s = None
+        self.a_k = None
+        self.t_k = None
+
+    def resume_after(self, t: float, pause: float) -> bool:
+        if self.at_goal and t - self.goal_time >= pause:
+            self.reset_episode()
+            return True
+        return False
+
+    @property
+    def action(self):
+        return None if self.a_k is None or self.at_goal else self.primitives[self.a_k]
+
+    @property
+    def current_state(self):
+        """{component: current state} (for status)."""
+        return {k: c.current for k, c in self.components.items()}
+
+    def model_size(self) -> tuple:
+        """(states, links) summed over the components."""
+        return (sum(c.graph.num_states for c in self.components.values()),
+                sum(c.graph.num_links for c in self.components.values()))
+
+    # --- one observation -----------------------------------------------------------------
+
+    def _component(self, name):
+        c = self.components.get(name)
+        if c is None:
+            graph = None
+            if self.cfg.bootstrap == 'best' and self.components:
+                scores = {k: best_value(x, self.goal, self.cfg)
+                          for k, x in self.components.items()}
+                best = max(sorted(scores), key=lambda k: scores[k])
+                if scores[best] > 0:
+                    graph = copy_graph(self.components[best].graph, self.cfg.bootstrap_scale)
+                    self.bootstrapped[name] = best
+            if graph is None:
+                graph = ExperienceGraph(self.names, self.cfg.r_state)
+            c = self.components[name] = Component(name, graph)
+            if self.store is not None:
+                self.store.add_component(name, graph)
+        return c
+
+    def step(self, t: float, observation, beam: bool):
+        """The primitive to execute now, given the observation stamped ``t`` (s)."""
+        if not math.isfinite(t):
+            raise ValueError(f'observation time must be finite, got {t}')
+        if self.at_goal:
+            return STOP
+        seen = sense_components(observation)
+        h = int(bool(beam))
+        self.last_observation = (seen, h)
+        for name in sorted(seen):
+            self._component(name)
+        changed = False
+        steering_only = self.cfg.epoch_trigger == 'steering' and self.winner is not None
+        for name, c in self.components.items():
+            x, y = seen.get(name, (math.nan, math.nan))
+            s, _ = c.graph.state_for(int(name in seen), x, y, h)
+            c.current = s
+            if c.s is None or s == c.s:
+                continue
+            if not steering_only or name == self.winner:
+                changed = True
+            else:                        # a component came into or went out of view
+                p, q = c.graph.prototypes[c.s], c.graph.prototypes[s]
+                changed |= p.v != q.v or p.h != q.h
+        if self.t_k is None:                      # the first observation of an epoch chain
+            self._begin(t)
+            return self.primitives[self.a_k]
+        if t < self.t_k:
+            raise ValueError(f'observation time went backwards ({t} < {self.t_k})')
+        d = t - self.t_k
+        if not changed and d < self.cfg.d_max and \
+                all(c.s is not None for c in self.components.values()):
+            return self.primitives[self.a_k]
+        # a decision epoch: every component with a state at the last epoch records a link
+        links = {}
+        for name, c in self.components.items():
+            if c.s is not None:
+                links[name] = c.graph.record(c.s, self.a_k, c.current, d)
+        self.epochs += 1
+        if self.store is not None:
+            self.store.commit_epochs(self, links, self.epochs, t, self.episode, d)
+        if self._goal_now():
+            self.goals_reached += 1
+            self.at_goal = True
+            self.goal_time = t
+            for c in self.components.values():
+                c.s = c.current
+            return STOP
+        self._begin(t)
+        return self.primitives[self.a_k]
+
+    def _goal_now(self) -> bool:
+        # the goal as the planner sees it: on the prototypes of the current states
+        for c in self.components.values():
+            p = c.graph.prototypes[c.current]
+            if self.goal.reached(p.v, p.x, p.y, p.h):
+                return True
+        return False
+
+    def _begin(self, t):
+        for c in self.components.values():
+            c.s = c.current
+        self.t_k = t
+        self.a_k = self._choose()
+
+    def _choose(self) -> int:
+        cfg = self.cfg
+        if cfg.policy == 'random' or not self.components:
+            self.winner = None
+            return int(self.rng.integers(len(self.primitives)))
+        names = sorted(self.components)
+        Q = np.asarray([self.components[k].replan(self.goal, cfg).Q[
+            self.components[k].current] for k in names])
+        if cfg.arbitration == 'product':
+            return self._product(names, cfg)
+        if cfg.arbitration == 'learned':
+            known = np.asarray([self.components[k].replan(self.goal, cfg, False).Q[
+                self.components[k].current].max() for k in names])
+            # nothing learned anywhere yet: explore on every component's optimism
+            best_k = int(np.argmax(known)) if known.max() > 0 else int(np.argmax(Q.max(axis=1)))
+        else:
+            best_k = int(np.argmax(Q.max(axis=1)))
+        self.winner = names[best_k]
+        self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
+        if self.rng.random() < cfg.epsilon:
+            return int(self.rng.integers(len(self.primitives)))
+        if cfg.arbitration == 'learned' and known.max() > 0:
+            q = Q[best_k]
+        elif cfg.arbitration == 'sum':
+            seen = self.last_observation[0] if self.last_observation else {}
+            rows = [i for i, k in enumerate(names) if k in seen] or list(range(len(names)))
+            q = Q[rows].sum(axis=0)
+        else:
+            q = Q.max(axis=0)
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+
+    def _product(self, names, cfg) -> int:
+        """Product of experts: each component's learned Q(s_k, .) read as evidence about
+        the return, combined as if independent: argmax_a sum_k log Q_k(s_k, a) (learned
+        values, untried actions 0, floored at ``PRODUCT_FLOOR``). A component whose
+        actions all look alike adds the same to every action and so does not sway the
+        choice; one that knows an action is hopeless vetoes it. Nothing learned anywhere:
+        a random action. The winner logged is the component that prefers the chosen action
+        most over its next best."""
+        L = np.log(np.maximum(np.asarray([
+            self.components[k].replan(self.goal, cfg, False).Q[self.components[k].current]
+            for k in names]), PRODUCT_FLOOR))
+        if L.max() <= math.log(PRODUCT_FLOOR) or self.rng.random() < cfg.epsilon:
+            self.winner = None
+            return int(self.rng.integers(len(self.primitives)))
+        q = L.sum(axis=0)
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        a = int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+        others = np.delete(L, a, axis=1)
+        margin = L[:, a] - (others.max(axis=1) if others.shape[1] else 0.0)
+        self.winner = names[int(np.argmax(margin))]
+        self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
+        return a
+
+    def values(self) -> dict:
+        """{component: V over its states}."""
+        return {k: c.replan(self.goal, self.cfg).V for k, c in self.components.items()}
+
+
+# --- the combinatorial baseline ----------------------------------------------------------
+
+@dataclass(frozen=True)
+class JointPrototype:
+    """A joint state's prototype: the visible components and their positions, the beam.
+    ``v`` is 1 when anything is visible; ``x``, ``y`` are NaN (no single position)."""
+
+    visible: tuple            # component names, sorted
+    xy: tuple                 # their (x, y), in the same order
+    h: int
+
+    @property
+    def v(self) -> int:
+        return int(bool(self.visible))
+
+    x = math.nan
+    y = math.nan
+
+
+class JointGraph(ExperienceGraph):
+    """States over the joint observation (module doc); links as in Ch.4."""
+
+    def __init__(self, actions, r_state: float = 0.05):
+        super().__init__(actions, r_state)
+        self._by_key = {}          # (visible, h) -> (state ids, positions [n, k, 2])
+
+    def add_state(self, proto) -> int:
+        s = len(self.prototypes)
+        self.prototypes.append(proto)
+        ids, pos = self._by_key.get((proto.visible, proto.h), ([], None))
+        xy = np.asarray(proto.xy, np.float64).reshape(1, len(proto.visible), 2)
+        self._by_key[(proto.visible, proto.h)] = (
+            ids + [s], xy if pos is None else np.concatenate([pos, xy]))
+        self.version += 1
+        return s
+
+    def state_for(self, seen: dict, h: int) -> tuple:
+        """(state, created) for the visible components ``seen`` ({name: (x, y)})."""
+        h = int(bool(h))
+        visible = tuple(sorted(seen))
+        xy = tuple(seen[k] for k in visible)
+        if not all(math.isfinite(c) for p in xy for c in p):
+            raise ValueError('a visible component needs a finite position')
+        ids, pos = self._by_key.get((visible, h), ([], None))
+        if ids:
+            if not visible:
+                return ids[0], False
+            d = np.sqrt(((pos - np.asarray(xy)[None]) ** 2).sum(axis=2)).max(axis=1)
+            k = int(np.argmin(d))
+            if d[k] <= self.r_state:
+                return ids[k], False
+        return self.add_state(JointPrototype(visible, xy, h)), True
+
+    def prototype_arrays(self):
+        m = self.num_states
+        v = np.fromiter((p.v for p in self.prototypes), int, m)
+        h = np.fromiter((p.h for p in self.prototypes), int, m)
+        return v, np.full(m, math.nan), np.full(m, math.nan), h
+
+
+class CombinatorialAgent(SMDPAgent):
+    """The Ch.4 SMDP agent on joint states (:class:`JointGraph`)."""
+
+    def __init__(self, primitives, config, goal, store=None):
+        if store is not None:
+            raise ValueError('the combinatorial baseline keeps its model in memory; '
+                             'leave model_path empty')
+        graph = JointGraph(tuple(p.name for p in primitives), config.r_state)
+        super().__init__(primitives, config, goal, graph=graph)
+
+    def _sense(self, observation, beam) -> tuple:
+        return sense_components(observation), int(bool(beam))
+
+
+# --- affordances -------------------------------------------------------------------------
+
+def reach_probability(graph: ExperienceGraph, plan, goal, horizon: float, dt: float = 0.5):
+    """P(reach a goal state within ``horizon`` s) from every state, following the greedy
+    policy of ``plan`` on the graph's transition estimates, each link taking its mean
+    duration (rounded up to steps of ``dt``, at least one)."""
+    m = graph.num_states
+    if m == 0:
+        return np.zeros(0)
+    R, terminal = goal.rewards(*graph.prototype_arrays())
+    src, act, dst, n, y = graph.links()
+    greedy = np.argmax(plan.Q, axis=1)
+    use = act == greedy[src]
+    src, dst, n, y = src[use], dst[use], n[use].astype(float), y[use]
+    N = np.bincount(src, weights=n, minlength=m)
+    T = n / np.where(N[src] > 0, N[src], 1.0)
+    k = np.maximum(1, np.ceil(y / dt - 1e-9)).astype(int)
+    steps = int(math.ceil(horizon / dt))
+    P = np.zeros((steps + 1, m))             # P[t, s]: within t steps
+    P[:, terminal] = 1.0
+    for t in range(1, steps + 1):
+        before = t - k
+        ok = before >= 0
+        val = np.zeros(len(src))
+        val[ok] = T[ok] * P[before[ok], dst[ok]]
+        P[t] = np.where(terminal, 1.0, np.bincount(src, weights=val, minlength=m))
+    return P[steps]
+
+
+def _visible_non_goal(graph, goal):
+    R, terminal = goal.rewards(*graph.prototype_arrays())
+    return np.flatnonzero((graph.prototype_arrays()[0] == 1) & ~terminal)
+
+
+def best_value(component: Component, goal, cfg) -> float:
+    """max V_k over the component's visible non-goal states (0 when it has none)."""
+    vis = _visible_non_goal(component.graph, goal)
+    if len(vis) == 0:
+        return 0.0
+    return float(component.replan(goal, cfg, optimistic=False).V[vis].max())
+
+
+def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
+    """(A_k, P_k): the mean of V_k / R_G and of the probability of reaching the goal within
+    ``horizon`` s, over the component's visible states that are not goal states (0, 0 when
+    it has none)."""
+    g = component.graph
+    # [choice] goal states are left out: their value is 0 by convention (the episode ends
+    # there), which would count against the component that reaches them most
+    vis = _visible_non_goal(g, goal)
+    if len(vis) == 0 or goal.reward <= 0:
+        return 0.0, 0.0
+    plan = component.replan(goal, cfg, optimistic=False)
+    a = float(np.mean(plan.V[vis]) / goal.reward)
+    p = float(np.mean(reach_probability(g, plan, goal, horizon)[vis]))
+    return a, p
+
+
+def make_learner(primitives, config, goal, graph=None, store=None, components=None):
+    """The learner ``config.model`` names: ``single`` (Ch.4's agents), ``distributed`` or
+    ``combinatorial``."""
+    if config.model == 'distributed':
+        return DistributedAgent(primitives, config, goal, components=components, store=store)
+    if config.model == 'combinatorial':
+        return CombinatorialAgent(primitives, config, goal, store=store)
+    from .agent import make_agent
+    return make_agent(primitives, config, goal, graph=graph, store=store)
+
+
+
+def open_learner(primitives, config, goal, model_path=None):
+    """(learner, store): the learner ``config.model`` names, with its model read from (and
+    every epoch written to) ``model_path`` when given."""
+    from .model_store import ModelStore
+    store = contents = None
+    if model_path:
+        store, contents = ModelStore.open(model_path, [p.name for p in primitives],
+                                          config.r_state, model=config.model)
+    try:
+        if config.model == 'distributed':
+            return make_learner(primitives, config, goal, store=store,
+                                components=contents), store
+        return make_learner(primitives, config, goal, graph=contents, store=store), store
+    except BaseException:
+        if store is not None:
+            store.close()
+        raise

@@ -1,0 +1,271 @@
+"""The distributed SMDP over colour components, its combinatorial baseline, bootstrapping,
+affordances and the version-2 model file (thesis Ch.5, docs/algorithms.md section 9)."""
+
+import os
+import sqlite3
+import stat
+
+import numpy as np
+import pytest
+
+from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.distributed import (
+    CombinatorialAgent,
+    DistributedAgent,
+    JointGraph,
+    affordance,
+    copy_graph,
+    open_learner,
+    reach_probability,
+    sense_components,
+)
+from smc_ros.models.experience_graph import ExperienceGraph
+from smc_ros.models.exploration import default_primitives
+from smc_ros.models.model_store import ModelFileError, ModelStore, read_links
+from smc_ros.models.planner import Goal
+from smc_ros.perception.observation import ColourComponent, ColourObservation
+
+PRIMS = default_primitives()
+ACTIONS = tuple(p.name for p in PRIMS)
+
+
+def comp(label, u, v, area=0.01):
+    return ColourComponent(label, 30.0 * label, 1.0, 1.0, u, v, area, 0.05, 0.1)
+
+
+def obs(*components):
+    return ColourObservation(0.0, tuple(components))
+
+
+def cfg(**kw):
+    base = dict(model='distributed', epsilon=0.0, q_untried=0.0)
+    base.update(kw)
+    return LearnerConfig(**base)
+
+
+def test_each_hue_class_is_a_component_its_largest_region_the_observation():
+    o = obs(comp(3, 0.2, 0.3, 0.2), comp(0, 0.5, 0.5, 0.1), comp(3, 0.9, 0.9, 0.05))
+    assert sense_components(o) == {'hue3': (pytest.approx(0.2), pytest.approx(0.3)),
+                                   'hue0': (0.5, 0.5)}
+    assert sense_components(None) == {} and sense_components(obs()) == {}
+
+
+def test_global_epochs_every_component_records_the_same_action_and_duration():
+    agent = DistributedAgent(PRIMS, cfg(), Goal('beam'))
+    agent.step(0.0, obs(comp(0, 0.2, 0.5), comp(4, 0.5, 0.8)), False)
+    a = agent.a_k
+    # only hue0 moves: hue4 records a self-link at the same epoch, same action, same tau
+    agent.step(1.5, obs(comp(0, 0.6, 0.5), comp(4, 0.5, 0.8)), False)
+    g0, g4 = agent.components['hue0'].graph, agent.components['hue4'].graph
+    assert agent.epochs == 1
+    assert g0.link(0, a, 1) == (1, 1.5) and g4.link(0, a, 0) == (1, 1.5)
+    assert g0.num_links == g4.num_links == 1
+    # a class first seen now is a component from now on (open set); it records links from
+    # the next epoch
+    a = agent.a_k
+    agent.step(2.0, obs(comp(0, 0.6, 0.5), comp(4, 0.5, 0.8), comp(8, 0.1, 0.1)), False)
+    assert set(agent.components) == {'hue0', 'hue4', 'hue8'} and agent.epochs == 2
+    assert agent.components['hue8'].graph.num_links == 0
+    assert g0.link(1, a, 1) == (1, 0.5)            # the new class made the epoch happen
+    agent.step(3.0, obs(comp(0, 0.6, 0.5), comp(4, 0.5, 0.8)), False)
+    g8 = agent.components['hue8'].graph
+    assert g8.num_links == 1 and g8.prototypes[1].v == 0      # hue8 went out of view
+    # nothing changed for d_max: a forced epoch, self-links everywhere
+    n = agent.epochs
+    agent.step(3.0 + agent.cfg.d_max, obs(comp(0, 0.6, 0.5), comp(4, 0.5, 0.8)), False)
+    assert agent.epochs == n + 1
+
+
+def learned(agent, goal_label, steps=40, seed=0):
+    """Experience in which the ``goal_label`` component seen low in the middle (0.5, 0.8)
+    means forward breaks the beam, seen at the left (0.1, 0.8) means nothing does; a second
+    component (hue9) is somewhere along the top, wherever, whatever happens."""
+    rng = np.random.default_rng(seed)
+
+    def other():
+        return comp(9, float(rng.choice([0.1, 0.5, 0.9])), 0.2)
+    for k in range(steps):
+        t = 10.0 * k
+        agent.reset_episode()
+        start = (0.5, 0.8) if k % 2 == 0 else (0.1, 0.8)
+        agent.step(t, obs(comp(goal_label, *start), other()), False)
+        beam = agent.a_k == 0 and start[0] == 0.5
+        agent.step(t + 1.0, obs(comp(goal_label, 0.5, 0.95) if beam else
+                                comp(goal_label, 0.9, 0.4), other()), beam)
+
+
+def test_the_component_that_predicts_the_goal_steers_toward_it():
+    agent = DistributedAgent(PRIMS, cfg(epsilon=0.5, seed=3), Goal('beam'))
+    learned(agent, goal_label=0)
+    agent.cfg = cfg()                                    # now greedy
+    agent.reset_episode()
+    prim = agent.step(1000.0, obs(comp(0, 0.5, 0.8), comp(9, 0.3, 0.2)), False)
+    assert prim.name == 'forward' and agent.winner == 'hue0'
+    # the summed arbitration over visible components picks the same action here
+    agent.cfg = cfg(arbitration='sum')
+    agent.reset_episode()
+    assert agent.step(2000.0, obs(comp(0, 0.5, 0.8), comp(9, 0.3, 0.2)), False).name == \
+        'forward'
+
+
+def test_a_new_component_bootstraps_from_the_best_one_with_scaled_counts():
+    agent = DistributedAgent(PRIMS, cfg(epsilon=0.5, seed=1, bootstrap='best',
+                                        bootstrap_scale=0.1), Goal('beam'))
+    learned(agent, goal_label=0)
+    src = copy_graph(agent.components['hue0'].graph, 1.0)      # as it was before
+    agent.reset_episode()
+    agent.step(5000.0, obs(comp(6, 0.5, 0.8), comp(9, 0.3, 0.2)), False)
+    assert agent.bootstrapped == {'hue6': 'hue0'}
+    new = agent.components['hue6'].graph
+    assert new.prototypes[:src.num_states] == src.prototypes
+    for (s, a, d, n, y) in zip(*(x.tolist() for x in src.links())):
+        got = new.link(s, a, d)
+        assert got[0] == max(1, round(0.1 * n)) and got[1] == pytest.approx(y)
+    # and the copy is acted on at once: forward, as the marker's model learned
+    agent.cfg = cfg(bootstrap='best')
+    agent.reset_episode()
+    assert agent.step(6000.0, obs(comp(6, 0.5, 0.8), comp(9, 0.3, 0.2)), False).name == \
+        'forward'
+    assert copy_graph(src, 1.0).links()[3].tolist() == src.links()[3].tolist()
+    plain = DistributedAgent(PRIMS, cfg(), Goal('beam'))
+    plain.step(0.0, obs(comp(6, 0.5, 0.8)), False)
+    assert plain.bootstrapped == {}
+
+
+def test_the_combinatorial_model_needs_a_state_per_joint_configuration():
+    rng = np.random.default_rng(0)
+    dist = DistributedAgent(PRIMS, cfg(epsilon=1.0), Goal('beam'))
+    joint = CombinatorialAgent(PRIMS, cfg(model='combinatorial', epsilon=1.0), Goal('beam'))
+    grid = [0.1, 0.3, 0.5, 0.7, 0.9]
+    for k in range(400):                     # two components moving independently
+        o = obs(comp(0, rng.choice(grid), 0.5), comp(4, 0.5, rng.choice(grid)))
+        dist.step(float(k), o, False)
+        joint.step(float(k), o, False)
+    assert dist.model_size()[0] == 10 and joint.model_size()[0] == 25
+    g = JointGraph(ACTIONS, 0.05)
+    s, new = g.state_for({'hue0': (0.5, 0.5), 'hue4': (0.2, 0.2)}, 0)
+    assert new and g.state_for({'hue0': (0.52, 0.5), 'hue4': (0.2, 0.23)}, 0) == (s, False)
+    assert g.state_for({'hue0': (0.5, 0.5), 'hue4': (0.2, 0.3)}, 0)[1]     # one too far
+    assert g.state_for({'hue0': (0.5, 0.5)}, 0)[1]                         # another set
+    assert g.state_for({'hue0': (0.5, 0.5), 'hue4': (0.2, 0.2)}, 1)[1]     # beam differs
+    with pytest.raises(ValueError, match='in memory'):
+        CombinatorialAgent(PRIMS, cfg(model='combinatorial'), Goal('beam'), store=object())
+
+
+def test_affordance_ranks_a_component_whose_states_predict_the_goal_above_one_whose_do_not():
+    goal, c = Goal('beam'), cfg()
+    marker = ExperienceGraph(ACTIONS, 0.05)          # P -forward-> goal; Q -rotate-> P
+    for x in (0.5, 0.1):
+        marker.state_for(1, x, 0.8, 0)
+    marker.state_for(1, 0.5, 0.95, 1)
+    marker.set_link(0, 0, 2, 5, 1.0)
+    marker.set_link(1, 2, 0, 5, 1.0)
+    wall = ExperienceGraph(ACTIONS, 0.05)            # forward: the goal 1 time in 5, else
+    for x in (0.2, 0.7):                             # a view nothing was learned from
+        wall.state_for(1, x, 0.3, 0)
+    wall.state_for(1, 0.2, 0.3, 1)
+    wall.set_link(0, 0, 2, 1, 1.0)
+    wall.set_link(0, 0, 1, 4, 1.0)
+    from smc_ros.models.distributed import Component
+    a_m, p_m = affordance(Component('m', marker), goal, c, horizon=5.0)
+    a_w, p_w = affordance(Component('w', wall), goal, c, horizon=5.0)
+    assert p_m == 1.0 and 0.0 < p_w < 1.0 and a_m > 3 * a_w > 0
+
+
+def test_reach_probability_by_hand():
+    g = ExperienceGraph(ACTIONS, 0.05)
+    for v, x, y, h in ((1, 0.5, 0.5, 0), (1, 0.2, 0.2, 0), (1, 0.5, 0.9, 1)):
+        g.state_for(v, x, y, h)
+    g.set_link(0, 0, 2, 1, 2.0)        # forward from 0: the goal in 2 s, half the time
+    g.set_link(0, 0, 1, 1, 1.0)        # ... or state 1 in 1 s
+    g.set_link(1, 1, 2, 3, 4.0)        # backward from 1: the goal in 4 s
+    goal = Goal('beam')
+
+    class Plan:                        # the greedy policy: forward in 0, backward in 1
+        Q = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0]], float)
+    for horizon, expect in ((1.0, 0.0), (2.0, 0.5), (4.5, 0.5), (5.0, 1.0)):
+        p = reach_probability(g, Plan, goal, horizon, dt=0.5)
+        assert p[0] == pytest.approx(expect) and p[2] == 1.0, horizon
+
+
+def test_distributed_model_file_round_trip_and_refusals(tmp_path):
+    path = str(tmp_path / 'd.sqlite')
+    agent, store = open_learner(PRIMS, cfg(epsilon=0.5, seed=2), Goal('beam'), path)
+    learned(agent, goal_label=0, steps=10)
+    store.close()
+    again, store2 = open_learner(PRIMS, cfg(), Goal('beam'), path)
+    assert set(again.components) == {'hue0', 'hue9'}
+    for name, c in agent.components.items():
+        assert read_links(path, name) == {
+            (s, a, d): (n, y) for s, a, d, n, y in zip(*(x.tolist() for x in c.graph.links()))}
+        assert again.components[name].graph.num_states == c.graph.num_states
+    assert again.epochs == agent.epochs
+    winners = sqlite3.connect(path).execute('SELECT COUNT(*), COUNT(DISTINCT winner) FROM '
+                                            'decisions').fetchone()
+    assert winners[0] == agent.epochs and winners[1] >= 1
+    store2.close()
+    with pytest.raises(ModelFileError, match="holds a 'distributed' model"):
+        ModelStore.open(path, ACTIONS, 0.05)                       # a single learner
+    with pytest.raises(ModelFileError, match='not kept in a file'):
+        ModelStore.open(path, ACTIONS, 0.05, model='combinatorial')   # the baseline
+
+
+def v1_file(path):
+    """A model file as smc_ros wrote it before components existed (schema version 1)."""
+    c = sqlite3.connect(path)
+    c.executescript("""
+        CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+        CREATE TABLE states(id INTEGER PRIMARY KEY, v INTEGER NOT NULL, x REAL, y REAL,
+                            h INTEGER NOT NULL);
+        CREATE TABLE links(src INTEGER NOT NULL, action INTEGER NOT NULL, dst INTEGER NOT NULL,
+                           n INTEGER NOT NULL, y REAL NOT NULL, PRIMARY KEY (src, action, dst));
+        CREATE TABLE epochs(k INTEGER PRIMARY KEY, t REAL NOT NULL, episode INTEGER NOT NULL,
+                            src INTEGER, action INTEGER, dst INTEGER, tau REAL);
+        INSERT INTO states VALUES (0, 1, 0.5, 0.5, 0), (1, 0, NULL, NULL, 0);
+        INSERT INTO links VALUES (0, 2, 1, 3, 1.25);
+        INSERT INTO epochs VALUES (1, 1.0, 1, 0, 2, 1, 1.0), (2, 2.0, 1, 0, 2, 1, 1.5),
+                                  (3, 3.0, 1, 0, 2, 1, 1.25);
+    """)
+    c.executemany('INSERT INTO meta VALUES (?, ?)', [
+        ('schema_version', '1'), ('kind', 'smc_ros.generative_smdp'),
+        ('actions', '["forward", "backward", "rotate_left", "rotate_right"]'),
+        ('r_state', '0.05')])
+    c.commit()
+    c.close()
+
+
+def test_a_version_1_model_is_migrated_and_a_read_only_one_left_alone(tmp_path):
+    path = str(tmp_path / 'old.sqlite')
+    v1_file(path)
+    store, graph = ModelStore.open(path, ACTIONS, 0.05)
+    assert graph.num_states == 2 and graph.link(0, 2, 1) == (3, 1.25)
+    assert store.num_epochs() == 3
+    store.close()
+    assert read_links(path) == {(0, 2, 1): (3, 1.25)}
+    ro = str(tmp_path / 'ro.sqlite')
+    v1_file(ro)
+    before = open(ro, 'rb').read()
+    os.chmod(ro, stat.S_IRUSR)
+    os.chmod(tmp_path, stat.S_IRUSR | stat.S_IXUSR)
+    try:
+        if os.access(ro, os.W_OK):
+            pytest.skip('running as a user who can write read-only files (root)')
+        with pytest.raises(ModelFileError, match='version-1 model'):
+            ModelStore.open(ro, ACTIONS, 0.05)
+    finally:
+        os.chmod(tmp_path, stat.S_IRWXU)
+        os.chmod(ro, stat.S_IRUSR | stat.S_IWUSR)
+    assert open(ro, 'rb').read() == before
+
+
+def test_a_migration_that_fails_half_way_leaves_the_version_1_file_as_it_was(tmp_path):
+    path = str(tmp_path / 'old.sqlite')
+    v1_file(path)
+    c = sqlite3.connect(path)          # something in the way of the version-2 tables
+    c.execute('CREATE TABLE decisions(x)')
+    c.commit()
+    c.close()
+    dump = '\n'.join(sqlite3.connect(path).iterdump())
+    with pytest.raises(ModelFileError, match='version-1 model.*unchanged'):
+        ModelStore.open(path, ACTIONS, 0.05)
+    assert '\n'.join(sqlite3.connect(path).iterdump()) == dump
