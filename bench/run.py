@@ -6,7 +6,8 @@ rate and latency between two processes over DDS; bridge conversion time per imag
 a per-element Python conversion; value iteration and decision latency; quantisation; FAB-MAP
 likelihoods (dense, sparse, the inverted index at M = 5,000 and 100,000 places), adding a
 place and updating a state against rebuilding the index, memory per place; Chow-Liu
-training time and peak memory, dense and pruned.
+training time and peak memory, dense and pruned; distributed decisions (Ch.5: 6 components
+of 500 states).
 
 ``python bench/run.py likelihood chow_liu`` runs only the named parts.
 """
@@ -221,6 +222,50 @@ def bench_decision():
             row(f'decision latency, 1,000 states, {label}, {where}, p99', p99, 'ms')
 
 
+def bench_distributed_decision():
+    """The distributed learner (Ch.5) with 6 components of 500 states each: every step
+    moves one component to another known state (an epoch: six links recorded, plans
+    updated, arbitration), in memory. The baseline is one component of 500 states."""
+    from smc_ros.models.agent import LearnerConfig
+    from smc_ros.models.distributed import DistributedAgent
+    from smc_ros.models.exploration import default_primitives
+    from smc_ros.models.planner import Goal
+    from smc_ros.perception.observation import ColourComponent, ColourObservation
+
+    def latencies(k_components, arbitration):
+        graphs = {f'hue{2 * i}': random_graph(500, 2500, seed=10 + i)
+                  for i in range(k_components)}
+        agent = DistributedAgent(default_primitives(), LearnerConfig(
+            model='distributed', epsilon=0.0, arbitration=arbitration), Goal('beam'),
+            components=graphs)
+        rng = np.random.default_rng(3)
+        protos = {k: g.prototype_arrays() for k, g in graphs.items()}
+
+        def observation():
+            comps = []
+            for name, (v, x, y, h) in protos.items():
+                j = int(rng.integers(0, 500))
+                comps.append(ColourComponent(int(name[3:]), 0.0, 1.0, 1.0, float(x[j]),
+                                             float(y[j]), 0.01, 0.1, 0.1))
+            return ColourObservation(0.0, tuple(comps))
+        obs = [observation() for _ in range(400)]
+        agent.step(0.0, obs[0], False)
+        times = []
+        for k, o in enumerate(obs[1:], 1):
+            t0 = time.perf_counter()
+            agent.step(0.1 * k, o, False)
+            times.append((time.perf_counter() - t0) * 1e3)
+        times.sort()
+        return times[len(times) // 2], times[int(0.99 * (len(times) - 1))]
+    one = latencies(1, 'affordance')
+    for arbitration in ('affordance', 'max'):
+        p50, p99 = latencies(6, arbitration)
+        row(f'distributed decision, 6 components x 500 states, {arbitration}, p50', p50, 'ms',
+            '1 component', one[0] / p50)
+        row(f'distributed decision, 6 components x 500 states, {arbitration}, p99', p99, 'ms',
+            '1 component', one[1] / p99)
+
+
 def natural_orb(n_images, per_image=300, seed=0):
     """ORB descriptors from rendered views of the natural arena (320x240)."""
     import cv2
@@ -427,7 +472,8 @@ def main():
     print('smc_ros bench: world, bridge, transport, planner, decisions, bag of words',
           flush=True)
     parts = (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
-             bench_quantise, bench_likelihood, bench_chow_liu, bench_perception)
+             bench_distributed_decision, bench_quantise, bench_likelihood, bench_chow_liu,
+             bench_perception)
     chosen = [p for p in parts if not sys.argv[1:] or p.__name__[6:] in sys.argv[1:]]
     for part in chosen:
         print(f'  running {part.__name__} ...', flush=True)

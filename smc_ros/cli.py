@@ -55,10 +55,10 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.studies.protocol import STUDIES, StudyConfig, learner_config
+    from smc_ros.studies.protocol import ARENAS, STUDIES, StudyConfig, learner_config
     from smc_ros.studies.runner import SchedulerError, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
-                                 description='run a thesis Ch.4 study in simulation')
+                                 description='run a thesis Ch.4 or Ch.5 study in simulation')
     ap.add_argument('study', choices=STUDIES, help='which study (docs/studies.md)')
     ap.add_argument('--seeds', type=int, default=10, help='whole studies, one per seed (10)')
     ap.add_argument('--first-seed', type=int, default=0,
@@ -66,6 +66,8 @@ def experiment(argv) -> int:
     ap.add_argument('--out', required=True, help='output directory')
     ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
+    ap.add_argument('--arena', default=None, help="the arena (default: the study's own: "
+                    'single_object for Ch.4, multi_object for ch5-distributed)')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
     ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
                     help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
@@ -82,7 +84,8 @@ def experiment(argv) -> int:
                     help='override one learner parameter (after --params-file); repeatable')
     args = ap.parse_args(argv)
     try:
-        study = StudyConfig(runs=args.runs, time_limit=args.time_limit)
+        arena = args.arena or ARENAS.get(args.study, 'single_object')
+        study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)

@@ -61,13 +61,17 @@ class LearnerConfig:
     model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
                       'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
                       'over the joint observation)', choices=MODELS)
-    arbitration: str = spec('max', 'distributed: the action of the component promising most '
-                            '(max: argmax_a max_k Q_k), of the summed Q over visible '
+    arbitration: str = spec('affordance', 'distributed: the action of the component '
+                            'promising most (max: argmax_a max_k Q_k), of the summed Q over '
+                            'visible '
                             'components (sum), of the component whose model has learned the '
                             'most value (learned: untried actions not counted in choosing '
                             'it; it then explores its own), or of the product of every '
                             "component's learned Q (product: evidence combined as if "
-                            'independent)', choices=('max', 'sum', 'learned', 'product'))
+                            'independent), or of the component with the highest '
+                            'affordance A_k (affordance: the model that has learned to '
+                            'predict the goal steers, from any of its states)',
+                            choices=('max', 'sum', 'learned', 'product', 'affordance'))
     epoch_trigger: str = spec('steering', 'distributed: an epoch when the steering '
                               'component changes state, any component enters or leaves view '
                               'or the beam changes (steering), or when any component changes '

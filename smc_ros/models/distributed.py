@@ -50,6 +50,7 @@ from .experience_graph import ExperienceGraph
 from .planner import value_iteration
 
 PRODUCT_FLOOR = 1e-3        # the product arbitration's floor on a learned Q (a veto)
+TRUST_EPOCHS = 50           # the affordance arbitration recomputes A_k this often
 
 
 def component_name(label: int) -> str:
@@ -134,6 +135,7 @@ class DistributedAgent:
         self.winner = None              # the component that chose the last action
         self.steered = {}               # component -> epochs it won (this episode)
         self.bootstrapped = {}          # component -> the one it was copied from
+        self._trust_cache, self._trust_at, self._trust_episode = {}, None, None
         self.reset_episode()
 
     # --- the Ch.4 agents' interface ------------------------------------------------------
@@ -270,6 +272,18 @@ class DistributedAgent:
             self.components[k].current] for k in names])
         if cfg.arbitration == 'product':
             return self._product(names, cfg)
+        if cfg.arbitration == 'affordance':
+            trust = self._trust()
+            best_t = max(trust.values(), default=0.0)
+            if best_t > 0:
+                self.winner = min(k for k in names if trust.get(k, 0.0) == best_t)
+                self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
+                if self.rng.random() < cfg.epsilon:
+                    return int(self.rng.integers(len(self.primitives)))
+                q = self.components[self.winner].replan(self.goal, cfg).Q[
+                    self.components[self.winner].current]
+                best = np.flatnonzero(q >= q.max() - 1e-12)
+                return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
         if cfg.arbitration == 'learned':
             known = np.asarray([self.components[k].replan(self.goal, cfg, False).Q[
                 self.components[k].current].max() for k in names])
@@ -291,6 +305,19 @@ class DistributedAgent:
             q = Q.max(axis=0)
         best = np.flatnonzero(q >= q.max() - 1e-12)
         return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+
+    def _trust(self) -> dict:
+        """Each component's affordance A_k (its learned values over its visible states),
+        recomputed at the start of every episode and every ``TRUST_EPOCHS`` epochs (and
+        for a component new since): how far each model has learned to predict the goal."""
+        stale = self._trust_at is None or self.epochs - self._trust_at >= TRUST_EPOCHS or \
+            self._trust_episode != self.episode or set(self._trust_cache) != \
+            set(self.components)
+        if stale:
+            self._trust_cache = {k: affordance(c, self.goal, self.cfg, horizon=0.0)[0]
+                                 for k, c in self.components.items()}
+            self._trust_at, self._trust_episode = self.epochs, self.episode
+        return self._trust_cache
 
     def _product(self, names, cfg) -> int:
         """Product of experts: each component's learned Q(s_k, .) read as evidence about
@@ -448,7 +475,7 @@ def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
         return 0.0, 0.0
     plan = component.replan(goal, cfg, optimistic=False)
     a = float(np.mean(plan.V[vis]) / goal.reward)
-    p = float(np.mean(reach_probability(g, plan, goal, horizon)[vis]))
+    p = float(np.mean(reach_probability(g, plan, goal, horizon)[vis])) if horizon > 0 else 0.0
     return a, p
 
 

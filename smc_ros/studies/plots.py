@@ -23,7 +23,7 @@ def _by_run(rows, policy, key, runs):
 
 def plot_study(study_name, rows, snapshots, out_dir, study):
     policies = list(dict.fromkeys(r.policy for r in rows))
-    runs = study.runs
+    runs = max((r.run for r in rows), default=study.runs)
     x = np.arange(1, runs + 1)
     key = 'time_in_view_s' if study_name == 'ch4-study3' else 'time_to_goal_s'
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))

@@ -37,6 +37,8 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped')}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan'}
+# (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
+# arena, then the cyan one)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 
 
@@ -118,6 +120,7 @@ class Stage:
     model_file: Optional[str] = None
     copy_from: Optional[str] = None
     arena: Optional[str] = None     # the study's arena unless given
+    runs: Optional[int] = None      # the study's runs unless given
 
     @property
     def scored(self) -> bool:
@@ -145,16 +148,17 @@ def stages_of(job: Job, prefix: str = '') -> list:
     if k == 'ch5-distributed':
         cfg = replace(base, policy='smdp', model=job.policy)
         model = f'{prefix}ch5-seed{s}.sqlite' if job.policy == 'distributed' else None
-        return [Stage(job.policy, GOAL_STUDY1, cfg, model, arena='multi_object')]
+        return [Stage(job.policy, GOAL_STUDY1, cfg, model)]
     if k == 'ch5-bootstrap':       # a marker of a new colour, from nothing or from the red one
         cfg = replace(base, policy='smdp', model='distributed')
+        first = min(5, job.study.runs)     # the figure is about the new marker's first runs
         if job.policy == 'fresh':
-            return [Stage('fresh', GOAL_STUDY1, cfg, arena='multi_object_cyan')]
+            return [Stage('fresh', GOAL_STUDY1, cfg, arena='multi_object_cyan', runs=first)]
         pre = f'{prefix}ch5-pretrain-seed{s}.sqlite'
         return [Stage('pretrain', GOAL_STUDY1, cfg, pre, arena='multi_object'),
                 Stage('bootstrapped', GOAL_STUDY1, replace(cfg, bootstrap='best'),
                       f'{prefix}ch5-bootstrapped-seed{s}.sqlite', copy_from=pre,
-                      arena='multi_object_cyan')]
+                      arena='multi_object_cyan', runs=first)]
     raise ValueError(f'study must be one of {STUDIES}, got {k!r}')
 
 
@@ -306,8 +310,8 @@ def component_rows(job: Job, stage: Stage, agent, objects: dict) -> list:
 def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResult:
     """Every stage of ``job`` on ``path``; ``progress()`` is called after each run."""
     result = JobResult([], [], {})
-    runs = job.study.runs
     for stage in stages_of(job, prefix):
+        runs = stage.runs or job.study.runs
         path.begin_stage(job, stage, prepare_model_file(job, stage))
         try:
             for r in range(1, runs + 1):
@@ -328,6 +332,6 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
 
 
 def runs_per_job(job: Job) -> int:
-    """Runs a job makes (for a progress bar): ``runs`` per stage."""
-    return job.study.runs * len(stages_of(job))
+    """Runs a job makes (for a progress bar)."""
+    return sum(stage.runs or job.study.runs for stage in stages_of(job))
 

@@ -72,8 +72,9 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     out = {'study': study_name, 'policies': {}}
     k = min(5, study.runs)
     for policy, rs in by.items():
+        last = max(r.run for r in rs)          # a stage may run fewer than study.runs
         early = [r for r in rs if r.run <= k]
-        late = [r for r in rs if r.run > study.runs - k]
+        late = [r for r in rs if r.run > last - k]
         minutes = sum(r.time_to_goal_s for r in rs) / 60.0
         p = {
             'median_time_runs_first5_s': _median([r.time_to_goal_s for r in early]),
@@ -83,8 +84,8 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             'time_in_view_fraction':
                 sum(r.time_in_view_s for r in rs) / max(minutes * 60, 1e-9),
             'collisions_per_minute': sum(r.collisions for r in rs) / max(minutes, 1e-9),
-            'final_states_median': _median([r.states for r in rs if r.run == study.runs]),
-            'final_links_median': _median([r.links for r in rs if r.run == study.runs]),
+            'final_states_median': _median([r.states for r in rs if r.run == last]),
+            'final_links_median': _median([r.links for r in rs if r.run == last]),
         }
         p['late_over_early_median_ratio'] = p['median_time_runs_last5_s'] / \
             p['median_time_runs_first5_s']

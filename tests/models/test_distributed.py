@@ -77,21 +77,32 @@ def test_global_epochs_every_component_records_the_same_action_and_duration():
 
 
 def learned(agent, goal_label, steps=40, seed=0):
-    """Experience in which the ``goal_label`` component seen low in the middle (0.5, 0.8)
-    means forward breaks the beam, seen at the left (0.1, 0.8) means nothing does; a second
-    component (hue9) is somewhere along the top, wherever, whatever happens."""
+    """Experience of a small world: the ``goal_label`` component seen low in the middle
+    (P = (0.5, 0.8)) means forward breaks the beam; seen at the left (Q = (0.1, 0.8)),
+    rotate_left brings it to P; any other action loses it up-right (L, where the episode
+    ends). A second component (hue9) is somewhere along the top, wherever, whatever
+    happens, and out of view at L."""
     rng = np.random.default_rng(seed)
 
     def other():
         return comp(9, float(rng.choice([0.1, 0.5, 0.9])), 0.2)
+    t = 0.0
     for k in range(steps):
-        t = 10.0 * k
         agent.reset_episode()
-        start = (0.5, 0.8) if k % 2 == 0 else (0.1, 0.8)
-        agent.step(t, obs(comp(goal_label, *start), other()), False)
-        beam = agent.a_k == 0 and start[0] == 0.5
-        agent.step(t + 1.0, obs(comp(goal_label, 0.5, 0.95) if beam else
-                                comp(goal_label, 0.9, 0.4), other()), beam)
+        where = (0.5, 0.8) if k % 2 == 0 else (0.1, 0.8)
+        for _ in range(3):
+            t += 1.0
+            agent.step(t, obs(comp(goal_label, *where), other()), False)
+            a = agent.a_k
+            t += 1.0
+            if where == (0.5, 0.8) and a == 0:
+                agent.step(t, obs(comp(goal_label, 0.5, 0.95), other()), True)
+                break
+            where = (0.5, 0.8) if where == (0.1, 0.8) and a == 2 else (0.9, 0.4)
+            if where == (0.9, 0.4):                   # lost: hue9 out of view too
+                agent.step(t, obs(comp(goal_label, *where)), False)
+                break
+        t += 10.0
 
 
 def test_the_component_that_predicts_the_goal_steers_toward_it():
@@ -269,3 +280,44 @@ def test_a_migration_that_fails_half_way_leaves_the_version_1_file_as_it_was(tmp
     with pytest.raises(ModelFileError, match='version-1 model.*unchanged'):
         ModelStore.open(path, ACTIONS, 0.05)
     assert '\n'.join(sqlite3.connect(path).iterdump()) == dump
+
+
+def two_models():
+    """A component whose every view leads to the goal (hue0: forward from low-centre,
+    rotate_left when out of view) and one that predicts it once in five (hue9)."""
+    marker = ExperienceGraph(ACTIONS, 0.05)
+    for p in ((1, 0.5, 0.8, 0), (1, 0.5, 0.95, 1), (0, float('nan'), float('nan'), 0)):
+        marker.state_for(*p)
+    marker.set_link(0, 0, 1, 5, 1.0)
+    marker.set_link(2, 2, 0, 5, 1.0)
+    wall = ExperienceGraph(ACTIONS, 0.05)
+    for p in ((1, 0.5, 0.2, 0), (1, 0.5, 0.2, 1), (1, 0.9, 0.2, 0)):
+        wall.state_for(*p)
+    wall.set_link(0, 0, 1, 1, 1.0)
+    wall.set_link(0, 0, 2, 4, 1.0)
+    return {'hue0': marker, 'hue9': wall}
+
+
+def test_the_affordance_arbitration_lets_the_predictive_component_steer_even_out_of_view():
+    agent = DistributedAgent(PRIMS, cfg(arbitration='affordance'), Goal('beam'),
+                             components=two_models())
+    trust = agent._trust()
+    assert trust['hue0'] > 3 * trust['hue9'] > 0
+    # hue0 out of view, hue9 in view: hue0's model decides, from its out-of-view state
+    assert agent.step(0.0, obs(comp(9, 0.5, 0.2)), False).name == 'rotate_left'
+    assert agent.winner == 'hue0'
+
+
+def test_with_the_steering_trigger_a_bystander_moving_in_view_is_no_epoch():
+    agent = DistributedAgent(PRIMS, cfg(arbitration='affordance'), Goal('beam'),
+                             components=two_models())
+    agent.step(0.0, obs(comp(0, 0.5, 0.8), comp(9, 0.5, 0.2)), False)
+    assert agent.winner == 'hue0' and agent.epochs == 0
+    agent.step(0.5, obs(comp(0, 0.5, 0.8), comp(9, 0.9, 0.2)), False)     # hue9 moved
+    assert agent.epochs == 0
+    agent.step(1.0, obs(comp(0, 0.5, 0.8)), False)                        # hue9 left view
+    assert agent.epochs == 1
+    agent.cfg = cfg(arbitration='affordance', epoch_trigger='any')
+    agent.step(1.5, obs(comp(0, 0.5, 0.8), comp(9, 0.5, 0.2)), False)
+    agent.step(2.0, obs(comp(0, 0.5, 0.8), comp(9, 0.9, 0.2)), False)
+    assert agent.epochs == 3

@@ -61,7 +61,9 @@ def test_sigkill_mid_study_keeps_every_committed_link_and_learning_resumes(
     assert sum(n for n, _ in after.values()) > committed
 
 
-def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
+@pytest.mark.parametrize('model, arena', [('single', 'single_object'),
+                                          ('distributed', 'multi_object')])
+def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe, model, arena):
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticStatus
     from sensor_msgs.msg import PointCloud2, Range
@@ -70,7 +72,8 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
     from smc_msg_bridge import qos
     from smc_msg_bridge.beam import beam_to_range
     from smc_msg_bridge.observation import observation_to_cloud
-    from smc_ros.models.agent import LearnerConfig, make_agent
+    from smc_ros.models.agent import LearnerConfig
+    from smc_ros.models.distributed import make_learner
     from smc_ros.models.exploration import default_primitives
     from smc_ros.models.planner import Goal
     from smc_ros.perception.colour import ColourConfig, find_components
@@ -78,8 +81,8 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
     from smc_sim import PioneerWorld, WorldConfig
 
     # the fast path: world and learner in lock-step
-    world = PioneerWorld(WorldConfig(control_dt=0.1))
-    agent = make_agent(default_primitives(), LearnerConfig(seed=7), Goal('beam'))
+    world = PioneerWorld(WorldConfig(arena=arena, control_dt=0.1))
+    agent = make_learner(default_primitives(), LearnerConfig(seed=7, model=model), Goal('beam'))
     stream = []
     try:
         obs, info = world.reset(seed=1234)
@@ -103,7 +106,8 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
                               qos.SENSOR_SUB)
     pub_obs = probe.create_publisher(PointCloud2, 'smc/observation', qos.SENSOR_PUB)
     pub_beam = probe.create_publisher(Range, 'ir_bump', qos.SENSOR_PUB)
-    start_node('smc_ros.nodes.learner_node', '-p', 'learner_node:learner.seed:=7')
+    start_node('smc_ros.nodes.learner_node', '-p', 'learner_node:learner.seed:=7', '-p',
+               f'learner_node:learner.model:={model}')
     probe.spin_until(lambda: pub_obs.get_subscription_count() > 0
                      and pub_beam.get_subscription_count() > 0, 30, 'the learner subscribing')
     probe.spin_until(lambda: probe.count_publishers('smc/status') > 0, 10, 'status publisher')
@@ -126,3 +130,6 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe):
                     raise
         ros_actions.append(_fields(statuses[key])['action'])
     assert ros_actions == [a for *_, a in stream]
+    if model == 'distributed':       # the status names the component that steered
+        last = _fields(statuses[f'{stream[-1][0]:.3f}'])
+        assert last['winner'] in agent.components and int(last['components']) >= 3
