@@ -44,7 +44,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PKG]),
         ('share/' + PKG, ['package.xml']),
-        ('share/' + PKG + '/config', rel('config/*.yaml')),
+        ('share/' + PKG + '/config', rel('config/*.yaml') + rel('config/*.rviz')),
         ('share/' + PKG + '/launch', rel('launch/*.launch.py')),
         ('lib/' + PKG, rel('scripts/*')),
     ],

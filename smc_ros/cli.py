@@ -56,7 +56,7 @@ def experiment(argv) -> int:
     import json
 
     from smc_ros.studies.protocol import ARENAS, STUDIES, StudyConfig, learner_config
-    from smc_ros.studies.runner import SchedulerError, run_study
+    from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 or Ch.5 study in simulation')
     ap.add_argument('study', choices=STUDIES, help='which study (docs/studies.md)')
@@ -78,6 +78,9 @@ def experiment(argv) -> int:
                     help='fast: world and learner in lock-step; ros: through the nodes')
     ap.add_argument('--real-time-factor', type=float, default=4.0,
                     help='--path ros: simulated seconds per wall second (4)')
+    ap.add_argument('--pretrained', metavar='DIR', default='',
+                    help="ch5-bootstrap: take the red marker's models from this "
+                    'ch5-distributed output directory instead of pretraining them')
     ap.add_argument('--params-file', help='take the learner_node learner.* parameters '
                     'from this ROS 2 parameter file (e.g. config/sim.yaml)')
     ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
@@ -90,6 +93,7 @@ def experiment(argv) -> int:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)
         learner_config(learner)
+        check_pretrained(args.study, args.pretrained, args.seeds, args.first_seed)
     except (ValueError, OSError) as exc:
         ap.error(str(exc))
     if args.path == 'ros':
@@ -107,7 +111,8 @@ def experiment(argv) -> int:
         else:
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                                 args.first_seed, learner=learner, scheduler=args.scheduler,
-                                scheduler_timeout=args.scheduler_timeout)
+                                scheduler_timeout=args.scheduler_timeout,
+                                pretrained=args.pretrained)
     except SchedulerError as exc:
         print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
         return 2

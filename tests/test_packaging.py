@@ -17,7 +17,11 @@ def test_package_is_registered_in_the_ament_index():
     share = get_package_share_directory('smc_ros')
     assert os.path.isfile(os.path.join(share, 'package.xml'))
     assert os.path.isfile(os.path.join(share, 'config', 'sim.yaml'))
-    assert os.path.isfile(os.path.join(share, 'launch', 'sim.launch.py'))
+    for launch in ('sim.launch.py', 'robot.launch.py', 'replay.launch.py'):
+        path = os.path.join(share, 'launch', launch)
+        assert os.path.isfile(path), launch
+        with open(path) as f:
+            compile(f.read(), path, 'exec')          # at least valid Python
 
 
 @pytest.mark.parametrize('exe', NODES)
@@ -46,3 +50,29 @@ def test_import_names_do_not_shadow_generic_packages():
         code = ('import importlib.util, sys; '
                 f'sys.exit(importlib.util.find_spec("{generic}") is not None)')
         assert subprocess.run([sys.executable, '-c', code], cwd='/').returncode == 0
+
+
+def test_the_rviz_config_subscribes_to_what_the_nodes_publish_with_compatible_qos():
+    import yaml
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from smc_msg_bridge import qos
+    from smc_ros.nodes.learner_node import GRAPH_QOS
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(repo, 'config', 'smc_ros.rviz')) as f:
+        cfg = yaml.safe_load(f)
+    published = {'/smc/graph': GRAPH_QOS, '/camera/image_raw': qos.IMAGE_PUB,
+                 '/smc/debug_image': qos.IMAGE_PUB, '/odom': qos.SENSOR_PUB}
+    topics = {}
+    for d in cfg['Visualization Manager']['Displays']:
+        if 'Topic' in d:
+            topics[d['Topic']['Value']] = d['Topic']
+    assert set(topics) == set(published)
+    for name, sub in topics.items():
+        pub = published[name]
+        # a reliable subscriber needs a reliable publisher; transient local needs the same
+        if sub['Reliability Policy'] == 'Reliable':
+            assert pub.reliability == ReliabilityPolicy.RELIABLE, name
+        if sub['Durability Policy'] == 'Transient Local':
+            assert pub.durability == DurabilityPolicy.TRANSIENT_LOCAL, name
+    assert cfg['Visualization Manager']['Global Options']['Fixed Frame'] == 'odom'

@@ -8,9 +8,10 @@ beam at its own stamp), ``experience_graph`` (states with prototypes, links with
 tau: the SMDP of Ch.4), ``planner`` (goals and semi-Markov value iteration; ``_planner.c`` its
 sweeps), ``agent`` (the online learners: the SMDP agent and the Q-learning and random
 baselines), ``exploration`` (model-free held random primitives, the input watchdog, the
-primitive configuration), ``model_store`` (the SQLite file a model lives in).
+primitive configuration), ``model_store`` (the SQLite file a model lives in),
+``distributed`` (Ch.5: one SMDP per colour component, arbitration, bootstrapping, the
+combinatorial baseline, affordances).
 
-The thesis's later models have their homes here: the distributed SMDP over the scene's
-components and its combinatorial baseline (Ch.5, ``distributed``), appearance states
-(Ch.6, ``appearance_states``), the partially observable SMDP with FAB-MAP (Ch.7, ``posmdp``).
+The thesis's later models have their homes here: appearance states (Ch.6,
+``appearance_states``), the partially observable SMDP with FAB-MAP (Ch.7, ``posmdp``).
 """

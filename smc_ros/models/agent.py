@@ -129,6 +129,7 @@ class _EpochAgent(ABC):
         self.goal_time = None
         self.current_state = None
         self.last_observation = None
+        self._goal_left = True
         self.episode += 1
 
     def interrupt(self):
@@ -151,6 +152,9 @@ class _EpochAgent(ABC):
         self.last_observation = o
         s, created = self.graph.state_for(*o)
         self.current_state = s
+        if not self._goal_left:
+            p = self.graph.prototypes[s]
+            self._goal_left = not self.goal.reached(p.v, p.x, p.y, p.h)
         if self.s_k is None:
             if created and self.store is not None:
                 self.store.commit_epoch(self.graph, None, self.epochs, t, self.episode)
@@ -172,7 +176,7 @@ class _EpochAgent(ABC):
         # of this observation: otherwise a state near the goal's edge is a goal in one and
         # not in the other, and the planner never credits the link that reached it
         p = self.graph.prototypes[s]
-        if self.goal.reached(p.v, p.x, p.y, p.h):
+        if self.goal.reached(p.v, p.x, p.y, p.h) and self._goal_left:
             self.goals_reached += 1
             self.at_goal = True
             self.goal_time = t
@@ -187,6 +191,9 @@ class _EpochAgent(ABC):
         ``t`` (a robot nobody resets carries on); True when it did."""
         if self.at_goal and t - self.goal_time >= pause:
             self.reset_episode()
+            # the robot was not moved: the goal counts again only once it has been left
+            # (a marker held between the paddles is one goal, not one per pause)
+            self._goal_left = False
             return True
         return False
 

@@ -149,6 +149,7 @@ class DistributedAgent:
         self.goal_time = None
         self.last_observation = None
         self.steered = {}
+        self._goal_left = True
         self.episode += 1
 
     def interrupt(self):
@@ -160,6 +161,7 @@ class DistributedAgent:
     def resume_after(self, t: float, pause: float) -> bool:
         if self.at_goal and t - self.goal_time >= pause:
             self.reset_episode()
+            self._goal_left = False        # as the Ch.4 agents: one goal until it is left
             return True
         return False
 
@@ -221,6 +223,8 @@ class DistributedAgent:
             else:                        # a component came into or went out of view
                 p, q = c.graph.prototypes[c.s], c.graph.prototypes[s]
                 changed |= p.v != q.v or p.h != q.h
+        if not self._goal_left and self.components:
+            self._goal_left = not self._goal_now()
         if self.t_k is None:                      # the first observation of an epoch chain
             self._begin(t)
             return self.primitives[self.a_k]
@@ -238,7 +242,7 @@ class DistributedAgent:
         self.epochs += 1
         if self.store is not None:
             self.store.commit_epochs(self, links, self.epochs, t, self.episode, d)
-        if self._goal_now():
+        if self._goal_now() and self._goal_left:
             self.goals_reached += 1
             self.at_goal = True
             self.goal_time = t

@@ -104,6 +104,8 @@ class Job:
     study: StudyConfig
     out_dir: str
     learner: tuple = ()        # LearnerConfig overrides as sorted (name, value) pairs
+    pretrained: str = ''       # ch5-bootstrap: a ch5-distributed output directory whose
+    #                            models/ch5-seed<s>.sqlite replace the pretraining stage
 
 
 @dataclass(frozen=True)
@@ -154,6 +156,13 @@ def stages_of(job: Job, prefix: str = '') -> list:
         first = min(5, job.study.runs)     # the figure is about the new marker's first runs
         if job.policy == 'fresh':
             return [Stage('fresh', GOAL_STUDY1, cfg, arena='multi_object_cyan', runs=first)]
+        boot = replace(cfg, bootstrap='best')
+        if job.pretrained:
+            given = os.path.join(os.path.abspath(job.pretrained), 'models',
+                                 f'{prefix}ch5-seed{s}.sqlite')
+            return [Stage('bootstrapped', GOAL_STUDY1, boot,
+                          f'{prefix}ch5-bootstrapped-seed{s}.sqlite', copy_from=given,
+                          arena='multi_object_cyan', runs=first)]
         pre = f'{prefix}ch5-pretrain-seed{s}.sqlite'
         return [Stage('pretrain', GOAL_STUDY1, cfg, pre, arena='multi_object'),
                 Stage('bootstrapped', GOAL_STUDY1, replace(cfg, bootstrap='best'),
@@ -173,7 +182,11 @@ def prepare_model_file(job: Job, stage: Stage) -> Optional[str]:
     if os.path.exists(path):
         os.remove(path)
     if stage.copy_from:
-        shutil.copyfile(os.path.join(models, stage.copy_from), path)
+        source = os.path.join(models, stage.copy_from)     # an absolute path stays itself
+        if not os.path.isfile(source):
+            raise FileNotFoundError(f'stage {stage.label} starts from {source}, which does '
+                                    f'not exist')
+        shutil.copyfile(source, path)
     return path
 
 

@@ -7,6 +7,11 @@
   SQLite file with the new goal (``smdp_reused``).
 * ``ch4-study3``: avoidance (penalty on entering states with the marker in view or the
   beam broken; nothing terminal), ``smdp`` against ``random``; runs last the time limit.
+* ``ch5-distributed``: the beam goal in ``multi_object``, the distributed SMDP against the
+  combinatorial one; ``components.csv`` holds every component's affordance.
+* ``ch5-bootstrap``: a cyan marker's first 5 runs, learned from nothing (``fresh``) against a
+  distributed model learned with the red marker and bootstrapped (``bootstrapped``); the red
+  marker's model is pretrained here, or taken from a ch5-distributed run (``pretrained``).
 
 A study is a list of independent :class:`~.protocol.Job` s (one per seed and policy), so where
 they run changes nothing in what they compute: the rows are sorted the same way and written
@@ -85,9 +90,22 @@ def run_dask(jobs, address, bar, timeout=30.0) -> list:
         return client.gather(futures)
 
 
+def check_pretrained(study_name, pretrained, seeds, first_seed):
+    """``pretrained`` (a ch5-distributed output directory) holds a model for every seed."""
+    if not pretrained:
+        return
+    if study_name != 'ch5-bootstrap':
+        raise ValueError('--pretrained is for ch5-bootstrap')
+    for s in range(first_seed, first_seed + seeds):
+        f = os.path.join(pretrained, 'models', f'ch5-seed{s}.sqlite')
+        if not os.path.isfile(f):
+            raise ValueError(f'--pretrained {pretrained}: no model for seed {s} ({f}); '
+                             f'run ch5-distributed with these seeds first')
+
+
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
               ros_real_time_factor=None, learner=None, scheduler=None,
-              scheduler_timeout=30.0) -> dict:
+              scheduler_timeout=30.0, pretrained='') -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
@@ -113,7 +131,9 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
         raise ValueError('the ROS path runs in this process; --scheduler is for the fast path')
     os.makedirs(out_dir, exist_ok=True)
     overrides = tuple(sorted((learner or {}).items()))
-    jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides)
+    check_pretrained(study_name, pretrained, seeds, first_seed)
+    jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
+                os.path.abspath(pretrained) if pretrained else '')
             for s in range(first_seed, first_seed + seeds) for p in policies_of(study_name)]
     t0 = time.monotonic()
     total = sum(runs_per_job(j) for j in jobs)

@@ -81,6 +81,13 @@ def test_epochs_on_state_change_and_after_d_max():
     assert not agent.resume_after(4.0, pause=5.0)            # still holding the goal
     assert agent.resume_after(8.0, pause=5.0)                # then a new episode
     assert not agent.at_goal and agent.s_k is None and agent.goal_time is None
+    # nobody moved the robot: the marker is still between the paddles. Acting on from
+    # there is not a second goal until the goal has been left
+    script(agent, [(8.1, seen(0.5, 0.9), True), (9.0, seen(0.2, 0.9), True),
+                   (9.5, seen(0.5, 0.9), True)])
+    assert agent.goals_reached == 1 and not agent.at_goal
+    script(agent, [(10.0, seen(0.5, 0.5), False), (10.5, seen(0.5, 0.9), True)])
+    assert agent.goals_reached == 2 and agent.at_goal
 
 
 def test_the_agent_stops_exactly_in_the_states_the_planner_calls_goals():

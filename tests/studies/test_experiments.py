@@ -129,3 +129,42 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
                           '--out', str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert "no Dask scheduler at 'tcp://127.0.0.1:9'" in out.stderr, out.stderr[-2000:]
+
+
+def test_the_ch5_studies_write_components_affordances_and_bootstrap_from_a_given_model(
+        tmp_path):
+    out = tmp_path / 'ch5'
+    study = StudyConfig(runs=3, time_limit=6.0, arena='multi_object')
+    summary = run_study('ch5-distributed', 1, str(out), study, workers=2)
+    with open(out / 'runs.csv') as f:
+        rows = list(csv.DictReader(f))
+    assert {r['policy'] for r in rows} == {'distributed', 'combinatorial'} and len(rows) == 6
+    # every distributed run names the component that steered most (a hue class, never an
+    # object); the beam column is filled only for a run that reached the goal
+    for r in rows:
+        if r['policy'] == 'distributed':
+            assert r['steered'].startswith('hue')
+        assert (r['beam_by'] != '') == (r['reached'] == '1')
+    with open(out / 'components.csv') as f:
+        comps = list(csv.DictReader(f))
+    # the red marker, the floor and walls are told apart from the arena's paint (scoring
+    # only): each component seen is one of them
+    objects = {c['object'] for c in comps}
+    assert objects and objects <= {'marker', 'floor', 'wall_0', 'wall_1', 'wall_2', 'wall_3'}
+    assert all(c['component'].startswith('hue') for c in comps)
+    for key in ('combinatorial_over_distributed_final_states',
+                'seeds_marker_at_least_3x_every_other', 'reached_last5_by_the_marker'):
+        assert key in summary['criteria']
+    assert (out / 'affordances.png').stat().st_size > 10_000
+    assert any(p.startswith('graph_distributed_run3_hue') for p in os.listdir(out))
+    # ch5-bootstrap from that run's models: the cyan marker's first runs, fresh and
+    # bootstrapped, 3 runs each (the figure's first 5, capped by --runs)
+    boot = run_study('ch5-bootstrap', 1, str(tmp_path / 'boot'), study, workers=2,
+                     pretrained=str(out))
+    with open(tmp_path / 'boot' / 'runs.csv') as f:
+        brows = list(csv.DictReader(f))
+    assert {r['policy'] for r in brows} == {'fresh', 'bootstrapped'} and len(brows) == 6
+    assert 'bootstrapped_over_fresh_first5_pooled_mean' in boot['criteria']
+    with pytest.raises(ValueError, match='no model for seed 1'):
+        run_study('ch5-bootstrap', 1, str(tmp_path / 'x'), study, first_seed=1,
+                  pretrained=str(out))
