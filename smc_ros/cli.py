@@ -4,8 +4,10 @@
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
                        [--params-file YAML] [--set learner.NAME=VALUE ...]
                        [--workers N | --scheduler tcp://HOST:PORT] [--path fast|ros]
-                                                  a Ch.4 study (local processes, a Dask
-                                                  cluster, or through the ROS nodes)
+                                                  a Ch.4 or Ch.5 study (local processes, a
+                                                  Dask cluster, or through the ROS nodes)
+    smc-ros report DIR                            a study's summary and plots again, and
+                                                  one self-contained DIR/report.html
     smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
     smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]
                                                   rosbag2 bags without ros2cli
@@ -17,7 +19,7 @@
 import os
 import sys
 
-COMMANDS = ('demo', 'experiment', 'bag', 'train-vocabulary')
+COMMANDS = ('demo', 'experiment', 'report', 'bag', 'train-vocabulary')
 
 
 def main(argv=None):
@@ -43,6 +45,9 @@ def _main(argv=None):
         return 0
     if cmd == 'experiment':
         return experiment(rest)
+    if cmd == 'report':
+        from smc_ros.studies import report
+        return report.main(rest)
     if cmd == 'train-vocabulary':
         return train_vocabulary(rest)
     if cmd == 'bag':

@@ -53,13 +53,13 @@ def test_import_names_do_not_shadow_generic_packages():
 
 
 def test_the_rviz_config_subscribes_to_what_the_nodes_publish_with_compatible_qos():
-    import yaml
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    import yaml
 
     from smc_msg_bridge import qos
     from smc_ros.nodes.learner_node import GRAPH_QOS
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    with open(os.path.join(repo, 'config', 'smc_ros.rviz')) as f:
+    with open(os.path.join(repo, 'config', 'smc.rviz')) as f:
         cfg = yaml.safe_load(f)
     published = {'/smc/graph': GRAPH_QOS, '/camera/image_raw': qos.IMAGE_PUB,
                  '/smc/debug_image': qos.IMAGE_PUB, '/odom': qos.SENSOR_PUB}

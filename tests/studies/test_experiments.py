@@ -168,3 +168,30 @@ def test_the_ch5_studies_write_components_affordances_and_bootstrap_from_a_given
     with pytest.raises(ValueError, match='no model for seed 1'):
         run_study('ch5-bootstrap', 1, str(tmp_path / 'x'), study, first_seed=1,
                   pretrained=str(out))
+
+
+def test_report_regenerates_a_study_directory_into_one_self_contained_page(tmp_path):
+    import shutil
+
+    from smc_ros.cli import main
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    src = os.path.join(repo, 'docs', 'results', 'study1')
+    run_dir = tmp_path / 'study1'
+    shutil.copytree(src, run_dir)
+    os.remove(run_dir / 'learning_curves.png')           # regenerated from runs.csv
+    assert main(['report', str(run_dir)]) == 0
+    page = (run_dir / 'report.html').read_text()
+    with open(os.path.join(src, 'summary.json')) as f:
+        stored = json.load(f)
+    with open(run_dir / 'summary.json') as f:
+        again = json.load(f)
+    # the numbers are the rows' own: the same criteria as the study wrote
+    assert again['criteria'] == stored['criteria']
+    assert f"{stored['criteria']['late_over_early_median_ratio']:.4g}" in page
+    assert (run_dir / 'learning_curves.png').stat().st_size > 10_000
+    pngs = [p for p in os.listdir(run_dir) if p.endswith('.png')]
+    assert page.count('src="data:image/png;base64,') == len(pngs) >= 3
+    assert 'http://' not in page and 'https://' not in page        # nothing fetched
+    with pytest.raises(SystemExit) as exc:
+        main(['report', str(tmp_path)])                            # no summary.json
+    assert exc.value.code == 2

@@ -1,0 +1,148 @@
+"""``smc-ros report DIR``: a study's (or a demo's) directory made into one ``report.html``.
+
+For a study directory (``runs.csv`` and ``summary.json``, as ``smc-ros experiment`` writes
+them) the summary and every plot are computed again from the rows (``runs.csv``,
+``components.csv``, ``graphs.json`` when present), so a hand-edited or partial directory
+is reported as its rows say, and older directories get today's plots. For a demo
+directory (``summary.json`` and ``samples.csv``) its summary and pictures are reported as
+they are. The report embeds every picture (base64 PNG) and has no external reference: one
+file to send to a colleague.
+"""
+
+import base64
+import csv
+from dataclasses import fields
+import html
+import json
+import os
+
+from .protocol import ARENAS, COLUMNS, RunRecord, StudyConfig
+
+
+class ReportError(ValueError):
+    """The directory is not a study or demo directory."""
+
+
+def _rows(path) -> list:
+    types = {f.name: f.type for f in fields(RunRecord)}
+    conv = {'int': int, 'float': float, 'str': str, int: int, float: float, str: str}
+    out = []
+    with open(path, newline='') as f:
+        for r in csv.DictReader(f):
+            missing = [c for c in ('seed', 'policy', 'run', 'time_to_goal_s') if c not in r]
+            if missing:
+                raise ReportError(f'{path} has no column(s) {missing}')
+            out.append(RunRecord(**{k: conv[types[k]](v) for k, v in r.items()
+                                    if k in COLUMNS and v != ''}))
+    return out
+
+
+def regenerate(run_dir) -> dict:
+    """The study's summary and plots again from its rows; returns the summary written."""
+    from . import plots
+    from .summary import summarise
+    with open(os.path.join(run_dir, 'summary.json')) as f:
+        old = json.load(f)
+    study_name = old.get('study')
+    rows = _rows(os.path.join(run_dir, 'runs.csv'))
+    if not rows:
+        raise ReportError(f'{run_dir}/runs.csv has no runs')
+    study = StudyConfig(runs=int(old.get('runs', max(r.run for r in rows))),
+                        time_limit=float(old.get('time_limit_s', 120.0)),
+                        arena=ARENAS.get(study_name, 'single_object'))
+    components = []
+    cpath = os.path.join(run_dir, 'components.csv')
+    if os.path.exists(cpath):
+        with open(cpath, newline='') as f:
+            for c in csv.DictReader(f):
+                for k in ('seed', 'states', 'links'):
+                    c[k] = int(c[k])
+                for k in ('affordance', 'reach_probability_30s'):
+                    c[k] = float(c[k])
+                components.append(c)
+    summary = summarise(study_name, rows, study, components)
+    for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'wall_s', 'learner'):
+        if key in old:
+            summary[key] = old[key]
+    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2)
+    snapshots = {}
+    gpath = os.path.join(run_dir, 'graphs.json')
+    if os.path.exists(gpath):
+        with open(gpath) as f:
+            snapshots = json.load(f)
+    plots.plot_study(study_name, rows, snapshots, run_dir, study)
+    if components:
+        plots.affordance_figure(components, os.path.join(run_dir, 'affordances.png'),
+                                study_name)
+    return summary
+
+
+def _table(d: dict) -> str:
+    cells = []
+    for k, v in d.items():
+        if isinstance(v, float):
+            v = f'{v:.4g}'
+        elif isinstance(v, dict):
+            v = ', '.join(f'{a}: {b:.4g}' if isinstance(b, float) else f'{a}: {b}'
+                          for a, b in v.items())
+        cells.append(f'<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>')
+    return '<table>' + ''.join(cells) + '</table>'
+
+
+def write_report(run_dir) -> str:
+    """Regenerate (a study) and write ``run_dir/report.html``; returns its path."""
+    if not os.path.isdir(run_dir):
+        raise ReportError(f'{run_dir} is not a directory')
+    if not os.path.exists(os.path.join(run_dir, 'summary.json')):
+        raise ReportError(f'{run_dir} has no summary.json: not a study or demo directory')
+    is_study = os.path.exists(os.path.join(run_dir, 'runs.csv'))
+    if is_study:
+        summary = regenerate(run_dir)
+        title = f'smc_ros study {summary.get("study")}'
+    else:
+        with open(os.path.join(run_dir, 'summary.json')) as f:
+            summary = json.load(f)
+        title = 'smc_ros demo run'
+    parts = [f'<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}'
+             '</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}'
+             'table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;'
+             'padding:3px 8px;text-align:left;font-size:13px}img{max-width:100%}</style>'
+             f'</head><body><h1>{html.escape(title)}</h1>'
+             f'<p>{html.escape(os.path.abspath(run_dir))}</p>']
+    if is_study:
+        if 'criteria' in summary:
+            parts.append('<h2>Criteria</h2>' + _table(summary['criteria']))
+        for policy, p in summary.get('policies', {}).items():
+            parts.append(f'<h2>{html.escape(policy)}</h2>' + _table(p))
+        extra = {k: v for k, v in summary.items() if k not in ('criteria', 'policies')}
+        parts.append('<h2>Run</h2>' + _table(extra))
+    else:
+        parts.append('<h2>Summary</h2>' + _table(summary))
+    pictures = sorted(p for p in os.listdir(run_dir) if p.endswith('.png'))
+    first = [p for p in ('learning_curves.png', 'affordances.png') if p in pictures]
+    for name in first + [p for p in pictures if p not in first]:
+        with open(os.path.join(run_dir, name), 'rb') as f:
+            data = base64.b64encode(f.read()).decode('ascii')
+        parts.append(f'<h3>{html.escape(name)}</h3><img alt="{html.escape(name)}" '
+                     f'src="data:image/png;base64,{data}">')
+    parts.append('</body></html>')
+    out = os.path.join(run_dir, 'report.html')
+    with open(out, 'w') as f:
+        f.write('\n'.join(parts))
+    return out
+
+
+def main(argv) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog='smc-ros report', description='regenerate the summary '
+                                 'and plots of a study directory and write report.html')
+    ap.add_argument('run_dir', help='a study directory (smc-ros experiment --out) or a demo '
+                    'run directory')
+    args = ap.parse_args(argv)
+    try:
+        path = write_report(args.run_dir)
+    except (ReportError, OSError, KeyError, ValueError) as exc:
+        ap.error(str(exc))
+    print(path)
+    return 0
