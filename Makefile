@@ -33,9 +33,12 @@ venv: $(VENV)/.installed
 
 # The ROS loop (three nodes, one process) with the SMDP learner for 30 s, then Ch.4 study 1
 # on the fast path for one seed (20 runs each of smdp, qlearning, random): ~4.5 minutes.
+# learn on the fast path (study 1, one seed: 20 runs), then act on that model live through
+# the ROS nodes: the robot finds the marker and breaks the beam (docs/demo.md)
 demo: $(VENV)/.installed
-	$(VENV)/bin/smc-ros demo --duration 30 --out runs
 	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 1 --out runs/study1-seed0
+	$(VENV)/bin/smc-ros demo --duration 90 --real-time-factor 3 --seed 5 --out runs \
+	    --model runs/study1-seed0/models/study1-seed0.sqlite
 
 test: $(VENV)/.installed
 	$(PYTEST) -q

@@ -8,7 +8,8 @@ for ``--duration`` simulated seconds, then writes a run directory::
     RUN/trajectory.png   the path in the arena (true and dead-reckoned), objects, beam breaks
     RUN/camera.png       camera frames over the run with the colour components found
     RUN/summary.json     counts and rates (frames, observations, commands, distance, ...)
-    RUN/model.sqlite     the learned model (every decision epoch committed as it happened)
+    RUN/model.sqlite     the learned model (every decision epoch committed as it happened;
+                         with ``--model FILE``, a copy of FILE learning on)
 """
 
 import argparse
@@ -32,7 +33,12 @@ def _parse(argv):
     ap.add_argument('--seed', type=int, default=None, help='override sim and learner seeds')
     ap.add_argument('--real-time-factor', type=float, default=1.0,
                     help='simulated seconds per wall second (1.0)')
+    ap.add_argument('--model', default=None,
+                    help='start from this learned model (a copy goes to RUN/model.sqlite, '
+                    "the file itself is not changed), e.g. a study's models/*.sqlite")
     args = ap.parse_args(argv)
+    if args.model is not None and not os.path.isfile(args.model):
+        ap.error(f'--model {args.model}: no such file')
     if not (args.duration > 0 and math.isfinite(args.duration)):
         ap.error(f'--duration must be a positive number of seconds, got {args.duration}')
     return args
@@ -83,6 +89,7 @@ class Recorder:
         self.samples, self.frames, self.captions = [], [], []
         self._next_sample, self._next_frame = 0.0, 0.0
         self._frame_every = duration / self.FRAMES
+        self.first_goal_s = None       # simulated s when the beam was first broken
 
     def tick(self, action_name: str) -> None:
         from smc_ros.perception.colour import find_components
@@ -91,8 +98,11 @@ class Recorder:
             self._next_sample += self.SAMPLE_PERIOD
             x, y, yaw = world.robot_pose()
             o = world.odometry
+            beam = int(world.beam())
+            if beam and self.first_goal_s is None:
+                self.first_goal_s = round(t, 3)
             self.samples.append(Sample(round(t, 3), x, y, yaw, o.x, o.y, o.yaw,
-                                       *world.command, int(world.beam()),
+                                       *world.command, beam,
                                        int('marker' in world.in_view()), action_name))
         if t >= self._next_frame:
             self._next_frame += self._frame_every
@@ -135,9 +145,10 @@ def summarise(sim, perception, learner, recorder, wall_s) -> dict:
         'commands_refused': sim.bad_commands,
         'decisions': learner.decisions,
         'epochs': agent.epochs if agent else None,
-        'states': agent.graph.num_states if agent else None,
-        'links': agent.graph.num_links if agent else None,
+        'states': agent.model_size()[0] if agent else None,
+        'links': agent.model_size()[1] if agent else None,
         'goals_reached': agent.goals_reached if agent else None,
+        'first_goal_s': recorder.first_goal_s,
         'distance_m': round(recorder.distance_m(), 3),
         'beam_broken_fraction': round(recorder.fraction('beam_broken'), 4),
         'marker_in_view_fraction': round(recorder.fraction('marker_in_view'), 4),
@@ -208,7 +219,12 @@ def main(argv=None):
     log.info(f'run directory {run}; parameters {params}; {args.duration:.0f} s simulated')
     sim = SimNode(parameter_overrides=overrides + seeds)
     perception = PerceptionNode()
-    model = [Parameter('model_path', value=os.path.join(run, 'model.sqlite'))]
+    model_file = os.path.join(run, 'model.sqlite')
+    if args.model:
+        import shutil
+        shutil.copyfile(args.model, model_file)
+        log.info(f'starting from the learned model {args.model} (copied to {model_file})')
+    model = [Parameter('model_path', value=model_file)]
     learner = LearnerNode(parameter_overrides=learner_seed + model)
     executor = SingleThreadedExecutor()
     for n in (sim, perception, learner):
