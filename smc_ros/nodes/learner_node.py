@@ -10,7 +10,7 @@ on shutdown. With ``model_path`` set, every decision epoch is committed to that 
 file, and an existing file is opened to continue (or, with another ``goal.*``, to plan for
 a new goal).
 
-Also published: ``smc/status`` (``diagnostic_msgs/DiagnosticStatus`` per decision, its
+Also published: ``smc/status`` (``diagnostic_msgs/DiagnosticStatus`` per observation acted on, its
 ``message`` a one-line summary), ``smc/graph`` (``visualization_msgs/MarkerArray`` at
 ``graph_rate``) and ``/diagnostics`` at 1 Hz. Malformed inputs are dropped, counted, logged.
 """
