@@ -174,7 +174,8 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
                 if msgtype not in typestore.types:
                     log(f'not recording {topic}: type {msgtype} unknown to the bag typestore')
                     continue
-                conn = writer.add_connection(topic, msgtype, typestore=typestore)
+                conn = writer.add_connection(topic, msgtype, typestore=typestore,
+                                             offered_qos_profiles=_offered_qos(node, topic))
                 counts[topic] = 0
 
                 def write(data, conn=conn, topic=topic):
@@ -191,19 +192,84 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
         finally:
             if writer.storage is not None:
                 writer.close()
+                _mark_distro(out)
             node.destroy_node()
             executor.shutdown()
     return counts
+
+
+def _offered_qos(node, topic) -> list:
+    """The QoS the topic's publishers offer, as rosbag2 records them (``ros2 bag play``
+    reads them to choose its own publishers' QoS)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    def t(duration):
+        sec, nsec = divmod(int(duration.nanoseconds), 10 ** 9)
+        return QosTime(sec, nsec)
+
+    def enum(cls, value):
+        try:
+            return cls(int(value))
+        except ValueError:
+            return cls.UNKNOWN
+    out = []
+    for info in node.get_publishers_info_by_topic(topic):
+        q = info.qos_profile
+        out.append(Qos(enum(QosHistory, q.history), int(q.depth),
+                       enum(QosReliability, q.reliability),
+                       enum(QosDurability, q.durability), t(q.deadline), t(q.lifespan),
+                       enum(QosLiveliness, q.liveliness), t(q.liveliness_lease_duration),
+                       bool(q.avoid_ros_namespace_conventions)))
+    return out
+
+
+def _mark_distro(out):
+    """metadata.yaml names the distribution the messages are from (rosbags writes its own
+    name there)."""
+    path = os.path.join(out, 'metadata.yaml')
+    if os.path.exists(path):
+        with open(path) as f:
+            text = f.read()
+        with open(path, 'w') as f:
+            f.write(text.replace('ros_distro: rosbags', 'ros_distro: jazzy'))
+
+
+STORAGE_FILES = ('.mcap', '.db3')
+
+
+def bag_source(bag: str) -> str:
+    """What to open for ``bag``: a rosbag2 directory (with ``metadata.yaml``), a bare storage
+    file (``.mcap``, ``.db3``, as any writer leaves them), or a folder holding exactly one
+    storage file and no ``metadata.yaml``."""
+    if os.path.isfile(bag):
+        if not bag.endswith(STORAGE_FILES):
+            raise BagError(f'{bag} is a file but not a bag ({" or ".join(STORAGE_FILES)})')
+        return bag
+    if not os.path.isdir(bag):
+        raise BagError(f'{bag} is not a bag directory or a bag file')
+    if os.path.exists(os.path.join(bag, 'metadata.yaml')):
+        return bag
+    files = sorted(f for f in os.listdir(bag) if f.endswith(STORAGE_FILES))
+    if len(files) != 1:
+        raise BagError(f'{bag} has no metadata.yaml and {len(files)} storage files '
+                       f'({", ".join(files) or "none"}); give the bag file itself')
+    return os.path.join(bag, files[0])
 
 
 def read(bag: str, topics=None):
     """``(topic, msgtype, timestamp_ns, cdr_bytes)`` in time order (all topics if None)."""
     from rosbags.rosbag2 import Reader
 
-    if not os.path.isdir(bag):
-        raise BagError(f'{bag} is not a bag directory')
+    source = bag_source(bag)
     try:
-        reader = Reader(bag)
+        reader = Reader(source)
         reader.open()
     except Exception as exc:        # rosbags raises its own errors for bad metadata/storage
         raise BagError(f'{bag} cannot be read as a rosbag2 bag: {exc}') from None

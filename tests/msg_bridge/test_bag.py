@@ -23,7 +23,7 @@ def smc(*args, env, cwd, timeout=90):
 def test_bad_bag_requests_are_refused_with_a_message(tmp_path):
     env = dict(os.environ)
     out = smc('bag', 'play', str(tmp_path / 'nothing'), env=env, cwd=tmp_path)
-    assert out.returncode == 2 and 'is not a bag directory' in out.stderr
+    assert out.returncode == 2 and 'is not a bag directory or a bag file' in out.stderr
     (tmp_path / 'taken').mkdir()
     out = smc('bag', 'record', '--out', str(tmp_path / 'taken'), env=env, cwd=tmp_path)
     assert out.returncode == 2 and 'a bag is never overwritten' in out.stderr
@@ -65,6 +65,11 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
         p.stop()
     assert recorded['/camera/image_raw'] >= 100, recorded          # 15 Hz for 12 s
     assert recorded['/ir_bump'] > 0 and recorded['/clock'] > 0 and recorded['/cmd_vel'] > 0
+
+    # the metadata says what ros2 bag play needs: the distribution and each topic's QoS
+    meta = (bag / 'metadata.yaml').read_text()
+    assert 'ros_distro: jazzy' in meta and 'offered_qos_profiles: []' not in meta
+    assert 'reliability: reliable' in meta
 
     # the bag reads back: every message, in time order, images decode
     images = list(read(str(bag), ['/camera/image_raw']))
@@ -141,3 +146,44 @@ def test_the_stop_request_is_safe_to_set_from_a_signal_handler():
         assert stop.is_set() and time.monotonic() - t0 < 2.0
     finally:
         signal.signal(signal.SIGUSR1, previous)
+
+
+def foreign_mcap(path, texts):
+    """A bag as another writer makes it: MCAP written by mcap-ros2-support, no
+    metadata.yaml, its own time base."""
+    from mcap_ros2.writer import Writer
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        schema = w.register_msgdef('std_msgs/msg/String', 'string data')
+        for i, text in enumerate(texts):
+            t = 1_700_000_000_000_000_000 + i * 50_000_000
+            w.write_message(topic='/chatter', schema=schema, message={'data': text},
+                            log_time=t, publish_time=t)
+        w.finish()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('layout', ['bare file', 'folder without metadata'])
+def test_a_bag_from_another_writer_plays_as_a_file_or_a_folder(tmp_path, ros_env, probe,
+                                                               layout):
+    from std_msgs.msg import String
+    texts = [f'message {i}' for i in range(5)]
+    folder = tmp_path / 'other'
+    folder.mkdir()
+    foreign_mcap(folder / 'recording_0.mcap', texts)
+    target = folder / 'recording_0.mcap' if layout == 'bare file' else folder
+    assert [m[3][:4] for m in read(str(target))]             # it reads
+    got = []
+    probe.create_subscription(String, '/chatter', lambda m: got.append(m.data), 10)
+    play = subprocess.Popen([SMC, 'bag', 'play', str(target)], env=ros_env, cwd=str(tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    probe.spin_until(lambda: len(got) == len(texts) or play.poll() is not None, 30,
+                     'the messages')
+    stdout, stderr = play.communicate(timeout=30)
+    assert play.returncode == 0, stderr
+    probe.spin_until(lambda: len(got) == len(texts), 5, 'the last messages')
+    assert got == texts and json.loads(stdout) == {'/chatter': len(texts)}
+    # a folder with two storage files and no metadata is ambiguous: refused by name
+    foreign_mcap(folder / 'recording_1.mcap', texts)
+    out = smc('bag', 'play', str(folder), env=ros_env, cwd=tmp_path)
+    assert out.returncode == 2 and 'no metadata.yaml and 2 storage files' in out.stderr
