@@ -11,6 +11,8 @@
     smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
     smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]
                                                   rosbag2 bags without ros2cli
+    smc-ros bag learn BAG --model FILE [--params-file YAML]
+                                                  learn from a bag offline, no ROS graph
     smc-ros train-vocabulary --out FILE [--images N] [--words V]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
@@ -172,12 +174,28 @@ def bag(argv) -> int:
                     help='publish a recorded topic under another name')
     pl.add_argument('--subscriber-timeout', type=float, default=10.0,
                     help='seconds to wait for a subscriber before playing (10)')
+    le = sub.add_parser('learn', help='learn from a bag offline (no ROS graph): what a '
+                        'replay into perception and the learner teaches, into a model file')
+    le.add_argument('bag', help='bag directory, or a .mcap/.db3 file')
+    le.add_argument('--model', required=True, help='SQLite model file to create or continue')
+    le.add_argument('--params-file', default='config/sim.yaml',
+                    help='perception_node and learner_node parameters (config/sim.yaml)')
+    le.add_argument('--image-topic', default='/camera/image_raw', help='camera topic')
+    le.add_argument('--beam-topic', default='/ir_bump', help='IR beam topic')
     args = ap.parse_args(argv)
     log = lambda line: print(f'smc-ros bag: {line}', file=sys.stderr)      # noqa: E731
     try:
         if args.verb == 'record':
             counts = rosbag.record(args.out, args.topics, args.duration, args.storage,
                                    args.discovery_timeout, log=log)
+        elif args.verb == 'learn':
+            from smc_ros.models.model_store import ModelFileError
+            from smc_ros.studies.offline import learn_from_bag
+            try:
+                counts = learn_from_bag(args.bag, args.model, args.params_file,
+                                        args.image_topic, args.beam_topic, log=log)
+            except (ModelFileError, ValueError, OSError) as exc:
+                raise rosbag.BagError(str(exc)) from None
         else:
             remap = {}
             for item in args.remap:

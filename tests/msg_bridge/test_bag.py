@@ -13,6 +13,8 @@ import pytest
 from smc_msg_bridge.bag import read
 
 SMC = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__)))), 'config', 'sim.yaml')
 
 
 def smc(*args, env, cwd, timeout=90):
@@ -92,6 +94,11 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     assert out.returncode == 0, out.stderr
     played = json.loads(out.stdout)
     assert played['/camera/image_raw'] == recorded['/camera/image_raw']
+    time.sleep(1.5)                      # the last images through perception and the learner
+    with sqlite3.connect(model) as db:   # what one replay taught (read beside the writer)
+        replayed = {q: db.execute(q).fetchall() for q in (
+            'SELECT component, id, v, x, y, h FROM states ORDER BY component, id',
+            'SELECT component, src, action, dst, n, y FROM links ORDER BY 1, 2, 3, 4')}
 
     # a replay interrupted (SIGTERM) stops at once, says so, and reports what it sent
     play = subprocess.Popen([SMC, 'bag', 'play', str(bag), '--subscriber-timeout', '0.5'],
@@ -110,6 +117,19 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     # stamped inside the recorded run's simulated time
     assert states >= 2 and epochs >= 2, (states, epochs, learner.log()[-2000:])
     assert t_first - 0.5 <= t_min <= t_max <= t_last + 0.5, (t_min, t_max, t_first, t_last)
+
+    # offline, no ROS graph: the same bag read straight into the core learns the same model
+    offline = tmp_path / 'offline.sqlite'
+    out = smc('bag', 'learn', str(bag), '--model', str(offline), '--params-file', CONFIG,
+              env=ros_env, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)['images'] == recorded['/camera/image_raw']
+    with sqlite3.connect(offline) as db:
+        learned = {q: db.execute(q).fetchall() for q in replayed}
+    (states_q, links_q) = replayed
+    assert learned[states_q] == replayed[states_q]
+    assert [r[:5] for r in learned[links_q]] == [r[:5] for r in replayed[links_q]]
+    assert all(abs(p[5] - q[5]) < 1e-9 for p, q in zip(learned[links_q], replayed[links_q]))
 
 
 @pytest.mark.parametrize('msgtype', ['os/msg/system', 'subprocess/Popen', 'sensor_msgs/srv/X',
