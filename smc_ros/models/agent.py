@@ -37,7 +37,7 @@ from .planner import Goal, value_iteration
 
 POLICIES = ('smdp', 'random', 'qlearning', 'explore')
 EXPLORATION = ('optimistic', 'random_until_success')
-MODELS = ('single', 'distributed', 'combinatorial')
+MODELS = ('single', 'distributed', 'combinatorial', 'appearance')
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,8 @@ class LearnerConfig:
     seed: int = spec(0, 'seed of the action choices', 0, 2 ** 31 - 1)
     model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
                       'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
-                      'over the joint observation)', choices=MODELS)
+                      'over the joint observation); appearance (Ch.6: states are sets of '
+                      'appearance features, on smc/words)', choices=MODELS)
     arbitration: str = spec('affordance', 'distributed: the action of the component '
                             'promising most (max: argmax_a max_k Q_k), of the summed Q over '
                             'visible '
@@ -84,7 +85,8 @@ class LearnerConfig:
 
     def __post_init__(self):
         validate_fields(self)
-        if self.model != 'single' and self.policy not in ('smdp', 'random'):
+        if self.model in ('distributed', 'combinatorial') and \
+                self.policy not in ('smdp', 'random'):
             raise ValueError(f'model {self.model!r} runs with policy smdp or random, got '
                              f'{self.policy!r}')
 

@@ -484,12 +484,15 @@ def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
 
 
 def make_learner(primitives, config, goal, graph=None, store=None, components=None):
-    """The learner ``config.model`` names: ``single`` (Ch.4's agents), ``distributed`` or
-    ``combinatorial``."""
+    """The learner ``config.model`` names: ``single`` (Ch.4's agents), ``distributed``,
+    ``combinatorial`` or ``appearance`` (Ch.6, on ``AppearanceObservation`` s)."""
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'combinatorial':
         return CombinatorialAgent(primitives, config, goal, store=store)
+    if config.model == 'appearance':
+        from .appearance_states import appearance_agent
+        return appearance_agent(primitives, config, goal, store=store)
     from .agent import make_agent
     return make_agent(primitives, config, goal, graph=graph, store=store)
 

@@ -1,0 +1,252 @@
+"""States made of appearance features (thesis Ch.6; docs/algorithms.md section 10).
+
+An observation is a set of features f = (c, x): c a vocabulary word (its *category*), x its
+normalised image position (``AppearanceObservation``). A state s holds a set of features
+(c_j, mean position mu_j, position variance sigma_j^2 by Welford's method, count m_j) and
+the beam h_s. Observation feature i matches state feature j when
+
+* the categories are similar enough: I(c_i, c_j) >= T_I (``CategorySimilarity``; with the
+  default T_I = 1 only the same word);
+* the position is within the feature's spread: |x_i - mu_j| <= kappa max(sigma_j, sigma_min);
+* the feature is stable: sigma_j^2 <= v (a feature seen fewer than m_min times counts as
+  stable: its spread is not known yet).
+
+Matches are one-to-one, greedy by distance. The current state is the state with the beam's
+h and the most matches, if that is at least T_matches; otherwise the observation makes a
+new state. On assignment, matched features update their mean and variance, the
+observation's unmatched features join the state as candidates, and features whose variance
+exceeds v after m_min sightings are pruned. This is the primary reading of docs/algorithms.md
+section 10 (state = feature set), not reading B (each category a Ch.5 component).
+
+Candidates are found through an index by category, so matching an observation of n features
+costs what its categories' features cost, not every state's every feature.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from ..config import spec, validate_fields
+from .experience_graph import ExperienceGraph
+
+
+@dataclass(frozen=True)
+class AppearanceStateConfig:
+    t_i: float = spec(1.0, 'category similarity threshold T_I (1 = the same word only)',
+                      0.0, 1.0)
+    t_matches: int = spec(5, 'feature matches an observation needs to be a known state',
+                          1, 1000)
+    v: float = spec(0.0025, 'position variance above which a feature is unstable '
+                    '(normalised units^2)', 1e-8, 1.0)
+    kappa: float = spec(2.5, 'match radius in standard deviations of the feature', 0.1, 100.0)
+    sigma_min: float = spec(0.02, 'smallest spread a feature is matched with (normalised)',
+                            1e-4, 1.0)
+    m_min: int = spec(3, 'sightings before a feature may be pruned as unstable', 1, 1000)
+
+    def __post_init__(self):
+        validate_fields(self)
+
+
+class CategorySimilarity:
+    """I(c_a, c_b) >= T_I as lists: for each word, the words it is similar to (itself
+    included). ``identity(V)`` is T_I = 1; ``from_words`` builds
+    I = exp(-d^2 / (2 s^2)) from the vocabulary's word centroids (d the Hamming distance of
+    binary words or the Euclidean one of float words, s the median nearest-word distance)."""
+
+    def __init__(self, lists):
+        self.lists = [np.asarray(x, np.int64) for x in lists]
+
+    @classmethod
+    def identity(cls, vocabulary_size: int) -> 'CategorySimilarity':
+        return cls([[c] for c in range(vocabulary_size)])
+
+    @classmethod
+    def from_words(cls, words: np.ndarray, t_i: float) -> 'CategorySimilarity':
+        words = np.asarray(words)
+        if t_i >= 1.0:
+            return cls.identity(len(words))
+        if words.dtype == np.uint8:
+            bits = np.unpackbits(words, axis=1).astype(np.float32)
+            d2 = (bits[:, None, :] != bits[None, :, :]).sum(axis=2).astype(np.float64) ** 2
+        else:
+            w = words.astype(np.float64)
+            d2 = ((w[:, None, :] - w[None, :, :]) ** 2).sum(axis=2)
+        off = d2 + np.diag(np.full(len(words), np.inf))
+        s2 = float(np.median(off.min(axis=1))) or 1.0
+        sim = np.exp(-d2 / (2.0 * s2))
+        return cls([np.flatnonzero(row >= t_i) for row in sim])
+
+    def similar(self, c: int) -> np.ndarray:
+        return self.lists[c] if 0 <= c < len(self.lists) else np.array([c])
+
+
+@dataclass
+class AppearanceState:
+    """A state's prototype for the planner and the goal: ``v`` 1 (something is seen), no
+    single position, the beam ``h``; ``features`` the ids of its live features."""
+
+    h: int
+    features: list
+    v: int = 1
+    x: float = math.nan
+    y: float = math.nan
+
+
+class AppearanceGraph(ExperienceGraph):
+    """The Ch.4 graph's links on appearance states (module doc)."""
+
+    def __init__(self, actions, config: AppearanceStateConfig = AppearanceStateConfig(),
+                 similarity: CategorySimilarity = None):
+        super().__init__(actions, 0.05)
+        self.cfg = config
+        self.similarity = similarity
+        # the feature table: state, category, mean (2), Welford M2 (2), count, alive
+        self._fs = np.zeros(64, np.int64)
+        self._fc = np.zeros(64, np.int64)
+        self._mean = np.zeros((64, 2))
+        self._m2 = np.zeros((64, 2))
+        self._n = np.zeros(64, np.int64)
+        self._alive = np.zeros(64, bool)
+        self.num_features = 0
+        self._by_cat = {}                  # category -> list of feature ids
+        self._h = []                       # each state's beam
+
+    # --- features ------------------------------------------------------------------------
+
+    def _grow(self, k):
+        need = self.num_features + k
+        if need <= len(self._fs):
+            return
+        size = max(2 * len(self._fs), need)
+        for name in ('_fs', '_fc', '_mean', '_m2', '_n', '_alive'):
+            old = getattr(self, name)
+            new = np.zeros((size,) + old.shape[1:], old.dtype)
+            new[:len(old)] = old
+            setattr(self, name, new)
+
+    def _add_features(self, s, cats, xy):
+        k = len(cats)
+        self._grow(k)
+        ids = np.arange(self.num_features, self.num_features + k)
+        self._fs[ids], self._fc[ids] = s, cats
+        self._mean[ids], self._m2[ids], self._n[ids], self._alive[ids] = xy, 0.0, 1, True
+        self.num_features += k
+        for f, c in zip(ids.tolist(), cats.tolist()):
+            self._by_cat.setdefault(c, []).append(f)
+        self.prototypes[s].features.extend(ids.tolist())
+
+    def features_of(self, s) -> dict:
+        """State ``s``'s live features: category, mean, variance (per axis), count."""
+        ids = np.asarray([f for f in self.prototypes[s].features if self._alive[f]], np.int64)
+        var = self._m2[ids] / np.maximum(self._n[ids] - 1, 1)[:, None]
+        return {'category': self._fc[ids], 'mean': self._mean[ids], 'variance': var,
+                'count': self._n[ids]}
+
+    # --- states --------------------------------------------------------------------------
+
+    def _matches(self, cats, xy, h):
+        """{state: [(obs feature, state feature), ...]} one-to-one, greedy by distance."""
+        cfg = self.cfg
+        obs_i, feat_j = [], []
+        for i, c in enumerate(cats.tolist()):
+            similar = self.similarity.similar(c) if self.similarity is not None else (c,)
+            for cc in np.atleast_1d(similar).tolist():
+                ids = self._by_cat.get(cc)
+                if ids:
+                    feat_j.extend(ids)
+                    obs_i.extend([i] * len(ids))
+        if not feat_j:
+            return {}
+        obs_i, feat_j = np.asarray(obs_i), np.asarray(feat_j)
+        keep = self._alive[feat_j]
+        states = self._fs[feat_j]
+        keep &= np.asarray(self._h, np.int64)[states] == h
+        n = self._n[feat_j]
+        var = (self._m2[feat_j] / np.maximum(n - 1, 1)[:, None]).mean(axis=1)
+        keep &= (n < cfg.m_min) | (var <= cfg.v)
+        dist = np.hypot(*(xy[obs_i] - self._mean[feat_j]).T)
+        radius = cfg.kappa * np.maximum(np.sqrt(var), cfg.sigma_min)
+        keep &= dist <= radius
+        obs_i, feat_j, states, dist = obs_i[keep], feat_j[keep], states[keep], dist[keep]
+        out = {}
+        for k in np.argsort(dist, kind='stable').tolist():
+            s = int(states[k])
+            used = out.setdefault(s, ([], set(), set()))
+            i, j = int(obs_i[k]), int(feat_j[k])
+            if i in used[1] or j in used[2]:
+                continue
+            used[0].append((i, j))
+            used[1].add(i)
+            used[2].add(j)
+        return {s: pairs for s, (pairs, _, _) in out.items()}
+
+    def state_for(self, observation, h) -> tuple:
+        """(state, created) for an ``AppearanceObservation`` and the beam ``h``; the state's
+        features are updated as the module doc says."""
+        h = int(bool(h))
+        cats = np.asarray(observation.words, np.int64) if observation is not None else \
+            np.zeros(0, np.int64)
+        xy = np.column_stack([np.asarray(observation.u, np.float64),
+                              np.asarray(observation.v, np.float64)]) \
+            if observation is not None else np.zeros((0, 2))
+        if len(cats) and not np.isfinite(xy).all():
+            raise ValueError('appearance features need finite positions')
+        matches = self._matches(cats, xy, h) if len(cats) else {}
+        best = max(matches, key=lambda s: (len(matches[s]), -s), default=None)
+        if best is None or len(matches[best]) < self.cfg.t_matches:
+            # an empty view (or one matching nothing) with this beam: one shared state
+            if not len(cats):
+                for s, p in enumerate(self.prototypes):
+                    if p.h == h and not p.features:
+                        return s, False
+            s = self.add_state(AppearanceState(h, [], v=int(len(cats) > 0)))
+            if len(cats):
+                self._add_features(s, cats, xy)
+            return s, True
+        s = best
+        pairs = matches[s]
+        i = np.asarray([p[0] for p in pairs])
+        j = np.asarray([p[1] for p in pairs])
+        self._n[j] += 1
+        delta = xy[i] - self._mean[j]
+        self._mean[j] += delta / self._n[j][:, None]
+        self._m2[j] += delta * (xy[i] - self._mean[j])
+        var = (self._m2[j] / np.maximum(self._n[j] - 1, 1)[:, None]).mean(axis=1)
+        unstable = (self._n[j] >= self.cfg.m_min) & (var > self.cfg.v)
+        self._alive[j[unstable]] = False
+        new = np.setdiff1d(np.arange(len(cats)), i)
+        if len(new):
+            self._add_features(s, cats[new], xy[new])
+        # (the features changed, not the SMDP: no version bump, no replanning)
+        return s, False
+
+    def add_state(self, proto) -> int:
+        s = len(self.prototypes)
+        self.prototypes.append(proto)
+        self._h.append(int(proto.h))
+        self.version += 1
+        return s
+
+    def prototype_arrays(self):
+        m = self.num_states
+        v = np.fromiter((p.v for p in self.prototypes), int, m)
+        h = np.fromiter((p.h for p in self.prototypes), int, m)
+        return v, np.full(m, math.nan), np.full(m, math.nan), h
+
+
+class _AppearanceSense:
+    def _sense(self, observation, beam) -> tuple:
+        return observation, int(bool(beam))
+
+
+def appearance_agent(primitives, config, goal, state_config=AppearanceStateConfig(),
+                     similarity=None, store=None):
+    """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states."""
+    from .agent import QLearningAgent, SMDPAgent
+    if store is not None:
+        raise ValueError('appearance states are kept in memory for now; leave model_path empty')
+    base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
+    cls = type(f'Appearance{base.__name__}', (_AppearanceSense, base), {})
+    graph = AppearanceGraph(tuple(p.name for p in primitives), state_config, similarity)
+    return cls(primitives, config, goal, graph=graph)
