@@ -178,8 +178,14 @@ def layout(graph: ExperienceGraph) -> np.ndarray:
     v, x, y, h = graph.prototype_arrays()
     pos = np.zeros((graph.num_states, 3))
     seen = v == 1
-    pos[seen, 0] = 1.5 * (1.0 - y[seen])
-    pos[seen, 1] = 1.0 - 2.0 * x[seen]
+    placed = seen & np.isfinite(x) & np.isfinite(y)
+    pos[placed, 0] = 1.5 * (1.0 - y[placed])
+    pos[placed, 1] = 1.0 - 2.0 * x[placed]
+    # states with no single image position (appearance or joint states): a grid of rows of
+    # 20 in the plane, in the order they were made
+    k = np.arange(int((seen & ~placed).sum()))
+    pos[seen & ~placed, 0] = 1.5 - 0.1 * (k // 20)
+    pos[seen & ~placed, 1] = 1.0 - 0.1 * (k % 20)
     pos[~seen, 0] = -0.5
     pos[~seen, 1] = np.where(h[~seen] == 1, -0.3, 0.3)
     pos[:, 2] = 0.3 * h

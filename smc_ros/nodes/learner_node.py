@@ -1,6 +1,7 @@
 """Learner node: observations + IR beam -> the online SMDP -> ``cmd_vel`` at a fixed rate.
 
-Each observation on ``smc/observation`` is paired with the beam reading of its own time
+Each observation on ``smc/observation`` (``smc/words`` for ``learner.model: appearance``)
+is paired with the beam reading of its own time
 (``smc_ros.models.beam_sync.BeamSync``) and given to the learner
 (``smc_ros.models.agent``; the time is the message stamp, so a replay learns what the live
 run learned). The chosen motor primitive
@@ -29,7 +30,7 @@ from visualization_msgs.msg import MarkerArray
 from smc_msg_bridge import qos
 from smc_msg_bridge.beam import range_to_beam
 from smc_msg_bridge.graph import graph_markers, status_message
-from smc_msg_bridge.observation import cloud_to_observation
+from smc_msg_bridge.observation import cloud_to_appearance, cloud_to_observation
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
@@ -92,8 +93,11 @@ class LearnerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticStatus, 'smc/status', qos.SENSOR_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_graph = self.create_publisher(MarkerArray, 'smc/graph', GRAPH_QOS)
-        self.create_subscription(PointCloud2, 'smc/observation', self._on_observation,
-                                 qos.SENSOR_SUB)
+        # the appearance model learns on perception's words, the others on its components
+        self._parse = cloud_to_appearance if self.lcfg.model == 'appearance' else \
+            cloud_to_observation
+        self.create_subscription(PointCloud2, 'smc/words' if self.lcfg.model == 'appearance'
+                                 else 'smc/observation', self._on_observation, qos.SENSOR_SUB)
         self.create_subscription(Range, 'ir_bump', self._on_beam, qos.SENSOR_SUB)
         self.create_timer(1.0 / c.rate, self._tick)
         self.create_timer(1.0 / self.ncfg.graph_rate, self._publish_graph)
@@ -138,7 +142,7 @@ class LearnerNode(Node):
 
     def _on_observation(self, msg: PointCloud2):
         try:
-            obs = cloud_to_observation(msg)
+            obs = self._parse(msg)
         except ValueError as exc:
             return self._drop('observation', exc)
         now = self._now()

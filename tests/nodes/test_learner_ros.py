@@ -133,3 +133,40 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe, model
     if model == 'distributed':       # the status names the component that steered
         last = _fields(statuses[f'{stream[-1][0]:.3f}'])
         assert last['winner'] in agent.components and int(last['components']) >= 3
+
+
+def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
+    import numpy as np
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from sensor_msgs.msg import PointCloud2, Range
+    from std_msgs.msg import Header
+
+    from smc_msg_bridge import qos
+    from smc_msg_bridge.beam import beam_to_range
+    from smc_msg_bridge.observation import appearance_to_cloud
+    from smc_ros.perception.observation import AppearanceObservation, ros_time
+
+    statuses = []
+    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append, qos.SENSOR_SUB)
+    words = probe.create_publisher(PointCloud2, 'smc/words', qos.SENSOR_PUB)
+    beam = probe.create_publisher(Range, 'ir_bump', qos.SENSOR_PUB)
+    start_node('smc_ros.nodes.learner_node', '-p', 'learner_node:learner.model:=appearance')
+    probe.spin_until(lambda: words.get_subscription_count() > 0, 30, 'the learner on smc/words')
+    rng = np.random.default_rng(0)
+    scenes = [(rng.choice(500, 12, replace=False), rng.uniform(0.1, 0.9, (12, 2)))
+              for _ in range(3)]
+    t = 1.0
+    for k in range(60):                          # three views in turn, 0.2 s apart
+        w, xy = scenes[(k // 5) % 3]
+        sec, nsec = ros_time(t)
+        header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera_optical_frame')
+        obs = AppearanceObservation(t, w.astype(np.int32), xy[:, 0].astype(np.float32),
+                                    xy[:, 1].astype(np.float32), np.full(12, 0.05, np.float32))
+        beam.publish(beam_to_range(False, header.stamp))
+        words.publish(appearance_to_cloud(obs, header))
+        probe.spin_until(lambda: statuses and _fields(statuses[-1])['stamp'] == f'{t:.3f}',
+                         5.0, f'the decision at {t:.3f}')
+        t += 0.2
+    f = _fields(statuses[-1])
+    assert int(f['states']) == 3 and int(f['epochs']) >= 10
