@@ -88,6 +88,9 @@ def experiment(argv) -> int:
     ap.add_argument('--pretrained', metavar='DIR', default='',
                     help="ch5-bootstrap: take the red marker's models from this "
                     'ch5-distributed output directory instead of pretraining them')
+    ap.add_argument('--vocabulary', metavar='FILE', default='',
+                    help='ch6 studies: the vocabulary (smc-ros train-vocabulary); default: '
+                    'trained into the output directory first')
     ap.add_argument('--params-file', help='take the learner_node learner.* parameters '
                     'from this ROS 2 parameter file (e.g. config/sim.yaml)')
     ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
@@ -119,7 +122,7 @@ def experiment(argv) -> int:
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                                 args.first_seed, learner=learner, scheduler=args.scheduler,
                                 scheduler_timeout=args.scheduler_timeout,
-                                pretrained=args.pretrained)
+                                pretrained=args.pretrained, vocabulary=args.vocabulary)
     except SchedulerError as exc:
         print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
         return 2

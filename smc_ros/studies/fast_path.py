@@ -24,7 +24,7 @@ class FastPath:
         self.world = self._world(study.arena)
         self.colour = ColourConfig()
         self.primitives = default_primitives()
-        self.agent = self._store = None
+        self.agent = self._store = self._appearance = None
         self._obs = self._info = self._prim = None
 
     def _world(self, arena):
@@ -38,6 +38,12 @@ class FastPath:
             self.world = self._world(arena)
         self.agent, self._store = open_learner(self.primitives, stage.learner, stage.goal,
                                                model_path)
+        self._appearance = None
+        if stage.learner.model == 'appearance':
+            from ..perception.appearance import AppearancePerception
+            if not job.vocabulary:
+                raise ValueError('learner.model appearance needs a vocabulary file')
+            self._appearance = AppearancePerception(job.vocabulary)
 
     def end_stage(self) -> None:
         if self._store is not None:
@@ -49,7 +55,10 @@ class FastPath:
         self.agent.reset_episode()
 
     def decide(self, t: float) -> None:
-        observation = find_components(self._obs['image'], self.colour, stamp=t)
+        if self._appearance is not None:
+            observation = self._appearance.observe(self._obs['image'], t)
+        else:
+            observation = find_components(self._obs['image'], self.colour, stamp=t)
         self._prim = self.agent.step(t, observation, self._obs['beam'])
 
     def advance(self) -> float:

@@ -129,3 +129,30 @@ def graph_figure(snap, path, title, what='marker'):
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
+
+
+def traversal_figure(snap, path, title):
+    """How often each link was traversed (its n) and links by transition probability
+    n / N(s, a) (Figs. 6.9-6.10): many links seen once mean a fragmented state space."""
+    src, act, n = (np.asarray(snap[k]) for k in ('src', 'act', 'n'))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    if len(n):
+        key = src * 16 + act
+        total = np.bincount(np.unique(key, return_inverse=True)[1], weights=n)
+        prob = n / total[np.unique(key, return_inverse=True)[1]]
+        axes[0].hist(n, bins=np.arange(1, max(int(n.max()), 2) + 2) - 0.5, color='tab:blue')
+        axes[1].hist(prob, bins=np.linspace(0, 1, 21), color='tab:green')
+        once = 100.0 * float(np.mean(n == 1))
+        axes[0].set_title(f'{len(n)} links: mean n {n.mean():.1f}, median '
+                          f'{np.median(n):.0f}, {once:.0f}% once', fontsize=9)
+    axes[0].set_xlabel('traversals n of a link')
+    axes[0].set_ylabel('links')
+    axes[0].set_yscale('log')
+    axes[1].set_xlabel('transition probability n / N(s, a)')
+    axes[1].set_ylabel('links')
+    fig.suptitle(title, fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -25,18 +25,22 @@ from ..config import spec, validate_fields
 from ..models.agent import LearnerConfig
 from ..models.planner import Goal
 
-STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap')
+STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap',
+           'ch6-appearance')
 GOAL_STUDY1 = Goal('beam')
 GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
 GOAL_STUDY3 = Goal('avoid', reward=-1.0)
 GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3,
-         'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1}
+         'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1,
+         'ch6-appearance': GOAL_STUDY1}
 POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch4-study2': ('smdp_fresh', 'smdp_reused'),
             'ch4-study3': ('smdp', 'random'),
             'ch5-distributed': ('distributed', 'combinatorial'),
-            'ch5-bootstrap': ('fresh', 'bootstrapped')}
-ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan'}
+            'ch5-bootstrap': ('fresh', 'bootstrapped'),
+            'ch6-appearance': ('smdp', 'qlearning', 'random')}
+ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
+          'ch6-appearance': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
@@ -48,7 +52,8 @@ class StudyConfig:
     time_limit: float = spec(120.0, 'simulated seconds per run', 1.0, 36000.0)
     camera_rate: float = spec(10.0, 'observations per simulated second', 1.0, 100.0)
     arena: str = spec('single_object', 'arena (the Ch.5 studies choose theirs)',
-                      choices=('single_object', 'multi_object', 'multi_object_cyan'))
+                      choices=('single_object', 'multi_object', 'multi_object_cyan',
+                               'natural'))
 
     def __post_init__(self):
         validate_fields(self)
@@ -106,6 +111,7 @@ class Job:
     learner: tuple = ()        # LearnerConfig overrides as sorted (name, value) pairs
     pretrained: str = ''       # ch5-bootstrap: a ch5-distributed output directory whose
     #                            models/ch5-seed<s>.sqlite replace the pretraining stage
+    vocabulary: str = ''       # ch6: the vocabulary file appearance perception uses
 
 
 @dataclass(frozen=True)
@@ -168,6 +174,9 @@ def stages_of(job: Job, prefix: str = '') -> list:
                 Stage('bootstrapped', GOAL_STUDY1, replace(cfg, bootstrap='best'),
                       f'{prefix}ch5-bootstrapped-seed{s}.sqlite', copy_from=pre,
                       arena='multi_object_cyan', runs=first)]
+    if k == 'ch6-appearance':      # appearance states in the natural arena, beam goal
+        cfg = replace(base, policy=job.policy, model='appearance')
+        return [Stage(job.policy, GOAL_STUDY1, cfg)]
     raise ValueError(f'study must be one of {STUDIES}, got {k!r}')
 
 

@@ -12,6 +12,9 @@
 * ``ch5-bootstrap``: a cyan marker's first 5 runs, learned from nothing (``fresh``) against a
   distributed model learned with the red marker and bootstrapped (``bootstrapped``); the red
   marker's model is pretrained here, or taken from a ch5-distributed run (``pretrained``).
+* ``ch6-appearance``: the beam goal in the ``natural`` arena on appearance states
+  (``smdp``, ``qlearning``, ``random``); a vocabulary is trained first into
+  ``out_dir/vocabulary.npz`` from views no run uses, unless one is given.
 
 A study is a list of independent :class:`~.protocol.Job` s (one per seed and policy), so where
 they run changes nothing in what they compute: the rows are sorted the same way and written
@@ -105,7 +108,7 @@ def check_pretrained(study_name, pretrained, seeds, first_seed):
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
               ros_real_time_factor=None, learner=None, scheduler=None,
-              scheduler_timeout=30.0, pretrained='') -> dict:
+              scheduler_timeout=30.0, pretrained='', vocabulary='') -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
@@ -132,8 +135,16 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     os.makedirs(out_dir, exist_ok=True)
     overrides = tuple(sorted((learner or {}).items()))
     check_pretrained(study_name, pretrained, seeds, first_seed)
+    if study_name.startswith('ch6') and not vocabulary:
+        vocabulary = os.path.join(out_dir, 'vocabulary.npz')
+        if not os.path.exists(vocabulary):        # views of the arena no study run uses
+            from .vocabulary import train_from_arena
+            print(f'training a vocabulary into {vocabulary} (smc-ros train-vocabulary)',
+                  file=sys.stderr)
+            train_from_arena(vocabulary, n_images=60, n_words=500)
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
-                os.path.abspath(pretrained) if pretrained else '')
+                os.path.abspath(pretrained) if pretrained else '',
+                os.path.abspath(vocabulary) if vocabulary else '')
             for s in range(first_seed, first_seed + seeds) for p in policies_of(study_name)]
     t0 = time.monotonic()
     total = sum(runs_per_job(j) for j in jobs)

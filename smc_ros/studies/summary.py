@@ -58,6 +58,11 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     if components:
         plots.affordance_figure(components, os.path.join(out_dir, 'affordances.png'),
                                 study_name)
+    final = {k: v for k, v in snapshots.items() if k.endswith(f'_run{study.runs}')
+             and 'n' in v and k.startswith(('smdp', 'distributed'))}
+    for name, snap in final.items():
+        plots.traversal_figure(snap, os.path.join(out_dir, f'traversals_{name}.png'),
+                               f'{study_name} seed 0, {name.replace("_run", " after run ")}')
     return summary
 
 
@@ -118,6 +123,15 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         ratio = pooled_mean('bootstrapped') / pooled_mean('fresh')
         out['criteria'] = {'bootstrapped_over_fresh_first5_pooled_mean': ratio,
                            'ratio_at_most_0.60': ratio <= 0.60}
+    if study_name == 'ch6-appearance' and {'smdp', 'random'} <= set(out['policies']):
+        sm, rnd = out['policies']['smdp'], out['policies']['random']
+        out['criteria'] = {
+            'late_over_early_median_ratio': sm['late_over_early_median_ratio'],
+            'ratio_at_most_0.50': sm['late_over_early_median_ratio'] <= 0.50,
+            'late_median_below_random': sm['median_time_runs_last5_s'] <
+            rnd['median_time_runs_last5_s'],
+            'reached_last5': sm['reached_last5'],
+            'reached_last5_at_least_0.70': sm['reached_last5'] >= 0.70}
     if study_name == 'ch4-study3' and {'smdp', 'random'} <= set(out['policies']):
         s, rnd = out['policies']['smdp'], out['policies']['random']
         out['criteria'] = {

@@ -136,9 +136,9 @@ def test_fast_path_and_ros_path_make_the_same_decisions(start_node, probe, model
 
 
 def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
-    import numpy as np
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticStatus
+    import numpy as np
     from sensor_msgs.msg import PointCloud2, Range
     from std_msgs.msg import Header
 
