@@ -240,10 +240,20 @@ class _AppearanceSense:
         return observation, int(bool(beam))
 
 
-def appearance_agent(primitives, config, goal, state_config=AppearanceStateConfig(),
-                     similarity=None, store=None):
-    """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states."""
+def appearance_agent(primitives, config, goal, state_config=None, similarity=None,
+                     store=None, words=None):
+    """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states;
+    T_I, T_matches and v from ``config`` (``t_i``, ``t_matches``, ``v_feature``) unless a
+    ``state_config`` is given; with T_I < 1 the similarity comes from the vocabulary's
+    ``words``."""
     from .agent import QLearningAgent, SMDPAgent
+    if state_config is None:
+        state_config = AppearanceStateConfig(t_i=config.t_i, t_matches=config.t_matches,
+                                             v=config.v_feature)
+    if similarity is None and state_config.t_i < 1.0:
+        if words is None:
+            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
+        similarity = CategorySimilarity.from_words(words, state_config.t_i)
     if store is not None:
         raise ValueError('appearance states are kept in memory for now; leave model_path empty')
     base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent

@@ -483,7 +483,8 @@ def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
     return a, p
 
 
-def make_learner(primitives, config, goal, graph=None, store=None, components=None):
+def make_learner(primitives, config, goal, graph=None, store=None, components=None,
+                 words=None):
     """The learner ``config.model`` names: ``single`` (Ch.4's agents), ``distributed``,
     ``combinatorial`` or ``appearance`` (Ch.6, on ``AppearanceObservation`` s)."""
     if config.model == 'distributed':
@@ -492,13 +493,13 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         return CombinatorialAgent(primitives, config, goal, store=store)
     if config.model == 'appearance':
         from .appearance_states import appearance_agent
-        return appearance_agent(primitives, config, goal, store=store)
+        return appearance_agent(primitives, config, goal, store=store, words=words)
     from .agent import make_agent
     return make_agent(primitives, config, goal, graph=graph, store=store)
 
 
 
-def open_learner(primitives, config, goal, model_path=None):
+def open_learner(primitives, config, goal, model_path=None, words=None):
     """(learner, store): the learner ``config.model`` names, with its model read from (and
     every epoch written to) ``model_path`` when given."""
     from .model_store import ModelStore
@@ -510,7 +511,8 @@ def open_learner(primitives, config, goal, model_path=None):
         if config.model == 'distributed':
             return make_learner(primitives, config, goal, store=store,
                                 components=contents), store
-        return make_learner(primitives, config, goal, graph=contents, store=store), store
+        return make_learner(primitives, config, goal, graph=contents, store=store,
+                            words=words), store
     except BaseException:
         if store is not None:
             store.close()

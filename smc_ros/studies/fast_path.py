@@ -36,14 +36,15 @@ class FastPath:
         if arena != self.world.config.arena:
             self.world.close()
             self.world = self._world(arena)
-        self.agent, self._store = open_learner(self.primitives, stage.learner, stage.goal,
-                                               model_path)
         self._appearance = None
         if stage.learner.model == 'appearance':
             from ..perception.appearance import AppearancePerception
             if not job.vocabulary:
                 raise ValueError('learner.model appearance needs a vocabulary file')
             self._appearance = AppearancePerception(job.vocabulary)
+        self.agent, self._store = open_learner(
+            self.primitives, stage.learner, stage.goal, model_path,
+            words=self._appearance.words if self._appearance is not None else None)
 
     def end_stage(self) -> None:
         if self._store is not None:

@@ -26,21 +26,24 @@ from ..models.agent import LearnerConfig
 from ..models.planner import Goal
 
 STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap',
-           'ch6-appearance')
+           'ch6-appearance', 'ch6-sweep')
 GOAL_STUDY1 = Goal('beam')
 GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
 GOAL_STUDY3 = Goal('avoid', reward=-1.0)
 GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3,
          'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1,
-         'ch6-appearance': GOAL_STUDY1}
+         'ch6-appearance': GOAL_STUDY1, 'ch6-sweep': GOAL_STUDY1}
 POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch4-study2': ('smdp_fresh', 'smdp_reused'),
             'ch4-study3': ('smdp', 'random'),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped'),
-            'ch6-appearance': ('smdp', 'qlearning', 'random')}
+            'ch6-appearance': ('smdp', 'qlearning', 'random'),
+            # Table 6.1: every (T_I, T_matches, v) of three values each, one job per setting
+            'ch6-sweep': tuple(f'TI{ti}-Tm{tm}-v{v}' for ti in (1.0, 0.8, 0.6)
+                               for tm in (3, 5, 10) for v in (0.0004, 0.0025, 0.01))}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
-          'ch6-appearance': 'natural'}
+          'ch6-appearance': 'natural', 'ch6-sweep': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
@@ -177,6 +180,12 @@ def stages_of(job: Job, prefix: str = '') -> list:
     if k == 'ch6-appearance':      # appearance states in the natural arena, beam goal
         cfg = replace(base, policy=job.policy, model='appearance')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]
+    if k == 'ch6-sweep':           # the SMDP on appearance states at one setting
+        ti, tm, v = (x[2:] if x.startswith(('TI', 'Tm')) else x[1:]
+                     for x in job.policy.split('-'))
+        cfg = replace(base, policy='smdp', model='appearance', t_i=float(ti),
+                      t_matches=int(tm), v_feature=float(v))
+        return [Stage(job.policy, GOAL_STUDY1, cfg)]
     raise ValueError(f'study must be one of {STUDIES}, got {k!r}')
 
 
@@ -311,6 +320,18 @@ class JobResult:
     pretrain_rows: list        # RunRecords of study 2's pre-training stage
     snapshots: dict            # '{label}_run{r}' -> graph_snapshot (seed 0 only)
     components: list = field(default_factory=list)   # distributed: affordances at the end
+    graph_stats: list = field(default_factory=list)  # the model's links at the end (Table 6.1)
+
+
+def graph_stats_row(job: Job, stage: Stage, agent) -> dict:
+    """Nodes, links and how often the links were traversed, after a stage."""
+    n = agent.graph.links()[3] if hasattr(agent, 'graph') else np.zeros(0)
+    return {'seed': job.seed, 'policy': stage.label, 'nodes': agent.model_size()[0],
+            'links': agent.model_size()[1],
+            'mean_traversals': round(float(n.mean()), 4) if len(n) else 0.0,
+            'median_traversals': float(np.median(n)) if len(n) else 0.0,
+            'links_traversed_once_pct': round(100.0 * float(np.mean(n == 1)), 3)
+            if len(n) else 0.0}
 
 
 def component_rows(job: Job, stage: Stage, agent, objects: dict) -> list:
@@ -345,6 +366,8 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
                     result.snapshots[f'{stage.label}_run{r}'] = graph_snapshot(path.agent)
                 if progress is not None:
                     progress()
+            if stage.scored and hasattr(path.agent, 'graph'):
+                result.graph_stats.append(graph_stats_row(job, stage, path.agent))
             if stage.scored and hasattr(path.agent, 'components'):
                 result.components.extend(component_rows(job, stage, path.agent,
                                                         path.component_objects()))

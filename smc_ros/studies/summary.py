@@ -26,12 +26,14 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     """Write the study's files from its jobs' results (in any order); return the summary."""
     from . import plots
     policies = policies_of(study_name)
-    rows, pretrain, snapshots, components = [], [], {}, []
+    rows, pretrain, snapshots, components, stats = [], [], {}, [], []
     for res in results:
         rows.extend(res.rows)
         pretrain.extend(res.pretrain_rows)
         snapshots.update(res.snapshots)
         components.extend(res.components)
+        stats.extend(res.graph_stats)
+    stats.sort(key=lambda c: (c['seed'], policies.index(c['policy'])))
     components.sort(key=lambda c: (c['seed'], c['policy'], c['component']))
     rows.sort(key=lambda r: (r.seed, policies.index(r.policy), r.run))
     os.makedirs(out_dir, exist_ok=True)
@@ -44,7 +46,14 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
             w = csv.DictWriter(f, fieldnames=list(components[0]))
             w.writeheader()
             w.writerows(components)
+    if stats:
+        with open(os.path.join(out_dir, 'graph_stats.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(stats[0]))
+            w.writeheader()
+            w.writerows(stats)
     summary = summarise(study_name, rows, study, components)
+    if study_name == 'ch6-sweep':
+        summary['table_6_1'] = table_6_1(rows, stats, policies)
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
     if learner is not None:
@@ -178,3 +187,23 @@ def ch5_criteria(rows, study, policies, components) -> dict:
         'marker_affordance_over_best_other_by_seed': ratios,
         'seeds_marker_at_least_3x_every_other': seeds_ok,
     }
+
+
+def table_6_1(rows, stats, settings) -> list:
+    """One row per (T_I, T_matches, v) setting: the model's nodes and links after the last
+    run, link traversals (mean, median, % traversed once), each a mean over seeds, and the
+    median time to goal over every run and seed."""
+    out = []
+    for setting in settings:
+        mine = [x for x in stats if x['policy'] == setting]
+        times = [r.time_to_goal_s for r in rows if r.policy == setting]
+        if not mine:
+            continue
+        row = {'setting': setting}
+        for key in ('nodes', 'links', 'mean_traversals', 'median_traversals',
+                    'links_traversed_once_pct'):
+            row[key] = round(float(np.mean([x[key] for x in mine])), 3)
+        row['median_time_to_goal_s'] = _median(times)
+        row['reached'] = float(np.mean([r.reached for r in rows if r.policy == setting]))
+        out.append(row)
+    return out

@@ -212,3 +212,22 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')
     assert 'reached_last5_at_least_0.70' in summary['criteria']
     assert (out / 'traversals_smdp_run2.png').stat().st_size > 5_000
+
+
+def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
+    from smc_ros.studies.protocol import POLICIES, Job, RunRecord, stages_of
+    from smc_ros.studies.summary import table_6_1
+    settings = POLICIES['ch6-sweep']
+    assert len(settings) == 27 == len(set(settings))
+    cfg = stages_of(Job('ch6-sweep', 0, 'TI0.8-Tm10-v0.0025', StudyConfig(), '/tmp'))[0].learner
+    assert (cfg.model, cfg.t_i, cfg.t_matches, cfg.v_feature) == ('appearance', 0.8, 10, 0.0025)
+    rows = [RunRecord(s, 'TI1.0-Tm3-v0.0004', r, t, int(t < 120), 0, 0.0, 10, 20)
+            for s in (0, 1) for r, t in ((1, 120.0), (2, 30.0))]
+    stats = [{'seed': s, 'policy': 'TI1.0-Tm3-v0.0004', 'nodes': 10 + s, 'links': 20,
+              'mean_traversals': 2.0, 'median_traversals': 1.0,
+              'links_traversed_once_pct': 50.0 + 10 * s} for s in (0, 1)]
+    (row,) = table_6_1(rows, stats, settings)
+    assert row == {'setting': 'TI1.0-Tm3-v0.0004', 'nodes': 10.5, 'links': 20.0,
+                   'mean_traversals': 2.0, 'median_traversals': 1.0,
+                   'links_traversed_once_pct': 55.0, 'median_time_to_goal_s': 75.0,
+                   'reached': 0.5}
