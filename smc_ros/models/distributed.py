@@ -51,6 +51,7 @@ from .planner import value_iteration
 
 PRODUCT_FLOOR = 1e-3        # the product arbitration's floor on a learned Q (a veto)
 TRUST_EPOCHS = 50           # the affordance arbitration recomputes A_k this often
+UNSEEN_EPOCHS = 100         # ... and passes over a component out of view this many epochs
 
 
 def component_name(label: int) -> str:
@@ -77,6 +78,7 @@ class Component:
         self.name = name
         self.graph = graph
         self._plans = {}           # 'plan' (optimistic) / 'known' -> (plan, graph version)
+        self.last_seen = None      # the epoch count when it was last in view
         self.s = None              # state at the last epoch (the link's source)
         self.current = None        # state of the latest observation
 
@@ -216,6 +218,8 @@ class DistributedAgent:
             x, y = seen.get(name, (math.nan, math.nan))
             s, _ = c.graph.state_for(int(name in seen), x, y, h)
             c.current = s
+            if name in seen:
+                c.last_seen = self.epochs
             if c.s is None or s == c.s:
                 continue
             if not steering_only or name == self.winner:
@@ -277,7 +281,11 @@ class DistributedAgent:
         if cfg.arbitration == 'product':
             return self._product(names, cfg)
         if cfg.arbitration == 'affordance':
-            trust = self._trust()
+            # a component out of view for UNSEEN_EPOCHS knows nothing of where the robot is
+            # now (a marker taken away, one of another colour in its place): it cannot steer
+            trust = {k: a for k, a in self._trust().items()
+                     if self.components[k].last_seen is not None
+                     and self.epochs - self.components[k].last_seen <= UNSEEN_EPOCHS}
             best_t = max(trust.values(), default=0.0)
             if best_t > 0:
                 self.winner = min(k for k in names if trust.get(k, 0.0) == best_t)

@@ -303,9 +303,19 @@ def test_the_affordance_arbitration_lets_the_predictive_component_steer_even_out
                              components=two_models())
     trust = agent._trust()
     assert trust['hue0'] > 3 * trust['hue9'] > 0
-    # hue0 out of view, hue9 in view: hue0's model decides, from its out-of-view state
-    assert agent.step(0.0, obs(comp(9, 0.5, 0.2)), False).name == 'rotate_left'
+    # hue0 seen, then out of view with hue9 in view: hue0's model decides, from its
+    # out-of-view state
+    agent.step(0.0, obs(comp(0, 0.5, 0.8), comp(9, 0.5, 0.2)), False)
+    assert agent.step(1.0, obs(comp(9, 0.5, 0.2)), False).name == 'rotate_left'
     assert agent.winner == 'hue0'
+    # ... but not for ever: out of view for more than UNSEEN_EPOCHS epochs (it was taken
+    # away), it knows nothing of where the robot is, and the one in view steers
+    from smc_ros.models.distributed import UNSEEN_EPOCHS
+    t = 1.0
+    while agent.epochs <= UNSEEN_EPOCHS + 1:
+        t += agent.cfg.d_max + 0.1
+        agent.step(t, obs(comp(9, 0.5, 0.2)), False)
+    assert agent.winner == 'hue9'
 
 
 def test_with_the_steering_trigger_a_bystander_moving_in_view_is_no_epoch():
