@@ -37,7 +37,7 @@ venv: $(VENV)/.installed
 # the ROS nodes: the robot finds the marker and breaks the beam (docs/demo.md)
 demo: $(VENV)/.installed
 	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 1 --out runs/study1-seed0
-	$(VENV)/bin/smc-ros demo --duration 90 --real-time-factor 3 --seed 5 --out runs \
+	$(VENV)/bin/smc-ros demo --duration 90 --real-time-factor 3 --seed 77 --camera-rate 10 --out runs \
 	    --model runs/study1-seed0/models/study1-seed0.sqlite
 
 test: $(VENV)/.installed

@@ -33,6 +33,9 @@ def _parse(argv):
     ap.add_argument('--seed', type=int, default=None, help='override sim and learner seeds')
     ap.add_argument('--real-time-factor', type=float, default=1.0,
                     help='simulated seconds per wall second (1.0)')
+    ap.add_argument('--camera-rate', type=float, default=None,
+                    help='camera frames per simulated second (default: the parameter '
+                    "file's); a model learned by a study acts best at the study's rate (10)")
     ap.add_argument('--model', default=None,
                     help='start from this learned model (a copy goes to RUN/model.sqlite, '
                     "the file itself is not changed), e.g. a study's models/*.sqlite")
@@ -214,6 +217,8 @@ def main(argv=None):
     rclpy.init(args=['--ros-args', '--params-file', params],
                signal_handler_options=SignalHandlerOptions.NO)
     overrides = [Parameter('real_time_factor', value=float(args.real_time_factor))]
+    if args.camera_rate is not None:
+        overrides.append(Parameter('camera_rate', value=float(args.camera_rate)))
     seeds = [] if args.seed is None else [Parameter('seed', value=int(args.seed))]
     learner_seed = [] if args.seed is None else [Parameter('learner.seed', value=int(args.seed))]
     log.info(f'run directory {run}; parameters {params}; {args.duration:.0f} s simulated')
