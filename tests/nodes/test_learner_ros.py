@@ -163,10 +163,20 @@ def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
         header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id='camera_optical_frame')
         obs = AppearanceObservation(t, w.astype(np.int32), xy[:, 0].astype(np.float32),
                                     xy[:, 1].astype(np.float32), np.full(12, 0.05, np.float32))
-        beam.publish(beam_to_range(False, header.stamp))
-        words.publish(appearance_to_cloud(obs, header))
-        probe.spin_until(lambda: statuses and _fields(statuses[-1])['stamp'] == f'{t:.3f}',
-                         5.0, f'the decision at {t:.3f}')
+        # best-effort subscriptions: a message can be lost (the first ones while discovery
+        # settles), so a step is re-sent until its decision is seen; a second observation
+        # at the same stamp changes nothing
+        for attempt in range(5):
+            beam.publish(beam_to_range(False, header.stamp))
+            words.publish(appearance_to_cloud(obs, header))
+            try:
+                probe.spin_until(lambda: statuses and
+                                 _fields(statuses[-1])['stamp'] == f'{t:.3f}', 2.0,
+                                 f'the decision at {t:.3f}')
+                break
+            except AssertionError:
+                if attempt == 4:
+                    raise
         t += 0.2
     f = _fields(statuses[-1])
     assert int(f['states']) == 3 and int(f['epochs']) >= 10
