@@ -58,7 +58,8 @@ experiments: $(VENV)/.installed
 	$(VENV)/bin/smc-ros experiment ch4-study2 --seeds 10 --out results/study2
 	$(VENV)/bin/smc-ros experiment ch4-study3 --seeds 10 --out results/study3
 	$(VENV)/bin/smc-ros experiment ch5-distributed --seeds 10 --out results/ch5-distributed
-	$(VENV)/bin/smc-ros experiment ch5-bootstrap --seeds 10 --out results/ch5-bootstrap
+	$(VENV)/bin/smc-ros experiment ch5-bootstrap --seeds 10 --out results/ch5-bootstrap \
+	    --pretrained results/ch5-distributed
 
 clean:
 	rm -rf $(VENV) build *.egg-info
