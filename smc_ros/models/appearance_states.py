@@ -66,9 +66,9 @@ class CategorySimilarity:
         words = np.asarray(words)
         if t_i >= 1.0:
             return cls.identity(len(words))
-        if words.dtype == np.uint8:
-            bits = np.unpackbits(words, axis=1).astype(np.float32)
-            d2 = (bits[:, None, :] != bits[None, :, :]).sum(axis=2).astype(np.float64) ** 2
+        if words.dtype == np.uint8:        # Hamming distances a row at a time (V x B bytes)
+            d2 = np.stack([np.unpackbits(np.bitwise_xor(w, words), axis=1).sum(axis=1)
+                           for w in words]).astype(np.float64) ** 2
         else:
             w = words.astype(np.float64)
             d2 = ((w[:, None, :] - w[None, :, :]) ** 2).sum(axis=2)
