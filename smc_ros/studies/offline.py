@@ -9,9 +9,6 @@ learner nodes teaches (``tests/msg_bridge/test_bag.py`` holds the two model file
 as fast as the CPU goes.
 """
 
-import math
-
-
 def learn_from_bag(bag, model_path, params_file, image_topic='/camera/image_raw',
                    beam_topic='/ir_bump', log=print) -> dict:
     """Learn from ``bag`` into ``model_path``; returns counts of what was read and learned."""
@@ -71,8 +68,6 @@ def learn_from_bag(bag, model_path, params_file, image_topic='/camera/image_raw'
             except ValueError as exc:
                 counts['dropped'] += 1
                 log(f'dropped a {topic} message: {exc}')
-                continue
-            if not math.isfinite(t):
                 continue
             for t_obs, obs, beam in ready:
                 decide(t_obs, obs, beam)

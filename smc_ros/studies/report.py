@@ -24,15 +24,14 @@ class ReportError(ValueError):
 
 
 def _rows(path) -> list:
-    types = {f.name: f.type for f in fields(RunRecord)}
-    conv = {'int': int, 'float': float, 'str': str, int: int, float: float, str: str}
+    types = {f.name: f.type for f in fields(RunRecord)}       # int, float or str
     out = []
     with open(path, newline='') as f:
         for r in csv.DictReader(f):
             missing = [c for c in ('seed', 'policy', 'run', 'time_to_goal_s') if c not in r]
             if missing:
                 raise ReportError(f'{path} has no column(s) {missing}')
-            out.append(RunRecord(**{k: conv[types[k]](v) for k, v in r.items()
+            out.append(RunRecord(**{k: types[k](v) for k, v in r.items()
                                     if k in COLUMNS and v != ''}))
     return out
 
