@@ -11,12 +11,23 @@ the beam h_s. Observation feature i matches state feature j when
 * the feature is stable: sigma_j^2 <= v (a feature seen fewer than m_min times counts as
   stable: its spread is not known yet).
 
-Matches are one-to-one, greedy by distance. The current state is the state with the beam's
-h and the most matches, if that is at least T_matches; otherwise the observation makes a
-new state. On assignment, matched features update their mean and variance, the
-observation's unmatched features join the state as candidates, and features whose variance
-exceeds v after m_min sightings are pruned. This is the primary reading of docs/algorithms.md
-section 10 (state = feature set), not reading B (each category a Ch.5 component).
+Matches are one-to-one, greedy by distance. Among the states with the beam's h and at least
+T_matches matches, the current state is the one with the largest *overlap*, matches over
+the larger of the observation's and the state's live feature counts; if there is none, the
+observation makes a new state. On assignment, matched features update their mean and
+variance, the observation's unmatched features join the state as candidates, features whose
+variance exceeds v after m_min sightings are pruned, and so are features matched in fewer
+than ``persistence`` of the state's visits since they joined (once there were m_min).
+
+Two choices here are ours, not the reconstruction's (docs/algorithms.md section 10), made
+on a measurement (2,400 frames of random driving in the ``natural`` arena, ~15 features a
+frame): with candidates never pruned and the state with the *most* matches chosen, a state
+that has gathered many candidates matches every view (one state took all 556 frames with
+the marker in view, as well as most without), and the model cannot tell the marker from
+the walls. Persistence pruning keeps a state's features to those it reliably shows;
+choosing by overlap stops a large state from winning on size alone. ``score: count`` and
+``persistence: 0`` give the reconstruction's rule back. This is the primary reading
+(state = feature set), not reading B (each category a Ch.5 component).
 
 Candidates are found through an index by category, so matching an observation of n features
 costs what its categories' features cost, not every state's every feature.
@@ -35,14 +46,20 @@ from .experience_graph import ExperienceGraph
 class AppearanceStateConfig:
     t_i: float = spec(1.0, 'category similarity threshold T_I (1 = the same word only)',
                       0.0, 1.0)
-    t_matches: int = spec(5, 'feature matches an observation needs to be a known state',
+    t_matches: int = spec(3, 'feature matches an observation needs to be a known state',
                           1, 1000)
     v: float = spec(0.0025, 'position variance above which a feature is unstable '
                     '(normalised units^2)', 1e-8, 1.0)
     kappa: float = spec(2.5, 'match radius in standard deviations of the feature', 0.1, 100.0)
-    sigma_min: float = spec(0.02, 'smallest spread a feature is matched with (normalised)',
+    sigma_min: float = spec(0.05, 'smallest spread a feature is matched with (normalised)',
                             1e-4, 1.0)
     m_min: int = spec(3, 'sightings before a feature may be pruned as unstable', 1, 1000)
+    persistence: float = spec(0.3, 'share of its state\'s visits since it joined a feature '
+                              'must be matched in, once the state was visited m_min times '
+                              'since; else it is pruned (0: never)', 0.0, 1.0)
+    score: str = spec('overlap', 'how the best state is chosen among those with T_matches '
+                      'matches: overlap (matches over the larger of the two feature counts) '
+                      'or count (the most matches)', choices=('overlap', 'count'))
 
     def __post_init__(self):
         validate_fields(self)
@@ -108,7 +125,11 @@ class AppearanceGraph(ExperienceGraph):
         self._m2 = np.zeros((64, 2))
         self._n = np.zeros(64, np.int64)
         self._alive = np.zeros(64, bool)
+        self._born = np.zeros(64, np.int64)  # the state's visits when the feature joined
         self.num_features = 0
+        self._dead = 0                     # pruned features still in the category index
+        self._visits = []                  # each state's assignments
+        self._live = []                    # each state's live features
         self._by_cat = {}                  # category -> list of feature ids
         self._h = []                       # each state's beam
 
@@ -119,7 +140,7 @@ class AppearanceGraph(ExperienceGraph):
         if need <= len(self._fs):
             return
         size = max(2 * len(self._fs), need)
-        for name in ('_fs', '_fc', '_mean', '_m2', '_n', '_alive'):
+        for name in ('_fs', '_fc', '_mean', '_m2', '_n', '_alive', '_born'):
             old = getattr(self, name)
             new = np.zeros((size,) + old.shape[1:], old.dtype)
             new[:len(old)] = old
@@ -131,10 +152,31 @@ class AppearanceGraph(ExperienceGraph):
         ids = np.arange(self.num_features, self.num_features + k)
         self._fs[ids], self._fc[ids] = s, cats
         self._mean[ids], self._m2[ids], self._n[ids], self._alive[ids] = xy, 0.0, 1, True
+        self._born[ids] = self._visits[s]
+        self._live[s] += k
         self.num_features += k
         for f, c in zip(ids.tolist(), cats.tolist()):
             self._by_cat.setdefault(c, []).append(f)
         self.prototypes[s].features.extend(ids.tolist())
+
+    def _prune(self, ids):
+        ids = ids[self._alive[ids]]
+        if not len(ids):
+            return
+        self._alive[ids] = False
+        for st in self._fs[ids].tolist():
+            self._live[st] -= 1
+        self._dead += len(ids)
+        if self._dead > self.num_features // 2 + 64:      # drop the dead from the index
+            for c, lst in list(self._by_cat.items()):
+                alive = [f for f in lst if self._alive[f]]
+                if alive:
+                    self._by_cat[c] = alive
+                else:
+                    del self._by_cat[c]
+            for p in self.prototypes:
+                p.features = [f for f in p.features if self._alive[f]]
+            self._dead = 0
 
     def features_of(self, s) -> dict:
         """State ``s``'s live features: category, mean, variance (per axis), count."""
@@ -193,8 +235,13 @@ class AppearanceGraph(ExperienceGraph):
         if len(cats) and not np.isfinite(xy).all():
             raise ValueError('appearance features need finite positions')
         matches = self._matches(cats, xy, h) if len(cats) else {}
-        best = max(matches, key=lambda s: (len(matches[s]), -s), default=None)
-        if best is None or len(matches[best]) < self.cfg.t_matches:
+        matches = {s: m for s, m in matches.items() if len(m) >= self.cfg.t_matches}
+        if self.cfg.score == 'overlap':
+            best = max(matches, key=lambda s: (len(matches[s]) / max(len(cats), self._live[s]),
+                                               -s), default=None)
+        else:
+            best = max(matches, key=lambda s: (len(matches[s]), -s), default=None)
+        if best is None:
             # an empty view (or one matching nothing) with this beam: one shared state
             if not len(cats):
                 for s, p in enumerate(self.prototypes):
@@ -208,13 +255,21 @@ class AppearanceGraph(ExperienceGraph):
         pairs = matches[s]
         i = np.asarray([p[0] for p in pairs])
         j = np.asarray([p[1] for p in pairs])
+        self._visits[s] += 1
         self._n[j] += 1
         delta = xy[i] - self._mean[j]
         self._mean[j] += delta / self._n[j][:, None]
         self._m2[j] += delta * (xy[i] - self._mean[j])
         var = (self._m2[j] / np.maximum(self._n[j] - 1, 1)[:, None]).mean(axis=1)
         unstable = (self._n[j] >= self.cfg.m_min) & (var > self.cfg.v)
-        self._alive[j[unstable]] = False
+        self._prune(j[unstable])
+        if self.cfg.persistence > 0.0:     # features the state does not reliably show
+            own = np.asarray(self.prototypes[s].features, np.int64)
+            own = own[self._alive[own]]
+            age = self._visits[s] - self._born[own]
+            rare = (age >= self.cfg.m_min) & \
+                (self._n[own] - 1 < self.cfg.persistence * age)
+            self._prune(own[rare])
         new = np.setdiff1d(np.arange(len(cats)), i)
         if len(new):
             self._add_features(s, cats[new], xy[new])
@@ -225,6 +280,8 @@ class AppearanceGraph(ExperienceGraph):
         s = len(self.prototypes)
         self.prototypes.append(proto)
         self._h.append(int(proto.h))
+        self._visits.append(0)
+        self._live.append(0)
         self.version += 1
         return s
 

@@ -39,9 +39,11 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped'),
             'ch6-appearance': ('smdp', 'qlearning', 'random'),
-            # Table 6.1: every (T_I, T_matches, v) of three values each, one job per setting
+            # Table 6.1: every (T_I, T_matches, v) of three values each, one job per setting;
+            # T_matches 2, 3, 5, not 3, 5, 10: a view of the natural arena has ~15 features
+            # (median; 5 at the 10th percentile), so 10 matches would make most frames new
             'ch6-sweep': tuple(f'TI{ti}-Tm{tm}-v{v}' for ti in (1.0, 0.8, 0.6)
-                               for tm in (3, 5, 10) for v in (0.0004, 0.0025, 0.01))}
+                               for tm in (2, 3, 5) for v in (0.0004, 0.0025, 0.01))}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's

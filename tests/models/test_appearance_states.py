@@ -80,6 +80,46 @@ def test_a_feature_that_will_not_stay_put_is_pruned():
     assert counts[9] == 1 and all(counts[c] == 4 for c in stable)
 
 
+def test_features_a_state_does_not_reliably_show_are_pruned():
+    """Persistence: a one-off feature (something glimpsed once) leaves the state once the
+    state has been visited m_min times without it; with persistence 0 they pile up."""
+    rng = np.random.default_rng(4)
+    words, xy = scene(rng)
+    sizes = {}
+    for persistence in (0.3, 0.0):
+        g = AppearanceGraph(ACTIONS, AppearanceStateConfig(t_matches=5, m_min=3,
+                                                           persistence=persistence))
+        s, _ = g.state_for(view(words, xy), 0)
+        for k in range(10):                        # the scene, and two new glimpses each time
+            glimpse = [1000 + 2 * k, 1001 + 2 * k]
+            assert g.state_for(view(np.r_[words, glimpse],
+                                    np.r_[xy, [[0.5, 0.5], [0.6, 0.4]]]), 0) == (s, False)
+        f = g.features_of(s)
+        assert set(words.tolist()) <= set(f['category'].tolist())     # the scene stays
+        sizes[persistence] = len(f['category'])
+    # pruned: all but the glimpses of the last m_min visits; kept: all 20 glimpses
+    assert sizes[0.3] == 12 + 2 * 3 and sizes[0.0] == 12 + 20
+
+
+def test_a_state_that_has_gathered_many_features_does_not_win_on_size():
+    """Overlap: a view matches the state made of just it over a bigger state holding it
+    and more; the most-matches rule (score: count) takes the bigger, older one."""
+    from dataclasses import replace
+    rng = np.random.default_rng(6)
+    x_w, x_xy = scene(rng)
+    y_w, y_xy = scene(rng, vocabulary=200)
+    y_w = y_w + 300
+    for score, expect_big in (('overlap', False), ('count', True)):
+        cfg = AppearanceStateConfig(t_matches=5, score=score)
+        g = AppearanceGraph(ACTIONS, cfg)
+        big, _ = g.state_for(view(np.r_[x_w, y_w], np.r_[x_xy, y_xy]), 0)
+        g.cfg = replace(cfg, t_matches=20)         # force the view of X alone to be new
+        small, created = g.state_for(view(x_w, x_xy), 0)
+        assert created
+        g.cfg = cfg
+        assert g.state_for(view(x_w, x_xy), 0) == (big if expect_big else small, False)
+
+
 def test_similar_categories_match_when_t_i_allows():
     rng = np.random.default_rng(2)
     words = rng.integers(0, 256, (6, 32), dtype=np.uint8)

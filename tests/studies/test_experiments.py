@@ -204,11 +204,12 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     out = tmp_path / 'ch6'
     summary = run_study('ch6-appearance', 1, str(out),
                         StudyConfig(runs=2, time_limit=4.0, arena='natural'), workers=2,
-                        vocabulary=vocabulary)
+                        vocabulary=vocabulary, learner={'t_matches': 8})
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
     assert {r['policy'] for r in rows} == {'smdp', 'qlearning', 'random'} and len(rows) == 6
     # the appearance states were made from what the camera saw: more than the empty view
+    # (a 64-word vocabulary matches loosely: 8 matches keep views of it apart)
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')
     assert 'reached_last5_at_least_0.70' in summary['criteria']
     assert (out / 'traversals_smdp_run2.png').stat().st_size > 5_000
