@@ -11,7 +11,8 @@ after ``max_episode_time`` if one is set.
 ``info`` carries ground truth for evaluation only (the learner never sees it): ``sim_time``,
 ``robot_pose`` (x, y, yaw in the arena frame), ``objects`` ({name: (x, y)}), ``in_view``
 (names of objects covering at least ``view_min_pixels`` pixels), ``beam_broken_by`` (the
-name of the body across the beam, or None) and ``contacts`` (objects touching the robot).
+name of the body across the beam, or None), ``contacts`` (objects touching the robot) and
+``view_label`` (what is in front of the camera: :meth:`PioneerWorld.view_label`).
 
 The same seed gives the same run: ``reset`` rebuilds the simulation from nothing, so no
 solver state survives from an earlier episode. No ROS here: ``sim/node.py`` wraps the world.
@@ -78,6 +79,9 @@ class WorldConfig:
     min_object_distance: float = spec(0.7, 'minimum start distance robot-object (m)', 0.0, 20.0)
     max_episode_time: float = spec(0.0, 'truncate episodes after this (s); 0 = never', 0.0, 1e6)
     view_min_pixels: int = spec(4, 'pixels an object must cover to count as in view', 1, 10 ** 6)
+    label_min_fraction: float = spec(0.08, 'share of the image an object must cover to be '
+                                     'the view label (else the wall ahead)', 0.0, 1.0)
+    wall_segments: int = spec(3, 'views per wall in the view label', 1, 100)
 
     def __post_init__(self):
         validate_fields(self)
@@ -289,6 +293,38 @@ class PioneerWorld:
         return sorted(o.name for o in self.layout.objects
                       if seen.get(o.name, 0) >= self.config.view_min_pixels)
 
+    def view_label(self) -> str:
+        """What is in front of the camera in the last rendered image, for scoring only (the
+        ground truth of Ch.7's precision and recall): the object covering the most of the
+        image if it covers at least ``label_min_fraction`` of it, else the wall the camera
+        heads at and which of its ``wall_segments`` equal stretches (``wall_2/1``: the
+        middle third of wall 2), from the camera's heading."""
+        if self._last_mask is not None:
+            ids, counts = np.unique(self._last_mask & ((1 << 24) - 1), return_counts=True)
+            frac = dict(zip((self._names.get(int(i)) for i in ids), counts / self._last_mask.size))
+            best = max((o.name for o in self.layout.objects), key=lambda n: frac.get(n, 0.0))
+            if frac.get(best, 0.0) >= self.config.label_min_fraction:
+                return best
+        x, y, yaw = self.robot_pose()
+        x += self.config.camera_x * math.cos(yaw)
+        y += self.config.camera_x * math.sin(yaw)
+        h = self.layout.half_size
+        c, s = math.cos(yaw), math.sin(yaw)
+        hits = []                      # (distance, wall, coordinate along it)
+        if c > 1e-9:
+            hits.append(((h - x) / c, 0, 'y'))
+        if c < -1e-9:
+            hits.append(((-h - x) / c, 1, 'y'))
+        if s > 1e-9:
+            hits.append(((h - y) / s, 2, 'x'))
+        if s < -1e-9:
+            hits.append(((-h - y) / s, 3, 'x'))
+        dist, wall, axis = min(hits)
+        along = (y + dist * s) if axis == 'y' else (x + dist * c)
+        k = self.config.wall_segments
+        seg = min(k - 1, max(0, int((along + h) / (2 * h) * k)))
+        return f'wall_{wall}/{seg}'
+
     # --- internals -------------------------------------------------------------------------
 
     def _observe(self) -> dict:
@@ -298,7 +334,7 @@ class PioneerWorld:
         return {'sim_time': self.sim_time, 'robot_pose': self.robot_pose(),
                 'objects': self.object_positions(), 'in_view': self.in_view(),
                 'beam_broken_by': self.beam_broken_by(), 'contacts': self.contacts(),
-                'command': self._command}
+                'command': self._command, 'view_label': self.view_label()}
 
     def _apply_command(self):
         left, right = pioneer.wheel_speeds(*self._command)

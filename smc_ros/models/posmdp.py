@@ -1,0 +1,434 @@
+"""The partially observable SMDP with FAB-MAP (thesis Ch.7; docs/algorithms.md section 11).
+
+The states are hidden object (view) representations built from appearance alone, in open
+set conditions: the robot never knows how many there are. Each state s carries a FAB-MAP
+place model (generator probabilities g_s(q) = P(e_q = 1 | s), updated from every frame
+assigned to it: :meth:`~smc_ros.perception.fabmap.InvertedPlaces.observe`, which OpenFABMAP,
+keeping one image per place, cannot do), the beam h_s and, for the location term, the
+running mean and variance of each of its words' image positions.
+
+Per frame (:meth:`PosmdpEstimator.update`):
+
+1. the likelihood l(s) = log p(Z | s) of the frame's bag of words Z for every state, by the
+   Chow-Liu FAB-MAP of section 8, and l(new) for a state not yet seen (``new_place``:
+   ``mean_field``, the average place of the training marginals, or ``sampled``, the mean
+   over the vocabulary's training images); with ``location`` on, plus log p(X | Z, s), the
+   words' image positions (below);
+2. the prior: ``standard`` Bayes, fixed: p(new) = p_new, p(s) = (1 - p_new) / |S|;
+   ``recursive`` Bayes, predicted from the last belief through the transitions learned
+   under the action just executed, self-transitions included,
+   prior(s') = (1 - p_new) [(1 - eps) sum_s T(s' | s, a) b(s) + eps / |S|];
+3. b(s) proportional to exp(l(s)) prior(s), smoothed: b <- sigma b + (1 - sigma) / (|S| + 1);
+4. the MAP state; if it is the new hypothesis a state is made from the frame (open set:
+   OpenFABMAP's "new maximum only" rule), else the frame is assigned to it when its belief is
+   at least ``assign_threshold`` and its generator and positions learn from the frame;
+5. the frame-rate transition count n(s, a, s') between successive MAP states under the
+   executed action a is incremented (these counts are T; they include staying).
+
+T(s' | s, a) = (n(s, a, s') + kappa [s' = s]) / (n(s, a) + kappa): an (s, a) never tried
+predicts staying where one is. The prediction is exact for the states holding belief above
+``predict_floor``; the mass of the rest (the smoothing floor) stays where it is, which is
+what their T predicts until they have been tried.
+
+**Beam.** Frames with the beam broken and clear are never the same state (as in Ch.4 and
+Ch.6): a state's h is that of the frame that made it, and l(s) is -inf for a state of the
+other h, so the goal (a state with h = 1) is a function of the state.
+
+**Location term (our form).** docs/algorithms.md section 11 gives a word-wise mixture,
+sum over present words seen at s of log(w N(x_q; mu_sq, Sigma_sq + sigma0^2 I) / U + 1 - w),
+capped at +-``location_cap``. Two changes, said here and in the docs: (a) a word seen at s
+only once has no variance yet, so its Sigma is the prior sigma0^2 alone rather than zero;
+(b) the term is *normalised by the state's own expectation*: a word of s seen at s in only
+a fraction r of its frames contributes r times its log-ratio. Without (b) a state that has
+collected many words scores more location evidence than one with few, for the same view,
+which is the size bias Ch.6's overlap rule removes; with it each word is weighted by how
+reliably the state shows it there.
+
+**Duration-aware prior** (``belief: duration``): recursive, but while the robot stays in
+the MAP state s under action a for d seconds the mass kept on s is exp(-d / y(s, a)), y the
+mean time spent in s under a so far, and the rest goes by T to the other states.
+
+The estimator is the same object online (:class:`PosmdpGraph`, the learner node's
+``learner.model: posmdp``) and offline (``smc-ros posmdp evaluate``, on recorded bags).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from ..config import spec, validate_fields
+from ..perception.fabmap import (
+    InvertedPlaces,
+    SparsePlaces,
+    new_place_mean_field,
+    new_place_sampled,
+    query_terms,
+)
+from .experience_graph import ExperienceGraph
+
+
+@dataclass(frozen=True)
+class PosmdpConfig:
+    belief: str = spec('recursive', 'prior of the state estimate: standard (fixed), '
+                       'recursive (predicted through the learned transitions) or duration '
+                       '(recursive with the time spent in the state)',
+                       choices=('standard', 'recursive', 'duration'))
+    p_new: float = spec(0.1, 'prior probability that a frame shows a state not yet made',
+                        1e-6, 0.999)
+    smoothing: float = spec(0.99, 'posterior smoothing sigma (OpenFABMAP: 0.99)', 0.0, 1.0)
+    epsilon: float = spec(0.05, 'recursive: share of the predicted prior spread uniformly',
+                          0.0, 1.0)
+    kappa: float = spec(1.0, 'recursive: pseudo-count of staying for an (s, a) seen little',
+                        0.0, 1e6)
+    new_place: str = spec('mean_field', 'the new-state likelihood: mean_field or sampled',
+                          choices=('mean_field', 'sampled'))
+    location: bool = spec(False, 'add the words\' image positions to the likelihood')
+    location_weight: float = spec(0.8, 'location: weight w of the Gaussian against uniform',
+                                  0.0, 1.0)
+    location_sigma: float = spec(0.05, 'location: sigma0, the least position spread '
+                                 '(normalised)', 1e-4, 1.0)
+    location_cap: float = spec(5.0, 'location: bound on one word\'s log-ratio', 0.0, 100.0)
+    assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
+                                   'this belief', 0.0, 1.0)
+    predict_floor: float = spec(1e-3, 'recursive: belief below which a state\'s mass is '
+                                'not pushed through T', 0.0, 1.0)
+    pzge: float = spec(0.39, 'FAB-MAP detector P(z = 1 | e = 1)', 1e-6, 1.0 - 1e-6)
+    pzgne: float = spec(0.0, 'FAB-MAP detector P(z = 1 | e = 0)', 0.0, 1.0 - 1e-6)
+
+    def __post_init__(self):
+        validate_fields(self)
+
+
+class _Positions:
+    """Per word, the states that have seen it: counts and Welford mean/M2 of its image
+    position, in growable arrays (a query touches only its present words)."""
+
+    def __init__(self):
+        self._rows = {}        # word -> dict(state -> row), and arrays
+
+    def update(self, s, words, xy):
+        for q, x in zip(words.tolist(), xy):
+            entry = self._rows.get(q)
+            if entry is None:
+                entry = self._rows[q] = {'index': {}, 'state': [], 'n': [], 'mean': [],
+                                         'm2': []}
+            r = entry['index'].get(s)
+            if r is None:
+                entry['index'][s] = len(entry['state'])
+                entry['state'].append(s)
+                entry['n'].append(1)
+                entry['mean'].append(np.array(x, np.float64))
+                entry['m2'].append(np.zeros(2))
+            else:
+                entry['n'][r] += 1
+                d = x - entry['mean'][r]
+                entry['mean'][r] = entry['mean'][r] + d / entry['n'][r]
+                entry['m2'][r] = entry['m2'][r] + d * (x - entry['mean'][r])
+            entry.pop('arrays', None)
+
+    def arrays(self, q):
+        entry = self._rows.get(q)
+        if entry is None:
+            return None
+        a = entry.get('arrays')
+        if a is None:
+            n = np.asarray(entry['n'], np.float64)
+            a = entry['arrays'] = (np.asarray(entry['state'], np.int64), n,
+                                   np.asarray(entry['mean']), np.asarray(entry['m2']))
+        return a
+
+
+@dataclass
+class Estimate:
+    """One frame's outcome: the MAP state, whether it was made now, the belief over the
+    states (after any new one), and the new hypothesis's posterior."""
+
+    state: int
+    created: bool
+    belief: np.ndarray
+    p_new: float
+
+
+class PosmdpEstimator:
+    """States from appearance in open-set conditions and the belief over them (module doc).
+
+    ``tree`` is the vocabulary's Chow-Liu tree; ``training_bows`` (the vocabulary's
+    training images) are needed for ``new_place: sampled``."""
+
+    def __init__(self, tree, config: PosmdpConfig = PosmdpConfig(), training_bows=None,
+                 num_actions: int = 1):
+        if tree is None:
+            raise ValueError('the POSMDP needs a vocabulary with a Chow-Liu tree '
+                             '(smc-ros train-vocabulary makes one)')
+        self.cfg = config
+        self.tree = tree
+        self.v = len(tree.parent)
+        self.places = InvertedPlaces(tree=tree, pzge=config.pzge, pzgne=config.pzgne)
+        self._training = None
+        if config.new_place == 'sampled':
+            if training_bows is None or not len(training_bows):
+                raise ValueError('new_place: sampled needs the training BoWs')
+            self._training = SparsePlaces.from_observations(
+                np.asarray(training_bows, bool), tree, config.pzge, config.pzgne)
+        self.num_actions = int(num_actions)
+        self.h = []                           # each state's beam
+        self.frames = []                      # frames assigned to each state
+        self.positions = _Positions()
+        self.belief = np.zeros(0)
+        self.map_state = None
+        self._counts = {}                     # (s, a) -> {s': n}
+        self._totals = {}                     # (s, a) -> n
+        self._dwell = {}                      # (s, a) -> (total seconds, visits)
+        self._stay_t0 = None                  # when the current MAP stay began
+
+    @property
+    def num_states(self) -> int:
+        return len(self.h)
+
+    def reset(self):
+        """The robot was moved: the belief restarts (the states and T are kept)."""
+        self.belief = np.zeros(0)
+        self.map_state = None
+        self._stay_t0 = None
+
+    # --- the terms ----------------------------------------------------------------------
+
+    def loglik(self, present, xy, h):
+        """(l over states, l(new)) for the present word ids (unique) and their positions."""
+        cfg = self.cfg
+        z = np.zeros(self.v, bool)
+        z[present] = True
+        t0, t1 = query_terms(z, self.tree, cfg.pzge, cfg.pzgne)
+        if self._training is not None:
+            l_new = new_place_sampled(t0, t1, self._training)
+        else:
+            l_new = new_place_mean_field(t0, t1, self.tree)
+        n = self.num_states
+        l = self.places.loglik_words(present) if n else np.zeros(0)
+        if cfg.location and n and len(present):
+            l = l + self.location_term(present, xy)
+        if n:
+            l = np.where(np.asarray(self.h) == h, l, -np.inf)
+        return l, l_new
+
+    def location_term(self, present, xy):
+        """sum over present words seen at s of r_sq * clip(log(w N / U + 1 - w)), with
+        r_sq = (times s saw q) / (frames of s) (module doc); ``xy`` per present word: the
+        position of each instance, the nearest to the state's mean used."""
+        cfg = self.cfg
+        out = np.zeros(self.num_states)
+        frames = np.maximum(np.asarray(self.frames, np.float64), 1.0)
+        s0 = cfg.location_sigma ** 2
+        for q, inst in zip(present.tolist(), xy):
+            a = self.positions.arrays(q)
+            if a is None:
+                continue
+            states, n, mean, m2 = a
+            var = m2 / np.maximum(n - 1.0, 1.0)[:, None] + s0          # per axis
+            inst = np.asarray(inst, np.float64).reshape(-1, 2)
+            d2 = ((inst[None, :, :] - mean[:, None, :]) ** 2 / var[:, None, :]).sum(axis=2)
+            d2 = d2.min(axis=1)
+            dens = np.exp(-0.5 * d2) / (2.0 * math.pi * np.sqrt(var.prod(axis=1)))
+            ratio = np.log(cfg.location_weight * dens + 1.0 - cfg.location_weight)
+            ratio = np.clip(ratio, -cfg.location_cap, cfg.location_cap)
+            out[states] += np.minimum(n / frames[states], 1.0) * ratio
+        return out
+
+    def transition(self, s, a) -> tuple:
+        """(next states, probabilities) of T(. | s, a), staying included."""
+        counts = self._counts.get((s, a), {})
+        total = self._totals.get((s, a), 0) + self.cfg.kappa
+        nxt = dict(counts)
+        nxt[s] = nxt.get(s, 0) + self.cfg.kappa
+        if total <= 0:
+            return np.array([s]), np.array([1.0])
+        keys = np.fromiter(nxt.keys(), np.int64, len(nxt))
+        return keys, np.fromiter(nxt.values(), np.float64, len(nxt)) / total
+
+    def prior(self, action, t=None):
+        """(prior over states, prior of new) for the frame after ``action`` was executed."""
+        cfg = self.cfg
+        n = self.num_states
+        if n == 0:
+            return np.zeros(0), 1.0
+        if cfg.belief == 'standard' or action is None or len(self.belief) != n:
+            return np.full(n, (1.0 - cfg.p_new) / n), cfg.p_new
+        b = self.belief / self.belief.sum()
+        pred = b.copy()                        # the low-belief mass stays
+        for s in np.flatnonzero(b >= cfg.predict_floor).tolist():
+            mass = b[s]
+            pred[s] -= mass
+            keys, p = self.transition(s, action)
+            if cfg.belief == 'duration' and s == self.map_state and t is not None \
+                    and self._stay_t0 is not None:
+                stay = self._p_stay(s, action, t - self._stay_t0)
+                move = keys != s
+                rest = p[move].sum()
+                pred[s] += mass * stay
+                if rest > 0:
+                    np.add.at(pred, keys[move], mass * (1.0 - stay) * p[move] / rest)
+                else:
+                    pred[s] += mass * (1.0 - stay)
+                continue
+            np.add.at(pred, keys, mass * p)
+        pred = (1.0 - cfg.epsilon) * pred + cfg.epsilon / n
+        return (1.0 - cfg.p_new) * pred, cfg.p_new
+
+    def _p_stay(self, s, a, d):
+        total, visits = self._dwell.get((s, a), (0.0, 0))
+        if visits == 0 or total <= 0:
+            return 1.0 - 1.0 / (self._totals.get((s, a), 0) + 2.0)
+        return math.exp(-max(d, 0.0) / (total / visits))
+
+    # --- one frame ----------------------------------------------------------------------
+
+    def update(self, words, u, v, h, action=None, t=None) -> Estimate:
+        """One frame: the words (ids, with repeats) at positions (u, v), the beam, and the
+        action executed since the last frame (an index, or None after a reset)."""
+        cfg = self.cfg
+        words = np.asarray(words, np.int64)
+        if len(words) and (words.min() < 0 or words.max() >= self.v):
+            raise ValueError(f'word ids must be in [0, {self.v}), got {words.min()}..'
+                             f'{words.max()}')
+        xy_all = np.column_stack([np.asarray(u, np.float64), np.asarray(v, np.float64)]) \
+            if len(words) else np.zeros((0, 2))
+        if len(words) and not np.isfinite(xy_all).all():
+            raise ValueError('word positions must be finite')
+        h = int(bool(h))
+        present, inverse = np.unique(words, return_inverse=True)
+        xy = [xy_all[inverse == k] for k in range(len(present))]
+        l, l_new = self.loglik(present, xy, h)
+        prior, prior_new = self.prior(action, t)
+        with np.errstate(divide='ignore'):
+            logp = np.concatenate([[l_new + math.log(prior_new)], l + np.log(prior)])
+        logp -= logp.max()
+        post = np.exp(logp)
+        post /= post.sum()
+        post = cfg.smoothing * post + (1.0 - cfg.smoothing) / len(post)
+        k = int(np.argmax(post))
+        created = k == 0
+        prev = self.map_state
+        if created:
+            s = self._new_state(present, xy, h)
+            belief = np.append(post[1:], post[0])
+        else:
+            s = k - 1
+            belief = post[1:]
+            if belief[s] >= cfg.assign_threshold:
+                self.places.observe(s, present)
+                self.positions.update(s, present, self._nearest(s, present, xy))
+                self.frames[s] += 1
+        if prev is not None and action is not None:
+            key = (prev, int(action))
+            row = self._counts.setdefault(key, {})
+            row[s] = row.get(s, 0) + 1
+            self._totals[key] = self._totals.get(key, 0) + 1
+            if t is not None and s != prev and self._stay_t0 is not None:
+                total, visits = self._dwell.get(key, (0.0, 0))
+                self._dwell[key] = (total + t - self._stay_t0, visits + 1)
+        if s != prev or self._stay_t0 is None:
+            self._stay_t0 = t
+        self.map_state = s
+        self.belief = belief
+        return Estimate(s, created, belief, float(post[0]))
+
+    def _new_state(self, present, xy, h):
+        s = self.places.add(present)
+        assert s == self.num_states
+        self.h.append(h)
+        self.frames.append(1)
+        self.positions.update(s, present, np.array([x[0] for x in xy]).reshape(-1, 2))
+        return s
+
+    def _nearest(self, s, present, xy):
+        """Per present word, the instance nearest to state s's mean position of it."""
+        out = np.empty((len(present), 2))
+        for k, (q, inst) in enumerate(zip(present.tolist(), xy)):
+            out[k] = inst[0]
+            if len(inst) > 1:
+                a = self.positions.arrays(q)
+                if a is not None:
+                    r = np.flatnonzero(a[0] == s)
+                    if len(r):
+                        out[k] = inst[np.argmin(((inst - a[2][r[0]]) ** 2).sum(axis=1))]
+        return out
+
+
+@dataclass
+class PosmdpState:
+    """A state's prototype for the planner and the goal (as :class:`AppearanceState`)."""
+
+    h: int
+    v: int = 1
+    x: float = math.nan
+    y: float = math.nan
+
+
+class PosmdpGraph(ExperienceGraph):
+    """The Ch.4 graph's links between MAP states of a :class:`PosmdpEstimator`: what the
+    SMDP plans on; ``state_for`` is one frame of the estimator."""
+
+    def __init__(self, actions, estimator: PosmdpEstimator):
+        super().__init__(actions, 0.05)
+        self.estimator = estimator
+
+    def state_for(self, observation, h, action=None, t=None) -> tuple:
+        if observation is None:
+            words, u, v = np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+        else:
+            words, u, v = observation.words, observation.u, observation.v
+        est = self.estimator.update(words, u, v, h, action, t)
+        while self.num_states < self.estimator.num_states:
+            self.add_state(PosmdpState(self.estimator.h[self.num_states]))
+        return est.state, est.created
+
+    def add_state(self, proto) -> int:
+        s = len(self.prototypes)
+        self.prototypes.append(proto)
+        self.version += 1
+        return s
+
+    def prototype_arrays(self):
+        m = self.num_states
+        h = np.fromiter((p.h for p in self.prototypes), int, m)
+        return np.ones(m, int), np.full(m, math.nan), np.full(m, math.nan), h
+
+
+def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_config=None,
+                 store=None):
+    """The Ch.4 learner (``config.policy``: smdp, random or qlearning) acting on the MAP
+    state of the POSMDP; ``config.action_choice`` ``qmdp`` chooses
+    argmax_a sum_s b(s) Q(s, a) instead (smdp only)."""
+    from .agent import QLearningAgent, SMDPAgent
+    if store is not None:
+        raise ValueError('the POSMDP is kept in memory for now; leave model_path empty')
+    pcfg = posmdp_config or PosmdpConfig()
+    base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
+    estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
+    graph = PosmdpGraph(tuple(p.name for p in primitives), estimator)
+
+    class PosmdpAgent(base):
+        def step(self, t, observation, beam):
+            self._t_now = t
+            return super().step(t, observation, beam)
+
+        def _sense(self, observation, beam):
+            return observation, int(bool(beam)), self.a_k, getattr(self, '_t_now', None)
+
+        def reset_episode(self):
+            super().reset_episode()
+            graph.estimator.reset()
+
+        def _choose(self, s):
+            if getattr(self.cfg, 'action_choice', 'map') != 'qmdp' or \
+                    self.cfg.policy != 'smdp':
+                return super()._choose(s)
+            if self.rng.random() < self.cfg.epsilon:
+                return self._random_action()
+            plan = self.replan()
+            b = graph.estimator.belief[:plan.Q.shape[0]]
+            return self._greedy(b @ plan.Q)
+
+    PosmdpAgent.__name__ = f'Posmdp{base.__name__}'
+    return PosmdpAgent(primitives, config, goal, graph=graph)

@@ -1,0 +1,438 @@
+"""Ch.7 offline: bags with ground truth, and the POSMDP's state estimators scored on them.
+
+``smc-ros posmdp record``: the simulated robot in the ``natural`` arena driven by the POSMDP
+learner (``--policy random``, exploring, or ``smdp``, acting toward the beam), written as a
+rosbag2 (MCAP) with what the robot's topics carry: ``/camera/image_raw``, ``/ir_bump``,
+``/odom``, ``/cmd_vel``, ``/clock``, and ``/sim/view_label`` (``std_msgs/Header``: the
+image's stamp and, in ``frame_id``, what is in front of the camera,
+:meth:`smc_sim.PioneerWorld.view_label`; ground truth the learner never reads). The world is
+stepped in this process (no DDS): the bag is the same whatever the machine's load.
+
+``smc-ros posmdp evaluate BAG...``: every bag's images are perceived once (MSER + ORB words of
+the given vocabulary), then each condition (standard or recursive Bayes, location term,
+new-place term, p_new) runs the estimator over the same frames; a condition on a bag is a
+job, run on a process pool. Scores (docs/algorithms.md section 11): per state its precision
+(share of its frames with its most common label), per label its recall (the most of its
+frames one state holds), the number of states against the number of labels, and pairwise
+frame-level precision and recall (pairs of frames in one state that share a label, over
+pairs in one state / pairs sharing a label) as a check that does not depend on the mapping.
+"""
+
+from dataclasses import asdict, dataclass, replace
+import csv
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+LABEL_TOPIC = '/sim/view_label'
+TOPICS = ('/camera/image_raw', '/ir_bump', '/odom', '/cmd_vel', '/clock', LABEL_TOPIC)
+
+
+# --- recording ---------------------------------------------------------------------------
+
+def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='natural',
+               camera_rate=10.0, storage='mcap', progress=None) -> dict:
+    """Drive the simulated robot for ``duration`` simulated seconds and write the bag
+    ``out`` (a new directory). Returns counts and the labels seen."""
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Header
+
+    from smc_msg_bridge.bag import BagError, _mark_distro
+    from smc_msg_bridge.beam import beam_to_range
+    from smc_msg_bridge.image import array_to_image
+    from smc_sim import PioneerWorld, WorldConfig
+    from smc_sim.node import yaw_to_quaternion
+
+    from ..models.agent import LearnerConfig
+    from ..models.exploration import default_primitives
+    from ..models.planner import Goal
+    from ..models.posmdp import posmdp_agent
+    from ..perception.appearance import AppearancePerception
+    from ..perception.observation import ros_time
+
+    if os.path.exists(out):
+        raise BagError(f'{out} exists; a bag is never overwritten')
+    if policy not in ('random', 'smdp'):
+        raise ValueError(f'policy must be random or smdp, got {policy!r}')
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f'duration must be a positive number of seconds, got {duration}')
+    perception = AppearancePerception(vocabulary)
+    primitives = default_primitives()
+    agent = posmdp_agent(primitives, LearnerConfig(policy=policy, seed=seed), Goal('beam'),
+                         perception.tree, perception.training_bows)
+    world = PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / camera_rate))
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    writer = Writer(out, version=9, storage_plugin=StoragePlugin[storage.upper()])
+    types = {'/camera/image_raw': 'sensor_msgs/msg/Image', '/ir_bump': 'sensor_msgs/msg/Range',
+             '/odom': 'nav_msgs/msg/Odometry', '/cmd_vel': 'geometry_msgs/msg/Twist',
+             '/clock': 'rosgraph_msgs/msg/Clock', LABEL_TOPIC: 'std_msgs/msg/Header'}
+    counts = {t: 0 for t in TOPICS}
+    labels = {}
+    writer.open()
+    try:
+        conns = {t: writer.add_connection(t, m, typestore=typestore) for t, m in types.items()}
+
+        def put(topic, msg, t):
+            writer.write(conns[topic], int(round(t * 1e9)), serialize_message(msg))
+            counts[topic] += 1
+
+        obs, info = world.reset(seed=seed)
+        t, steps = 0.0, int(round(duration * camera_rate))
+        for k in range(steps):
+            sec, nsec = ros_time(t)
+            stamp = Time(sec=sec, nanosec=nsec)
+            put('/clock', Clock(clock=stamp), t)
+            put('/camera/image_raw', array_to_image(obs['image'], 'rgb8', stamp,
+                                                    'camera_link'), t)
+            put(LABEL_TOPIC, Header(stamp=stamp, frame_id=info['view_label']), t)
+            labels[info['view_label']] = labels.get(info['view_label'], 0) + 1
+            put('/ir_bump', beam_to_range(obs['beam'], stamp, 'ir_beam_link', length=0.2), t)
+            o = world.odometry
+            odom = Odometry()
+            odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, 'odom', \
+                'base_link'
+            odom.pose.pose.position.x, odom.pose.pose.position.y = o.x, o.y
+            odom.pose.pose.orientation = yaw_to_quaternion(o.yaw)
+            odom.twist.twist.linear.x, odom.twist.twist.angular.z = o.v, o.omega
+            put('/odom', odom, t)
+            agent.resume_after(t, 2.0)
+            prim = agent.step(t, perception.observe(obs['image'], t), obs['beam'])
+            cmd = Twist()
+            cmd.linear.x, cmd.angular.z = float(prim.v), float(prim.omega)
+            put('/cmd_vel', cmd, t)
+            obs, _, _, _, info = world.step((prim.v, prim.omega))
+            t = world.sim_time
+            if progress is not None:
+                progress(k + 1, steps)
+    finally:
+        writer.close()
+        _mark_distro(out)
+        world.close()
+    return {'counts': counts, 'labels': dict(sorted(labels.items())),
+            'states': agent.model_size()[0], 'goals': agent.goals_reached}
+
+
+# --- reading -----------------------------------------------------------------------------
+
+@dataclass
+class Frames:
+    """A bag's frames as the estimators take them."""
+
+    stamps: np.ndarray
+    words: list            # per frame: word ids (int32, repeats kept)
+    u: list
+    v: list
+    beam: np.ndarray       # int
+    action: np.ndarray     # the primitive executed before the frame (-1: none yet)
+    labels: list           # ground truth per frame
+
+    def __len__(self):
+        return len(self.stamps)
+
+
+def read_frames(bag, vocabulary, progress=None) -> Frames:
+    """The bag's camera frames perceived with ``vocabulary``, each with the beam reading,
+    the last command before it (as a primitive index) and its ground-truth label."""
+    from geometry_msgs.msg import Twist
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Image, Range
+    from std_msgs.msg import Header
+
+    from smc_msg_bridge.bag import BagError, read
+    from smc_msg_bridge.beam import range_to_beam
+    from smc_msg_bridge.image import image_to_rgb
+
+    from ..models.exploration import default_primitives
+    from ..perception.appearance import AppearancePerception
+    from ..perception.observation import stamp_seconds
+
+    perception = AppearancePerception(vocabulary)
+    prims = default_primitives()
+    pv = np.array([[p.v, p.omega] for p in prims])
+    labels_by_stamp, beams, images, commands = {}, [], [], []
+    for topic, _, t_ns, data in read(bag, TOPICS[:4] + (LABEL_TOPIC,)):
+        if topic == LABEL_TOPIC:
+            h = deserialize_message(data, Header)
+            labels_by_stamp[(h.stamp.sec, h.stamp.nanosec)] = h.frame_id
+        elif topic == '/ir_bump':
+            m = deserialize_message(data, Range)
+            beams.append((stamp_seconds(m.header.stamp.sec, m.header.stamp.nanosec),
+                          range_to_beam(m)))
+        elif topic == '/cmd_vel':
+            m = deserialize_message(data, Twist)
+            commands.append((t_ns * 1e-9, float(m.linear.x), float(m.angular.z)))
+        elif topic == '/camera/image_raw':
+            images.append(data)
+    beam_at = dict(beams)
+    frames = Frames(np.zeros(len(images)), [], [], [], np.zeros(len(images), int),
+                    np.full(len(images), -1), [])
+    cmd_t = np.array([c[0] for c in commands]) if commands else np.zeros(0)
+    for i, data in enumerate(images):
+        m = deserialize_message(data, Image)
+        key = (m.header.stamp.sec, m.header.stamp.nanosec)
+        if key not in labels_by_stamp:
+            raise BagError(f'{bag}: image at {key} has no {LABEL_TOPIC} label; record with '
+                           f'smc-ros posmdp record')
+        t = stamp_seconds(*key)
+        o = perception.observe(image_to_rgb(m), t)
+        frames.stamps[i] = t
+        frames.words.append(o.words)
+        frames.u.append(o.u)
+        frames.v.append(o.v)
+        frames.beam[i] = int(beam_at.get(t, False))
+        j = int(np.searchsorted(cmd_t, t - 1e-9)) - 1      # the last command before it
+        if j >= 0:
+            _, cv, cw = commands[j]
+            frames.action[i] = int(np.argmin(((pv - [cv, cw]) ** 2).sum(axis=1)))
+        frames.labels.append(labels_by_stamp[key])
+        if progress is not None:
+            progress(i + 1, len(images))
+    return frames
+
+
+# --- scoring -----------------------------------------------------------------------------
+
+def scores(states, labels) -> dict:
+    """Precision per state, recall per label, pairwise P/R (module doc)."""
+    states = np.asarray(states)
+    labels = np.asarray(labels)
+    names, lab = np.unique(labels, return_inverse=True)
+    ids, st = np.unique(states, return_inverse=True)
+    table = np.zeros((len(ids), len(names)), np.int64)       # frames of state j with label l
+    np.add.at(table, (st, lab), 1)
+    per_state = table.max(axis=1) / table.sum(axis=1)
+    per_label = table.max(axis=0) / table.sum(axis=0)
+    pairs = lambda x: (x * (x - 1) / 2.0).sum()                 # noqa: E731
+    same_both = pairs(table.astype(np.float64))
+    same_state = pairs(table.sum(axis=1).astype(np.float64))
+    same_label = pairs(table.sum(axis=0).astype(np.float64))
+    return {'states': int(len(ids)), 'labels': int(len(names)),
+            'precision': float(per_state.mean()), 'recall': float(per_label.mean()),
+            'pairwise_precision': float(same_both / same_state) if same_state else 1.0,
+            'pairwise_recall': float(same_both / same_label) if same_label else 1.0,
+            'per_label_recall': dict(zip(names.tolist(), np.round(per_label, 4).tolist()))}
+
+
+def estimate(frames: Frames, tree, config, training_bows=None) -> np.ndarray:
+    """The MAP state of every frame under ``config`` (a PosmdpConfig)."""
+    from ..models.posmdp import PosmdpEstimator
+    est = PosmdpEstimator(tree, config, training_bows, int(frames.action.max()) + 1)
+    out = np.empty(len(frames), np.int64)
+    for i in range(len(frames)):
+        a = int(frames.action[i])
+        out[i] = est.update(frames.words[i], frames.u[i], frames.v[i], frames.beam[i],
+                            None if a < 0 else a, float(frames.stamps[i])).state
+    return out
+
+
+# --- the conditions ----------------------------------------------------------------------
+
+P_NEW_SWEEP = (0.05, 0.1, 0.5, 0.9)
+
+
+def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
+    """(name, PosmdpConfig overrides): standard vs recursive, each with and without the
+    location term and with either new-place term, at the default p_new; then p_new swept
+    for standard and recursive."""
+    from ..models.posmdp import PosmdpConfig
+    base = PosmdpConfig()
+    out = []
+    for belief in ('standard', 'recursive'):
+        for location in (False, True):
+            for new_place in ('mean_field', 'sampled'):
+                name = f'{belief}{"+loc" if location else ""}-{new_place}-p{base.p_new:g}'
+                out.append((name, {'belief': belief, 'location': location,
+                                   'new_place': new_place}))
+    for belief in ('standard', 'recursive'):
+        for p in p_new_sweep:
+            if p != base.p_new:
+                out.append((f'{belief}-mean_field-p{p:g}', {'belief': belief, 'p_new': p}))
+    return out
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    frames_file: str       # an .npz of a bag's perceived frames
+    bag: str
+    condition: str
+    overrides: tuple
+    vocabulary: str
+
+
+def save_frames(frames: Frames, path):
+    lens = np.array([len(w) for w in frames.words], np.int64)
+    np.savez_compressed(path, stamps=frames.stamps, lens=lens,
+                        words=np.concatenate(frames.words) if len(frames) else np.zeros(0),
+                        u=np.concatenate(frames.u) if len(frames) else np.zeros(0),
+                        v=np.concatenate(frames.v) if len(frames) else np.zeros(0),
+                        beam=frames.beam, action=frames.action,
+                        labels=np.array(frames.labels, dtype=str))
+
+
+def load_frames(path) -> Frames:
+    d = np.load(path, allow_pickle=False)
+    cut = np.cumsum(d['lens'])[:-1]
+    return Frames(d['stamps'], np.split(d['words'], cut), np.split(d['u'], cut),
+                  np.split(d['v'], cut), d['beam'], d['action'], d['labels'].tolist())
+
+
+def run_eval_job(job: EvalJob) -> dict:
+    from ..models.posmdp import PosmdpConfig
+    from ..perception import bag_of_words as bow
+    from ..perception.fabmap import ChowLiuTree
+    data = bow.load_vocabulary(job.vocabulary)
+    cfg = replace(PosmdpConfig(), **dict(job.overrides))
+    frames = load_frames(job.frames_file)
+    states = estimate(frames, ChowLiuTree.from_arrays(data), cfg, data.get('training_bows'))
+    out = scores(states, frames.labels)
+    out.update({'bag': job.bag, 'condition': job.condition, 'frames': len(frames)})
+    return out
+
+
+def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWEEP,
+                  log=print) -> dict:
+    """Every condition on every bag; writes ``conditions.csv`` (a row per bag and
+    condition), ``summary.json`` (means over bags per condition, and the criteria) and the
+    plots into ``out_dir``."""
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+    os.makedirs(out_dir, exist_ok=True)
+    files = []
+    for k, bag in enumerate(bags):
+        path = os.path.join(out_dir, f'frames_{k}.npz')
+        with tqdm(desc=f'perceiving {os.path.basename(os.path.normpath(bag))}', unit='frame',
+                  file=sys.stderr) as bar:
+            def tick(i, n):
+                bar.total = n
+                bar.update(i - bar.n)
+            save_frames(read_frames(bag, vocabulary, tick), path)
+        files.append(path)
+    jobs = [EvalJob(f, os.path.abspath(b), name, tuple(sorted(o.items())),
+                    os.path.abspath(vocabulary))
+            for f, b in zip(files, bags) for name, o in conditions(p_new_sweep)]
+    workers = workers or min(len(jobs), os.cpu_count() or 1)
+    with tqdm(total=len(jobs), desc='posmdp conditions', unit='job', file=sys.stderr) as bar:
+        if workers == 1:
+            rows = []
+            for j in jobs:
+                rows.append(run_eval_job(j))
+                bar.update(1)
+        else:
+            with mp.get_context('spawn').Pool(workers) as pool:
+                rows = []
+                for r in pool.imap(run_eval_job, jobs):
+                    rows.append(r)
+                    bar.update(1)
+    return write_results(rows, out_dir, log)
+
+
+FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall',
+          'pairwise_precision', 'pairwise_recall')
+
+
+def write_results(rows, out_dir, log=print) -> dict:
+    with open(os.path.join(out_dir, 'conditions.csv'), 'w', newline='') as f:
+        w = csv.DictWriter(f, FIELDS, extrasaction='ignore')
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (round(r[k], 6) if isinstance(r[k], float) else r[k])
+                        for k in FIELDS})
+    means = {}
+    for name in dict.fromkeys(r['condition'] for r in rows):
+        rs = [r for r in rows if r['condition'] == name]
+        means[name] = {k: round(float(np.mean([r[k] for r in rs])), 4)
+                       for k in ('states', 'labels', 'precision', 'recall',
+                                 'pairwise_precision', 'pairwise_recall')}
+        means[name]['bags'] = len(rs)
+    criteria = {}
+    for loc in ('', '+loc'):
+        for new_place in ('mean_field', 'sampled'):
+            s = means.get(f'standard{loc}-{new_place}-p0.1')
+            r = means.get(f'recursive{loc}-{new_place}-p0.1')
+            if s and r:
+                key = f'recursive_ge_standard{loc.replace("+", "_")}_{new_place}'
+                criteria[key] = {'standard': [s['precision'], s['recall']],
+                                 'recursive': [r['precision'], r['recall']],
+                                 'met': bool(r['precision'] >= s['precision'] and
+                                             r['recall'] >= s['recall'])}
+    per_bag = {}
+    for r in rows:
+        if r['condition'].startswith('recursive-mean_field-p0.1'):
+            per_bag[r['bag']] = {'states': r['states'], 'labels': r['labels'],
+                                 'within_twice': bool(r['states'] <= 2 * r['labels'])}
+    criteria['states_within_twice_the_labels'] = {
+        'per_bag': per_bag, 'met': bool(per_bag) and all(v['within_twice']
+                                                        for v in per_bag.values())}
+    summary = {'conditions': means, 'criteria': criteria,
+               'per_label_recall': {r['bag']: r['per_label_recall'] for r in rows
+                                    if r['condition'] == 'recursive-mean_field-p0.1'}}
+    with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2)
+    try:
+        plot_results(rows, means, out_dir)
+    except Exception as exc:            # a plot failing must not lose the numbers
+        log(f'plots not written: {exc!r}')
+    return summary
+
+
+def plot_results(rows, means, out_dir):
+    """precision_recall.png: mean P and R per condition (bars, the bags as dots);
+    p_new.png: P, R and states against p_new for standard and recursive Bayes."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = [n for n in means if n.endswith('-p0.1')]
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    x = np.arange(len(names))
+    for k, (metric, colour) in enumerate((('precision', 'tab:blue'), ('recall', 'tab:orange'))):
+        ax.bar(x + (k - 0.5) * 0.38, [means[n][metric] for n in names], 0.38, label=metric,
+               color=colour, alpha=0.8)
+        for i, n in enumerate(names):
+            ys = [r[metric] for r in rows if r['condition'] == n]
+            ax.plot(np.full(len(ys), i + (k - 0.5) * 0.38), ys, 'k.', ms=3)
+    ax.set_xticks(x, names, rotation=30, ha='right', fontsize=8)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel('mean over states / labels')
+    ax.set_title('POSMDP state estimation against ground truth (p_new 0.1)')
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, 'precision_recall.png'), dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    for belief, style in (('standard', 'o--'), ('recursive', 's-')):
+        ps, keys = [], []
+        for n in means:
+            if n.startswith(f'{belief}-mean_field-p'):
+                ps.append(float(n.rsplit('-p', 1)[1]))
+                keys.append(n)
+        order = np.argsort(ps)
+        for ax, metric in zip(axes, ('precision', 'recall', 'states')):
+            ax.plot(np.array(ps)[order], [means[keys[i]][metric] for i in order], style,
+                    label=belief)
+            ax.set_xscale('log')
+            ax.set_xlabel('p_new')
+            ax.set_title(metric)
+    axes[2].axhline(np.mean([r['labels'] for r in rows]), color='grey', lw=0.8,
+                    label='labels')
+    axes[2].axhline(2 * np.mean([r['labels'] for r in rows]), color='grey', ls=':', lw=0.8,
+                    label='2 x labels')
+    axes[0].legend()
+    axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, 'p_new.png'), dpi=110)
+    plt.close(fig)
+
+
+def condition_config(overrides: dict):
+    from ..models.posmdp import PosmdpConfig
+    return asdict(replace(PosmdpConfig(), **overrides))
