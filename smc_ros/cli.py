@@ -13,6 +13,12 @@
                                                   rosbag2 bags without ros2cli
     smc-ros bag learn BAG --model FILE [--params-file YAML]
                                                   learn from a bag offline, no ROS graph
+    smc-ros posmdp record --out BAG --vocabulary FILE [--seed S] [--duration S]
+                       [--policy random|smdp]     a bag of the natural arena with the
+                                                  ground-truth view label of every frame
+    smc-ros posmdp evaluate BAG [BAG ...] --vocabulary FILE --out DIR
+                                                  Ch.7: the state estimators on the bags,
+                                                  precision/recall against the labels
     smc-ros train-vocabulary --out FILE [--images N] [--words V]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
@@ -21,7 +27,7 @@
 import os
 import sys
 
-COMMANDS = ('demo', 'experiment', 'report', 'bag', 'train-vocabulary')
+COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary')
 
 
 def main(argv=None):
@@ -54,6 +60,8 @@ def _main(argv=None):
         return train_vocabulary(rest)
     if cmd == 'bag':
         return bag(rest)
+    if cmd == 'posmdp':
+        return posmdp(rest)
     print(f'smc-ros: unknown command {cmd!r}; commands: {", ".join(COMMANDS)}', file=sys.stderr)
     return 2
 
@@ -212,6 +220,58 @@ def bag(argv) -> int:
         print(f'smc-ros bag: error: {exc}', file=sys.stderr)
         return 2
     print(json.dumps(counts, indent=2))
+    return 0
+
+
+def posmdp(argv) -> int:
+    import argparse
+    import json
+
+    from tqdm import tqdm
+
+    from smc_msg_bridge.bag import BagError
+    ap = argparse.ArgumentParser(prog='smc-ros posmdp', description='Ch.7: bags with ground '
+                                 'truth, and the POSMDP state estimators scored on them')
+    sub = ap.add_subparsers(dest='verb', required=True)
+    rec = sub.add_parser('record', help='drive the simulated robot and write a bag with a '
+                         'ground-truth label per frame (/sim/view_label)')
+    rec.add_argument('--out', required=True, help='bag directory to create')
+    rec.add_argument('--vocabulary', required=True,
+                     help='vocabulary file (smc-ros train-vocabulary) the driving learner uses')
+    rec.add_argument('--seed', type=int, default=0, help='start pose and learner seed (0)')
+    rec.add_argument('--duration', type=float, default=300.0, help='simulated seconds (300)')
+    rec.add_argument('--policy', choices=('random', 'smdp'), default='random',
+                     help='random (exploring) or smdp (acting toward the beam) on the POSMDP')
+    rec.add_argument('--arena', default='natural', help='arena (natural)')
+    rec.add_argument('--camera-rate', type=float, default=10.0, help='frames per second (10)')
+    ev = sub.add_parser('evaluate', help='standard vs recursive Bayes and the other '
+                        'conditions on the bags; conditions.csv, summary.json and plots')
+    ev.add_argument('bags', nargs='+', help='bags made by smc-ros posmdp record')
+    ev.add_argument('--vocabulary', required=True, help='the vocabulary the bags are '
+                    'perceived with')
+    ev.add_argument('--out', required=True, help='output directory')
+    ev.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    args = ap.parse_args(argv)
+    if not os.path.isfile(args.vocabulary):
+        ap.error(f'--vocabulary {args.vocabulary}: no such file')
+    from smc_ros.studies import posmdp_eval
+    try:
+        if args.verb == 'record':
+            with tqdm(desc='recording', unit='frame', file=sys.stderr) as bar:
+                def tick(i, n):
+                    bar.total = n
+                    bar.update(i - bar.n)
+                out = posmdp_eval.record_bag(args.out, args.vocabulary, args.seed,
+                                             args.duration, args.policy, args.arena,
+                                             args.camera_rate, progress=tick)
+        else:
+            out = posmdp_eval.evaluate_bags(args.bags, args.vocabulary, args.out,
+                                            args.workers)
+            out = {'conditions': out['conditions'], 'criteria': out['criteria']}
+    except (BagError, ValueError, OSError) as exc:
+        print(f'smc-ros posmdp: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(out, indent=2))
     return 0
 
 

@@ -37,7 +37,7 @@ from .planner import Goal, value_iteration
 
 POLICIES = ('smdp', 'random', 'qlearning', 'explore')
 EXPLORATION = ('optimistic', 'random_until_success')
-MODELS = ('single', 'distributed', 'combinatorial', 'appearance')
+MODELS = ('single', 'distributed', 'combinatorial', 'appearance', 'posmdp')
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,9 @@ class LearnerConfig:
     model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
                       'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
                       'over the joint observation); appearance (Ch.6: states are sets of '
-                      'appearance features, on smc/words)', choices=MODELS)
+                      'appearance features, on smc/words); posmdp (Ch.7: hidden states '
+                      'with FAB-MAP models, the belief over them, on smc/words)',
+                      choices=MODELS)
     arbitration: str = spec('affordance', 'distributed: the action of the component '
                             'promising most (max: argmax_a max_k Q_k), of the summed Q over '
                             'visible '
@@ -86,6 +88,13 @@ class LearnerConfig:
                           'known state', 1, 1000)
     v_feature: float = spec(0.0025, 'appearance: position variance above which a feature is '
                             'unstable (normalised units^2)', 1e-8, 1.0)
+    belief: str = spec('recursive', 'posmdp: prior of the state estimate, standard (fixed), '
+                       'recursive (through the learned transitions) or duration',
+                       choices=('standard', 'recursive', 'duration'))
+    p_new: float = spec(0.1, 'posmdp: prior probability of a state not yet made', 1e-6, 0.999)
+    location_term: bool = spec(False, 'posmdp: the words\' image positions in the likelihood')
+    action_choice: str = spec('map', 'posmdp: act on the MAP state (map) or by QMDP, '
+                              'argmax_a sum_s b(s) Q(s, a) (qmdp)', choices=('map', 'qmdp'))
     bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '
                                   'scaled by this (at least 1)', 0.0, 1.0)
 

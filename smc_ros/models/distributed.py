@@ -492,9 +492,21 @@ def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
 
 
 def make_learner(primitives, config, goal, graph=None, store=None, components=None,
-                 words=None):
+                 words=None, vocabulary=None):
     """The learner ``config.model`` names: ``single`` (Ch.4's agents), ``distributed``,
-    ``combinatorial`` or ``appearance`` (Ch.6, on ``AppearanceObservation`` s)."""
+    ``combinatorial``, ``appearance`` (Ch.6) or ``posmdp`` (Ch.7), the last two on
+    ``AppearanceObservation`` s; ``vocabulary`` (an ``AppearancePerception``) gives the
+    words, the Chow-Liu tree and the training BoWs."""
+    if vocabulary is not None and words is None:
+        words = vocabulary.words
+    if config.model == 'posmdp':
+        from .posmdp import PosmdpConfig, posmdp_agent
+        if vocabulary is None:
+            raise ValueError('learner.model posmdp needs the vocabulary (its Chow-Liu tree)')
+        pcfg = PosmdpConfig(belief=config.belief, p_new=config.p_new,
+                            location=config.location_term)
+        return posmdp_agent(primitives, config, goal, vocabulary.tree,
+                            vocabulary.training_bows, pcfg, store=store)
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'combinatorial':
@@ -507,7 +519,7 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
 
 
 
-def open_learner(primitives, config, goal, model_path=None, words=None):
+def open_learner(primitives, config, goal, model_path=None, words=None, vocabulary=None):
     """(learner, store): the learner ``config.model`` names, with its model read from (and
     every epoch written to) ``model_path`` when given."""
     from .model_store import ModelStore
@@ -520,7 +532,7 @@ def open_learner(primitives, config, goal, model_path=None, words=None):
             return make_learner(primitives, config, goal, store=store,
                                 components=contents), store
         return make_learner(primitives, config, goal, graph=contents, store=store,
-                            words=words), store
+                            words=words, vocabulary=vocabulary), store
     except BaseException:
         if store is not None:
             store.close()

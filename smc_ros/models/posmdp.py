@@ -44,6 +44,12 @@ collected many words scores more location evidence than one with few, for the sa
 which is the size bias Ch.6's overlap rule removes; with it each word is weighted by how
 reliably the state shows it there.
 
+**Detector false positives (our choice).** OpenFABMAP's P(z = 1 | e = 0) is 0: a word a
+state has never shown makes the frame near-impossible for it, so any clutter word (a
+quantisation flip, a feature at an object's edge) sends the frame to the new hypothesis.
+On a 300 s bag of the ``natural`` arena (3,000 frames, 13 labels) that made 146 states;
+0.01 made 29, 0.02 made 20 (recursive Bayes, mean-field new place). The default is 0.02.
+
 **Duration-aware prior** (``belief: duration``): recursive, but while the robot stays in
 the MAP state s under action a for d seconds the mass kept on s is exp(-d / y(s, a)), y the
 mean time spent in s under a so far, and the rest goes by T to the other states.
@@ -94,7 +100,9 @@ class PosmdpConfig:
     predict_floor: float = spec(1e-3, 'recursive: belief below which a state\'s mass is '
                                 'not pushed through T', 0.0, 1.0)
     pzge: float = spec(0.39, 'FAB-MAP detector P(z = 1 | e = 1)', 1e-6, 1.0 - 1e-6)
-    pzgne: float = spec(0.0, 'FAB-MAP detector P(z = 1 | e = 0)', 0.0, 1.0 - 1e-6)
+    pzgne: float = spec(0.02, 'FAB-MAP detector P(z = 1 | e = 0): the chance a word is seen '
+                        'that the state does not hold (OpenFABMAP: 0; module doc)', 0.0,
+                        1.0 - 1e-6)
 
     def __post_init__(self):
         validate_fields(self)

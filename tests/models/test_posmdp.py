@@ -1,0 +1,173 @@
+"""The POSMDP with FAB-MAP (thesis Ch.7, docs/algorithms.md section 11): states made in open
+set from appearance, the belief by standard and recursive Bayes, and the scores."""
+
+import numpy as np
+import pytest
+
+from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.exploration import default_primitives
+from smc_ros.models.planner import Goal
+from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator, posmdp_agent
+from smc_ros.perception import fabmap as fm
+from smc_ros.perception.observation import AppearanceObservation
+from smc_ros.studies.posmdp_eval import scores
+
+V = 120
+OBJECTS = {k: np.arange(20 * k, 20 * k + 20) for k in range(5)}     # disjoint word sets
+
+
+def sample(rng, obj, keep=0.7, noise=1):
+    """A view of ``obj``: most of its words, plus a word or two of clutter."""
+    w = OBJECTS[obj][rng.random(20) < keep]
+    return np.r_[w, rng.integers(100, V, noise)]
+
+
+@pytest.fixture(scope='module')
+def tree():
+    rng = np.random.default_rng(0)
+    Z = np.zeros((300, V), bool)
+    for i in range(300):
+        Z[i, sample(rng, i % 5)] = True
+    return fm.train_chow_liu(Z)
+
+
+def run(est, seq, rng, action=0):
+    out = []
+    for obj in seq:
+        w = sample(rng, obj)
+        out.append(est.update(w, rng.random(len(w)), rng.random(len(w)), 0, action).state)
+    return np.array(out)
+
+
+@pytest.mark.parametrize('belief', ['standard', 'recursive', 'duration'])
+def test_each_object_becomes_one_state_in_open_set(tree, belief):
+    """Five objects the estimator was never told of, visited in runs: no two objects in
+    one state, at most twice as many states as objects, most of an object's frames in one
+    state."""
+    rng = np.random.default_rng(1)
+    seq = np.repeat(rng.permutation(np.tile(np.arange(5), 4)), 8)
+    est = PosmdpEstimator(tree, PosmdpConfig(belief=belief, p_new=0.01), num_actions=1)
+    states = run(est, seq, rng)
+    s = scores(states, seq)
+    assert 5 <= est.num_states <= 10
+    assert s['precision'] >= 0.95 and s['recall'] >= 0.85
+
+
+def test_the_generator_learns_from_every_frame_assigned():
+    """A state seen many times has a continuous generator (OpenFABMAP keeps one image)."""
+    rng = np.random.default_rng(2)
+    Z = np.zeros((200, V), bool)
+    for i in range(200):
+        Z[i, sample(rng, i % 5)] = True
+    est = PosmdpEstimator(fm.train_chow_liu(Z), PosmdpConfig(p_new=0.05))
+    run(est, [0] * 30, rng)
+    s = int(np.argmax(est.frames))
+    g = est.places.dense()[s]
+    assert est.num_states <= 2 and est.frames[s] >= 25
+    # its own words are likely, more so than one view makes them; others are not
+    assert g[OBJECTS[0]].min() > 0.2 and g[OBJECTS[3]].max() < 0.05
+    assert g[OBJECTS[0]].mean() > est.places.g1[OBJECTS[0]].mean() + 0.1
+
+
+def test_recursive_bayes_keeps_an_ambiguous_view_where_the_motion_says_it_is(tree):
+    """Views mixing object 0's words and object 1's, right after the robot has been
+    seeing object 0 and, under this action, staying there: the learned transitions put
+    more belief on object 0's state than the fixed prior does, at every mix, and at the
+    most ambiguous one enough to matter."""
+    import copy
+    belief_in_0 = {}
+    for belief in ('standard', 'recursive'):
+        rng = np.random.default_rng(3)
+        est = PosmdpEstimator(tree, PosmdpConfig(belief=belief, p_new=0.05))
+        run(est, [1] * 10, rng, action=1)
+        run(est, [0] * 40, rng, action=0)          # under action 0, object 0 stays object 0
+        s0 = est.map_state
+        out = []
+        for k in range(21):                        # k of object 0's words, 20 - k of 1's
+            probe = copy.deepcopy(est)
+            mixed = np.r_[OBJECTS[0][:k], OBJECTS[1][:20 - k]]
+            out.append(probe.update(mixed, np.full(20, 0.5), np.full(20, 0.5), 0, 0)
+                       .belief[s0])
+        belief_in_0[belief] = np.array(out)
+    std, rec = belief_in_0['standard'], belief_in_0['recursive']
+    assert (rec >= std - 1e-9).all()
+    assert ((rec > 0.25) & (std < 0.05)).any()
+
+
+def test_the_location_term_tells_the_same_words_apart_by_where_they_are(tree):
+    """Two views with the same words, one in the left of the image and one in the right:
+    without positions they are one state, with them two."""
+    rng = np.random.default_rng(4)
+    made = {}
+    for location in (False, True):
+        est = PosmdpEstimator(tree, PosmdpConfig(location=location, p_new=0.2))
+        for k in range(20):
+            w = OBJECTS[2]
+            side = 0.15 if k % 2 == 0 else 0.85
+            u = np.clip(side + rng.normal(0, 0.02, 20), 0, 1)
+            est.update(w, u, np.full(20, 0.5), 0, 0)
+        made[location] = est.num_states
+    assert made[False] == 1 and made[True] == 2
+
+
+def test_a_broken_beam_is_never_the_state_of_a_clear_one(tree):
+    rng = np.random.default_rng(5)
+    est = PosmdpEstimator(tree, PosmdpConfig())
+    w = sample(rng, 0)
+    a = est.update(w, np.zeros(len(w)), np.zeros(len(w)), 0).state
+    b = est.update(w, np.zeros(len(w)), np.zeros(len(w)), 1)
+    assert b.created and b.state != a and est.h == [0, 1]
+
+
+def test_bad_frames_are_refused(tree):
+    est = PosmdpEstimator(tree)
+    with pytest.raises(ValueError, match='word ids'):
+        est.update([V + 3], [0.5], [0.5], 0)
+    with pytest.raises(ValueError, match='finite'):
+        est.update([1], [np.nan], [0.5], 0)
+    with pytest.raises(ValueError, match='Chow-Liu'):
+        PosmdpEstimator(None)
+    with pytest.raises(ValueError, match='training'):
+        PosmdpEstimator(tree, PosmdpConfig(new_place='sampled'))
+    with pytest.raises(ValueError):
+        PosmdpConfig(belief='magic')
+
+
+def test_scores_count_what_the_definitions_say():
+    # state 0: 3 frames of a, 1 of b; state 1: 2 of b; state 2: 2 of a
+    states = [0, 0, 0, 0, 1, 1, 2, 2]
+    labels = ['a', 'a', 'a', 'b', 'b', 'b', 'a', 'a']
+    s = scores(states, labels)
+    assert s['states'] == 3 and s['labels'] == 2
+    assert s['precision'] == pytest.approx((3 / 4 + 1 + 1) / 3)
+    assert s['recall'] == pytest.approx((3 / 5 + 2 / 3) / 2)
+    # pairs in one state: 6 + 1 + 1 = 8, of which share a label 3 + 1 + 1 = 5;
+    # pairs sharing a label: 10 + 3 = 13
+    assert s['pairwise_precision'] == pytest.approx(5 / 8)
+    assert s['pairwise_recall'] == pytest.approx(5 / 13)
+
+
+@pytest.mark.parametrize('choice', ['map', 'qmdp'])
+def test_the_learner_on_the_posmdp_goes_for_what_broke_the_beam(tree, choice):
+    """Object 0 in view: forward breaks the beam (object 4 comes into the gripper);
+    anything else turns to object 3. The SMDP on the MAP states learns forward."""
+    rng = np.random.default_rng(6)
+    cfg = LearnerConfig(policy='smdp', epsilon=0.3, seed=1, q_untried=0.0,
+                        action_choice=choice)
+    agent = posmdp_agent(default_primitives(), cfg, Goal('beam'), tree)
+
+    def view(obj):
+        w = sample(rng, obj)
+        return AppearanceObservation(0.0, w.astype(np.int32), rng.random(len(w)),
+                                     rng.random(len(w)), np.full(len(w), 0.05))
+    t = 0.0
+    for _ in range(40):
+        agent.reset_episode()
+        agent.step(t, view(0), False)
+        beam = agent.a_k == 0
+        agent.step(t + 1.0, view(4) if beam else view(3), beam)
+        t += 10.0
+    agent.cfg = LearnerConfig(policy='smdp', epsilon=0.0, q_untried=0.0, action_choice=choice)
+    agent.reset_episode()
+    assert agent.step(t, view(0), False).name == 'forward'
+    assert agent.model_size()[0] >= 3
