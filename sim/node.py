@@ -3,7 +3,9 @@
 Publishes ``camera/image_raw`` (rgb8) and ``camera/camera_info`` at ``camera_rate``,
 ``ir_bump`` (Range, INFRARED, fixed distance: -inf = beam broken, +inf = clear), ``odom``
 (dead-reckoned from the wheels, ``odom`` -> ``base_link``) and, when ``publish_clock``,
-``/clock`` (the node then owns time: other nodes run with ``use_sim_time``). Subscribes
+``/clock`` (the node then owns time: other nodes run with ``use_sim_time``), and with each
+image ``sim/view_label`` (ground truth for scoring only: what is in front of the camera, in a
+``std_msgs/Header``'s ``frame_id``; no learner subscribes to it). Subscribes
 ``cmd_vel``; stops the robot when no valid command has come for ``cmd_timeout`` seconds of
 simulated time, as real Pioneer drivers do, and refuses NaN or infinite commands with a
 counted, throttled warning.
@@ -25,6 +27,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, Range
+from std_msgs.msg import Header
 
 from smc_msg_bridge import qos
 from smc_msg_bridge.beam import beam_to_range
@@ -55,6 +58,9 @@ class SimNodeConfig:
     beam_topic: str = spec('ir_bump', 'topic of the IR beam (sensor_msgs/Range)')
     odom_topic: str = spec('odom', 'topic of the odometry')
     cmd_vel_topic: str = spec('cmd_vel', 'topic of the velocity commands')
+    view_label_topic: str = spec('sim/view_label', 'ground truth for scoring (Ch.7): per '
+                                 'image, std_msgs/Header with its stamp and, in frame_id, '
+                                 'what is in front of the camera')
 
     def __post_init__(self):
         validate_fields(self)
@@ -79,6 +85,7 @@ class SimNode(Node):
         self.pub_info = self.create_publisher(CameraInfo, c.camera_info_topic, qos.IMAGE_PUB)
         self.pub_beam = self.create_publisher(Range, c.beam_topic, qos.SENSOR_PUB)
         self.pub_odom = self.create_publisher(Odometry, c.odom_topic, qos.SENSOR_PUB)
+        self.pub_label = self.create_publisher(Header, c.view_label_topic, qos.SENSOR_PUB)
         self.pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK_PUB)
                           if c.publish_clock else None)
         self.create_subscription(Twist, c.cmd_vel_topic, self._on_cmd_vel, qos.COMMAND)
@@ -188,6 +195,7 @@ class SimNode(Node):
         img = self.world.render()
         self.pub_image.publish(array_to_image(img, 'rgb8', stamp, self.cfg.camera_frame))
         self.pub_info.publish(self.camera_info(stamp))
+        self.pub_label.publish(Header(stamp=stamp, frame_id=self.world.view_label()))
         self.frames += 1
 
     def camera_info(self, stamp) -> CameraInfo:

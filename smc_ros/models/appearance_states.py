@@ -54,7 +54,7 @@ class AppearanceStateConfig:
     sigma_min: float = spec(0.05, 'smallest spread a feature is matched with (normalised)',
                             1e-4, 1.0)
     m_min: int = spec(3, 'sightings before a feature may be pruned as unstable', 1, 1000)
-    persistence: float = spec(0.3, 'share of its state\'s visits since it joined a feature '
+    persistence: float = spec(0.3, "share of its state's visits since it joined a feature "
                               'must be matched in, once the state was visited m_min times '
                               'since; else it is pruned (0: never)', 0.0, 1.0)
     score: str = spec('overlap', 'how the best state is chosen among those with T_matches '

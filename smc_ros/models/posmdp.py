@@ -89,15 +89,15 @@ class PosmdpConfig:
                         0.0, 1e6)
     new_place: str = spec('mean_field', 'the new-state likelihood: mean_field or sampled',
                           choices=('mean_field', 'sampled'))
-    location: bool = spec(False, 'add the words\' image positions to the likelihood')
+    location: bool = spec(False, "add the words' image positions to the likelihood")
     location_weight: float = spec(0.8, 'location: weight w of the Gaussian against uniform',
                                   0.0, 1.0)
     location_sigma: float = spec(0.05, 'location: sigma0, the least position spread '
                                  '(normalised)', 1e-4, 1.0)
-    location_cap: float = spec(5.0, 'location: bound on one word\'s log-ratio', 0.0, 100.0)
+    location_cap: float = spec(5.0, "location: bound on one word's log-ratio", 0.0, 100.0)
     assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
                                    'this belief', 0.0, 1.0)
-    predict_floor: float = spec(1e-3, 'recursive: belief below which a state\'s mass is '
+    predict_floor: float = spec(1e-3, "recursive: belief below which a state's mass is "
                                 'not pushed through T', 0.0, 1.0)
     pzge: float = spec(0.39, 'FAB-MAP detector P(z = 1 | e = 1)', 1e-6, 1.0 - 1e-6)
     pzgne: float = spec(0.02, 'FAB-MAP detector P(z = 1 | e = 0): the chance a word is seen '
@@ -213,12 +213,12 @@ class PosmdpEstimator:
         else:
             l_new = new_place_mean_field(t0, t1, self.tree)
         n = self.num_states
-        l = self.places.loglik_words(present) if n else np.zeros(0)
+        ll = self.places.loglik_words(present) if n else np.zeros(0)
         if cfg.location and n and len(present):
-            l = l + self.location_term(present, xy)
+            ll = ll + self.location_term(present, xy)
         if n:
-            l = np.where(np.asarray(self.h) == h, l, -np.inf)
-        return l, l_new
+            ll = np.where(np.asarray(self.h) == h, ll, -np.inf)
+        return ll, l_new
 
     def location_term(self, present, xy):
         """sum over present words seen at s of r_sq * clip(log(w N / U + 1 - w)), with
@@ -306,10 +306,10 @@ class PosmdpEstimator:
         h = int(bool(h))
         present, inverse = np.unique(words, return_inverse=True)
         xy = [xy_all[inverse == k] for k in range(len(present))]
-        l, l_new = self.loglik(present, xy, h)
+        ll, l_new = self.loglik(present, xy, h)
         prior, prior_new = self.prior(action, t)
         with np.errstate(divide='ignore'):
-            logp = np.concatenate([[l_new + math.log(prior_new)], l + np.log(prior)])
+            logp = np.concatenate([[l_new + math.log(prior_new)], ll + np.log(prior)])
         logp -= logp.max()
         post = np.exp(logp)
         post /= post.sum()

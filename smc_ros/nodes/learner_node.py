@@ -21,6 +21,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -63,6 +64,9 @@ class LearnerNodeConfig:
                             5.0)
     stamp_tolerance: float = spec(0.5, 'refuse inputs stamped more than this ahead of the '
                                   'node clock (s)', 0.0, 60.0)
+    vocabulary: str = spec('', 'vocabulary file (.npz) perception quantises with: needed by '
+                           'learner.model posmdp (its Chow-Liu tree) and by appearance with '
+                           'learner.t_i < 1')
 
     def __post_init__(self):
         validate_fields(self)
@@ -84,8 +88,13 @@ class LearnerNode(Node):
             self.policy = HoldRandomPrimitive(primitives, c.hold_min, c.hold_max,
                                               self.lcfg.seed)
         else:
+            vocabulary = None
+            if self.ncfg.vocabulary:
+                from smc_ros.perception.appearance import VocabularyFile
+                vocabulary = VocabularyFile.load(self.ncfg.vocabulary)
             self.agent, self.store = open_learner(primitives, self.lcfg, self.goal,
-                                                  self.ncfg.model_path or None)
+                                                  self.ncfg.model_path or None,
+                                                  vocabulary=vocabulary)
         self.watchdog = InputWatchdog(('observation', 'ir_bump'), c.input_timeout)
         self.gate = StaleGate(self.watchdog, self.agent)
         self.sync = BeamSync(self.ncfg.beam_slop, max_age=c.input_timeout)
@@ -93,11 +102,11 @@ class LearnerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticStatus, 'smc/status', qos.SENSOR_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_graph = self.create_publisher(MarkerArray, 'smc/graph', GRAPH_QOS)
-        # the appearance model learns on perception's words, the others on its components
-        self._parse = cloud_to_appearance if self.lcfg.model == 'appearance' else \
-            cloud_to_observation
-        self.create_subscription(PointCloud2, 'smc/words' if self.lcfg.model == 'appearance'
-                                 else 'smc/observation', self._on_observation, qos.SENSOR_SUB)
+        # the appearance models learn on perception's words, the others on its components
+        on_words = self.lcfg.model in ('appearance', 'posmdp')
+        self._parse = cloud_to_appearance if on_words else cloud_to_observation
+        self.create_subscription(PointCloud2, 'smc/words' if on_words else 'smc/observation',
+                                 self._on_observation, qos.SENSOR_SUB)
         self.create_subscription(Range, 'ir_bump', self._on_beam, qos.SENSOR_SUB)
         self.create_timer(1.0 / c.rate, self._tick)
         self.create_timer(1.0 / self.ncfg.graph_rate, self._publish_graph)
@@ -209,6 +218,12 @@ class LearnerNode(Node):
             else:
                 s = a.current_state
                 value = a.values()[s] if s is not None else None
+            est = getattr(getattr(a, 'graph', None), 'estimator', None)
+            if est is not None and len(est.belief):    # posmdp: the MAP state's belief
+                top = np.argsort(est.belief)[::-1][:3]
+                fields.update(map_belief=f'{est.belief[est.map_state]:.3f}',
+                              belief_top=' '.join(f'{int(k)}:{est.belief[k]:.3f}'
+                                                  for k in top))
             fields.update(state=s if s is not None else '-', states=n_states,
                           links=n_links, epochs=a.epochs,
                           value=f'{value:.4f}' if value is not None else '-',

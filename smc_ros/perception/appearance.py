@@ -67,6 +67,22 @@ class AppearanceExtractor:
         return kps, desc
 
 
+@dataclass
+class VocabularyFile:
+    """What a learner needs of a vocabulary file: its ``words``, the Chow-Liu ``tree``
+    (None if the file has none) and the training BoWs (None if absent); no detector."""
+
+    words: np.ndarray
+    tree: object
+    training_bows: object
+
+    @classmethod
+    def load(cls, path) -> 'VocabularyFile':
+        data = bow.load_vocabulary(path)
+        return cls(data['words'], ChowLiuTree.from_arrays(data) if 'cl_parent' in data
+                   else None, data.get('training_bows'))
+
+
 class AppearancePerception:
     """Image -> AppearanceObservation, with a vocabulary loaded from a file."""
 

@@ -37,14 +37,15 @@ class FastPath:
             self.world.close()
             self.world = self._world(arena)
         self._appearance = None
-        if stage.learner.model == 'appearance':
+        if stage.learner.model in ('appearance', 'posmdp'):
             from ..perception.appearance import AppearancePerception
             if not job.vocabulary:
-                raise ValueError('learner.model appearance needs a vocabulary file')
+                raise ValueError(f'learner.model {stage.learner.model} needs a vocabulary '
+                                 f'file')
             self._appearance = AppearancePerception(job.vocabulary)
         self.agent, self._store = open_learner(
             self.primitives, stage.learner, stage.goal, model_path,
-            words=self._appearance.words if self._appearance is not None else None)
+            vocabulary=self._appearance)
 
     def end_stage(self) -> None:
         if self._store is not None:

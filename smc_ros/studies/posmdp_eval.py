@@ -18,8 +18,8 @@ frame-level precision and recall (pairs of frames in one state that share a labe
 pairs in one state / pairs sharing a label) as a check that does not depend on the mapping.
 """
 
-from dataclasses import asdict, dataclass, replace
 import csv
+from dataclasses import asdict, dataclass, replace
 import json
 import math
 import os

@@ -26,26 +26,27 @@ from ..models.agent import LearnerConfig
 from ..models.planner import Goal
 
 STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap',
-           'ch6-appearance', 'ch6-sweep')
+           'ch6-appearance', 'ch6-sweep', 'ch7-posmdp')
 GOAL_STUDY1 = Goal('beam')
 GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
 GOAL_STUDY3 = Goal('avoid', reward=-1.0)
 GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3,
          'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1,
-         'ch6-appearance': GOAL_STUDY1, 'ch6-sweep': GOAL_STUDY1}
+         'ch6-appearance': GOAL_STUDY1, 'ch6-sweep': GOAL_STUDY1, 'ch7-posmdp': GOAL_STUDY1}
 POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             'ch4-study2': ('smdp_fresh', 'smdp_reused'),
             'ch4-study3': ('smdp', 'random'),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped'),
             'ch6-appearance': ('smdp', 'qlearning', 'random'),
+            'ch7-posmdp': ('smdp', 'random'),
             # Table 6.1: every (T_I, T_matches, v) of three values each, one job per setting;
             # T_matches 2, 3, 5, not 3, 5, 10: a view of the natural arena has ~15 features
             # (median; 5 at the 10th percentile), so 10 matches would make most frames new
             'ch6-sweep': tuple(f'TI{ti}-Tm{tm}-v{v}' for ti in (1.0, 0.8, 0.6)
                                for tm in (2, 3, 5) for v in (0.0004, 0.0025, 0.01))}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
-          'ch6-appearance': 'natural', 'ch6-sweep': 'natural'}
+          'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
@@ -181,6 +182,9 @@ def stages_of(job: Job, prefix: str = '') -> list:
                       arena='multi_object_cyan', runs=first)]
     if k == 'ch6-appearance':      # appearance states in the natural arena, beam goal
         cfg = replace(base, policy=job.policy, model='appearance')
+        return [Stage(job.policy, GOAL_STUDY1, cfg)]
+    if k == 'ch7-posmdp':          # the POSMDP's MAP states in the natural arena, beam goal
+        cfg = replace(base, policy=job.policy, model='posmdp')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]
     if k == 'ch6-sweep':           # the SMDP on appearance states at one setting
         ti, tm, v = (x[2:] if x.startswith(('TI', 'Tm')) else x[1:]

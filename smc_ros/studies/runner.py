@@ -15,6 +15,8 @@
 * ``ch6-appearance``: the beam goal in the ``natural`` arena on appearance states
   (``smdp``, ``qlearning``, ``random``); a vocabulary is trained first into
   ``out_dir/vocabulary.npz`` from views no run uses, unless one is given.
+* ``ch7-posmdp``: the same goal and arena, the SMDP acting on the POSMDP's MAP state
+  (``learner.model: posmdp``) against random on the same states.
 
 A study is a list of independent :class:`~.protocol.Job` s (one per seed and policy), so where
 they run changes nothing in what they compute: the rows are sorted the same way and written
@@ -135,7 +137,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     os.makedirs(out_dir, exist_ok=True)
     overrides = tuple(sorted((learner or {}).items()))
     check_pretrained(study_name, pretrained, seeds, first_seed)
-    if study_name.startswith('ch6') and not vocabulary:
+    if study_name.startswith(('ch6', 'ch7')) and not vocabulary:
         vocabulary = os.path.join(out_dir, 'vocabulary.npz')
         if not os.path.exists(vocabulary):        # views of the arena no study run uses
             from .vocabulary import train_from_arena

@@ -141,6 +141,20 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             rnd['median_time_runs_last5_s'],
             'reached_last5': sm['reached_last5'],
             'reached_last5_at_least_0.70': sm['reached_last5'] >= 0.70}
+    if study_name == 'ch7-posmdp' and {'smdp', 'random'} <= set(out['policies']):
+        sm, rnd = out['policies']['smdp'], out['policies']['random']
+        out['criteria'] = {
+            'late_median_s': {'smdp': sm['median_time_runs_last5_s'],
+                              'random': rnd['median_time_runs_last5_s']},
+            'late_mean_s': {p: float(np.mean([r.time_to_goal_s for r in rows
+                                              if r.policy == p and r.run > study.runs - 5]))
+                            for p in ('smdp', 'random')},
+            'reached_last5': {'smdp': sm['reached_last5'], 'random': rnd['reached_last5']},
+            'late_mean_below_random': bool(
+                np.mean([r.time_to_goal_s for r in rows
+                         if r.policy == 'smdp' and r.run > study.runs - 5]) <
+                np.mean([r.time_to_goal_s for r in rows
+                         if r.policy == 'random' and r.run > study.runs - 5]))}
     if study_name == 'ch4-study3' and {'smdp', 'random'} <= set(out['policies']):
         s, rnd = out['policies']['smdp'], out['policies']['random']
         out['criteria'] = {

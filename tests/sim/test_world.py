@@ -117,6 +117,27 @@ def test_the_camera_sees_the_red_marker_where_it_is(world):
     assert cols.mean() < 80          # marker to the left (y > 0) appears left of centre
 
 
+def test_the_view_label_names_what_is_in_front_of_the_camera():
+    """Ground truth for Ch.7's scores: a big object close ahead is the label; with nothing
+    near, the wall ahead and which third of it (wall 0 is +x, its thirds along y)."""
+    w = PioneerWorld(WorldConfig(arena='natural'))
+    try:
+        far = {'marker': (-1.5, -1.5), 'crate': (-1.5, 1.5), 'drum': (1.5, -1.5),
+               'panel': (-1.0, 0.0)}
+        _, info = w.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
+                                           'objects': {**far, 'crate': (0.6, 0.0)}})
+        assert info['view_label'] == 'crate'
+        _, info = w.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0), 'objects': far})
+        assert info['view_label'] == 'wall_0/1'
+        _, info = w.reset(seed=0, options={'robot_pose': (0.0, 1.2, 0.0), 'objects': far})
+        assert info['view_label'] == 'wall_0/2'
+        _, info = w.reset(seed=0, options={'robot_pose': (0.0, 0.0, math.pi / 2),
+                                           'objects': far})
+        assert info['view_label'] == 'wall_2/1'
+    finally:
+        w.close()
+
+
 @pytest.mark.parametrize('arena', ['single_object', 'multi_object', 'natural'])
 def test_every_arena_builds_and_renders(arena):
     w = PioneerWorld(WorldConfig(arena=arena))

@@ -1,0 +1,91 @@
+"""Ch.7 offline and in the loop: a bag with ground truth recorded from the simulated robot,
+the estimators scored on it by the command a user runs, and the ch7 study."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from smc_ros.cli import main
+
+
+@pytest.fixture(scope='module')
+def vocabulary(tmp_path_factory):
+    from smc_ros.studies.vocabulary import train_from_arena
+    path = str(tmp_path_factory.mktemp('vocab') / 'vocabulary.npz')
+    train_from_arena(path, n_images=6, n_words=96)
+    return path
+
+
+def test_a_recorded_bag_carries_a_label_per_frame_and_the_robots_topics(tmp_path,
+                                                                        vocabulary):
+    from smc_msg_bridge.bag import read
+    from smc_ros.studies.posmdp_eval import LABEL_TOPIC, read_frames
+    bag = str(tmp_path / 'bag')
+    assert main(['posmdp', 'record', '--out', bag, '--vocabulary', vocabulary,
+                 '--seed', '3', '--duration', '6']) == 0
+    topics = {}
+    for topic, msgtype, _, _ in read(bag):
+        topics[topic] = msgtype
+    assert topics[LABEL_TOPIC] == 'std_msgs/msg/Header'
+    assert {'/camera/image_raw', '/ir_bump', '/odom', '/cmd_vel', '/clock'} <= set(topics)
+    frames = read_frames(bag, vocabulary)
+    assert len(frames) == 60 and len(frames.labels) == 60
+    assert all(lab.startswith(('wall_', 'marker', 'crate', 'drum', 'panel'))
+               for lab in frames.labels)
+    assert (frames.action[1:] >= 0).all()          # a command came before every frame
+    # a bag is never overwritten
+    assert main(['posmdp', 'record', '--out', bag, '--vocabulary', vocabulary,
+                 '--duration', '1']) == 1
+
+
+def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabulary):
+    bags = []
+    for seed in (1, 2):
+        bag = str(tmp_path / f'bag{seed}')
+        assert main(['posmdp', 'record', '--out', bag, '--vocabulary', vocabulary,
+                     '--seed', str(seed), '--duration', '8']) == 0
+        bags.append(bag)
+    out = tmp_path / 'eval'
+    assert main(['posmdp', 'evaluate', *bags, '--vocabulary', vocabulary, '--out', str(out),
+                 '--workers', '2']) == 0
+    with open(out / 'conditions.csv') as f:
+        rows = list(csv.DictReader(f))
+    names = {r['condition'] for r in rows}
+    assert {'standard-mean_field-p0.1', 'recursive-mean_field-p0.1',
+            'standard+loc-sampled-p0.1', 'recursive+loc-mean_field-p0.1',
+            'recursive-mean_field-p0.9'} <= names
+    assert len(rows) == 2 * len(names)
+    for r in rows:
+        assert 0.0 < float(r['precision']) <= 1.0 and 0.0 < float(r['recall']) <= 1.0
+        assert int(r['frames']) == 80 and int(r['states']) >= 1
+    summary = json.loads((out / 'summary.json').read_text())
+    assert 'recursive_ge_standard_mean_field' in summary['criteria']
+    assert 'states_within_twice_the_labels' in summary['criteria']
+    assert (out / 'precision_recall.png').stat().st_size > 10_000
+    assert (out / 'p_new.png').stat().st_size > 10_000
+
+
+def test_a_bag_without_labels_is_refused_with_the_reason(tmp_path, vocabulary):
+    from smc_msg_bridge.bag import BagError
+    from smc_ros.studies.posmdp_eval import read_frames
+    with pytest.raises(BagError):
+        read_frames(str(tmp_path / 'nothing-here'), vocabulary)
+    assert main(['posmdp', 'evaluate', str(tmp_path / 'nothing-here'), '--vocabulary',
+                 vocabulary, '--out', str(tmp_path / 'o')]) == 1
+
+
+def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabulary):
+    from smc_ros.studies.protocol import StudyConfig
+    from smc_ros.studies.runner import run_study
+    out = tmp_path / 'ch7'
+    summary = run_study('ch7-posmdp', 1, str(out),
+                        StudyConfig(runs=2, time_limit=6.0, arena='natural'), workers=2,
+                        vocabulary=vocabulary)
+    with open(out / 'runs.csv') as f:
+        rows = list(csv.DictReader(f))
+    assert {r['policy'] for r in rows} == {'smdp', 'random'} and len(rows) == 4
+    assert all(int(r['states']) >= 1 for r in rows)
+    assert 'late_mean_below_random' in summary['criteria']
+    assert os.path.exists(out / 'learning_curves.png')
