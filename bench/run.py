@@ -7,7 +7,8 @@ a per-element Python conversion; value iteration and decision latency; quantisat
 likelihoods (dense, sparse, the inverted index at M = 5,000 and 100,000 places), adding a
 place and updating a state against rebuilding the index, memory per place; Chow-Liu
 training time and peak memory, dense and pruned; distributed decisions (Ch.5: 6 components
-of 500 states).
+of 500 states); appearance-state matching (Ch.6) and the POSMDP update (Ch.7) at 500
+states against perceiving the frame.
 
 ``python bench/run.py likelihood chow_liu`` runs only the named parts.
 """
@@ -468,12 +469,135 @@ def bench_perception():
         'colour only', t_colour / t_full)
 
 
+def natural_frames(perc, n, seed=0):
+    """``n`` perceived frames of the natural arena at the studies' 160x120, one every 5
+    steps of random driving, restarting from a new pose every 200 steps."""
+    from smc_ros.models.exploration import default_primitives
+    from smc_sim import PioneerWorld, WorldConfig
+    prims = default_primitives()
+    rng = np.random.default_rng(seed)
+    w = PioneerWorld(WorldConfig(arena='natural'))
+    out, k, p = [], 0, prims[0]
+    obs, _ = w.reset(seed=seed)
+    while len(out) < n:
+        if k % 200 == 0:
+            obs, _ = w.reset(seed=seed + k)
+        if k % 15 == 0:
+            p = prims[rng.integers(len(prims))]
+        if k % 5 == 0:
+            out.append(perc.observe(obs['image'], 0.1 * k))
+        obs, *_ = w.step((p.v, p.omega))
+        k += 1
+    w.close()
+    return out
+
+
+def bench_states():
+    """Ch.6 and Ch.7 per frame at 500 states, against perceiving the frame: matching a
+    frame's features against 500 appearance states; the full POSMDP update (likelihood by
+    the inverted index, recursive prior, belief, open set, generator update) with and
+    without the location term, and with the dense likelihood as its baseline."""
+    import copy
+    import tempfile
+    from dataclasses import replace
+
+    from smc_ros.models.appearance_states import AppearanceGraph, AppearanceStateConfig
+    from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator
+    from smc_ros.perception import fabmap as fm
+    from smc_ros.perception.appearance import AppearancePerception
+    from smc_ros.studies.vocabulary import train_from_arena
+    with tempfile.TemporaryDirectory() as tmp:
+        path = f'{tmp}/vocab.npz'
+        train_from_arena(path, n_images=60, n_words=500)
+        perc = AppearancePerception(path)
+    frames = natural_frames(perc, 700)
+    build, probe = frames[:600], frames[600:]
+    from smc_sim import PioneerWorld, WorldConfig
+    w = PioneerWorld(WorldConfig(arena='natural'))
+    images = []
+    for k in range(20):
+        obs, _ = w.reset(seed=100 + k)
+        images.append(obs['image'])
+    w.close()
+    t_perceive = best_of(lambda: [perc.observe(im) for im in images], 3) / len(images)
+    row('perceive one 160x120 frame (MSER, ORB, words)', t_perceive * 1e3, 'ms')
+
+    # Ch.6: 500 states, made by forcing every built frame new, then the default rule
+    cfg = AppearanceStateConfig()
+    g = AppearanceGraph(('a', 'b', 'c', 'd'), replace(cfg, t_matches=1000))
+    for o in build:
+        if g.num_states >= 500:
+            break
+        g.state_for(o, 0)
+    g.cfg = cfg
+    n_states = g.num_states
+
+    def match():
+        gg = copy.deepcopy(g)
+        t0 = time.perf_counter()
+        for o in probe:
+            gg.state_for(o, 0)
+        return (time.perf_counter() - t0) / len(probe)
+    t_match = min(match() for _ in range(3))
+    row(f'appearance states: match a frame against {n_states}', t_match * 1e3, 'ms',
+        'perceiving it', t_match / t_perceive)
+
+    # Ch.7: 500 states seen several times each (continuous generators), belief spread
+    def estimator(c):
+        est = PosmdpEstimator(perc.tree, c, perc.training_bows, 4)
+        for o in build[:500]:
+            s = est._new_state(*_present(o), 0)
+            est.belief = np.full(est.num_states, 1.0 / est.num_states)
+        for i, o in enumerate(build):
+            present, xy = _present(o)
+            s = i % 500
+            est.places.observe(s, present)
+            est.positions.update(s, present, np.array([x[0] for x in xy]))
+            est.frames[s] += 1
+            est._counts[(s, 0)] = {s: 10, (s + 1) % 500: 1}
+            est._totals[(s, 0)] = 11
+        est.map_state = 0
+        return est
+
+    def update(est):
+        e = copy.deepcopy(est)
+        t0 = time.perf_counter()
+        for i, o in enumerate(probe):
+            e.update(o.words, o.u, o.v, 0, i % 4, 0.1 * i)
+        return (time.perf_counter() - t0) / len(probe)
+    base = PosmdpConfig(belief='recursive')
+    for label, c in (('recursive', base), ('recursive + location', replace(base, location=True))):
+        est = estimator(c)
+        t = min(update(est) for _ in range(3))
+        row(f'posmdp update at {est.num_states} states, {label}', t * 1e3, 'ms',
+            'perceiving the frame', t / t_perceive)
+    # baseline: the same likelihood computed densely over the M x V generators
+    est = estimator(base)
+    G = est.places.dense()
+    t0s = []
+    for o in probe:
+        z = np.zeros(est.v, bool)
+        z[o.words] = True
+        t0s.append(fm.query_terms(z, est.tree, base.pzge, base.pzgne))
+    t_dense = best_of(lambda: [fm.loglik_dense(a, b, G) for a, b in t0s], 3) / len(probe)
+    t_inv = best_of(lambda: [est.places.loglik_words(np.unique(o.words)) for o in probe],
+                    3) / len(probe)
+    row('posmdp likelihood of 500 states, inverted index', t_inv * 1e3, 'ms',
+        'dense (FabMap1)', t_inv / t_dense)
+
+
+def _present(o):
+    present, inverse = np.unique(np.asarray(o.words, np.int64), return_inverse=True)
+    xy = np.column_stack([o.u, o.v]).astype(np.float64)
+    return present, [xy[inverse == k] for k in range(len(present))]
+
+
 def main():
     print('smc_ros bench: world, bridge, transport, planner, decisions, bag of words',
           flush=True)
     parts = (bench_world, bench_bridge, bench_transport, bench_planner, bench_decision,
              bench_distributed_decision, bench_quantise, bench_likelihood, bench_chow_liu,
-             bench_perception)
+             bench_perception, bench_states)
     chosen = [p for p in parts if not sys.argv[1:] or p.__name__[6:] in sys.argv[1:]]
     for part in chosen:
         print(f'  running {part.__name__} ...', flush=True)

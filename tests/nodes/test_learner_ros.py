@@ -180,3 +180,46 @@ def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
         t += 0.2
     f = _fields(statuses[-1])
     assert int(f['states']) == 3 and int(f['epochs']) >= 10
+
+
+@pytest.mark.parametrize('model', ['appearance', 'posmdp'])
+def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node, probe,
+                                                                     tmp_path, model):
+    """Ch.6/7 live: the sim's camera at 15 Hz in the natural arena, perception making words,
+    the learner on them: every image the camera sent is decided on, nothing dropped."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import Image
+
+    from smc_msg_bridge import qos
+    from smc_ros.perception.observation import stamp_seconds
+    from smc_ros.studies.vocabulary import train_from_arena
+    vocabulary = str(tmp_path / 'vocabulary.npz')
+    train_from_arena(vocabulary, n_images=20, n_words=300)
+    images, statuses, perception = [], [], []
+    probe.create_subscription(
+        Image, 'camera/image_raw',
+        lambda m: images.append(stamp_seconds(m.header.stamp.sec, m.header.stamp.nanosec)),
+        qos.image_sub('reliable', 5))
+    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append, qos.SENSOR_SUB)
+    probe.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda a: perception.extend(s for s in a.status if 'perception' in s.name), 10)
+    start_node('smc_sim.node', '-p', 'sim_node:world.arena:=natural', '-p',
+               'sim_node:camera_rate:=15.0', '-p', 'sim_node:real_time_factor:=1.0')
+    start_node('smc_ros.nodes.perception_node', '-p', 'perception_node:mode:=appearance',
+               '-p', f'perception_node:vocabulary:={vocabulary}')
+    start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:learner.model:={model}',
+               '-p', f'learner_node:vocabulary:={vocabulary}')
+    probe.spin_until(lambda: len(statuses) >= 15, 60, 'the learner deciding')
+    probe.spin_for(8.0)
+    decided = {_fields(s)['stamp'] for s in statuses}
+    first = float(_fields(statuses[0])['stamp']) + 0.5
+    last = float(_fields(statuses[-1])['stamp']) - 0.5
+    window = [t for t in images if first <= t <= last]
+    assert len(window) >= 15 * 5                          # 15 Hz for at least 5 s
+    missed = [t for t in window if f'{t:.3f}' not in decided]
+    assert len(missed) <= len(window) // 100, f'{len(missed)} of {len(window)} not decided'
+    f = _fields(statuses[-1])
+    assert f['dropped'] == '0' and f['unpaired'] == '0'
+    p = _fields(perception[-1])
+    assert p['dropped'] == '0' and p['lost'] == '0'
