@@ -498,8 +498,8 @@ def bench_states():
     the inverted index, recursive prior, belief, open set, generator update) with and
     without the location term, and with the dense likelihood as its baseline."""
     import copy
-    import tempfile
     from dataclasses import replace
+    import tempfile
 
     from smc_ros.models.appearance_states import AppearanceGraph, AppearanceStateConfig
     from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator
