@@ -18,8 +18,11 @@ The same seed gives the same run: ``reset`` rebuilds the simulation from nothing
 solver state survives from an earlier episode. No ROS here: ``sim/node.py`` wraps the world.
 """
 
+import contextlib
 from dataclasses import dataclass, field, fields
 import math
+import os
+import sys
 import tempfile
 
 import numpy as np
@@ -59,6 +62,22 @@ def validate_fields(obj) -> None:
                 raise ValueError(f'{f.name} must be finite, got {value!r}')
             if (lo is not None and item < lo) or (hi is not None and item > hi):
                 raise ValueError(f'{f.name} must be in [{lo}, {hi}], got {value!r}')
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 to /dev/null for the duration (C code printing there would
+    corrupt a command's JSON on stdout)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
 
 
 @dataclass(frozen=True)
@@ -119,7 +138,8 @@ class PioneerWorld:
         self.config = config
         self.layout = arenas.layout(config.arena, config.arena_size)
         self._texture_dir = tempfile.TemporaryDirectory(prefix='smc_sim_tex_')
-        self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        with _quiet_stdout():           # pybullet prints 'argv[0]=' to fd 1 on connect
+            self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._dt = 1.0 / config.physics_hz
         self._steps_per_control = max(1, round(config.control_dt / self._dt))
         self._projection = self._client.computeProjectionMatrixFOV(
