@@ -387,7 +387,8 @@ def write_results(rows, out_dir, log=print) -> dict:
 
 def plot_results(rows, means, out_dir):
     """precision_recall.png: mean P and R per condition (bars, the bags as dots);
-    p_new.png: P, R and states against p_new for standard and recursive Bayes."""
+    p_new.png: P, R and states against p_new for standard and recursive Bayes;
+    pr_curve.png: precision against recall as p_new varies, one curve per prior."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -430,6 +431,24 @@ def plot_results(rows, means, out_dir):
     axes[2].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'p_new.png'), dpi=110)
+    plt.close(fig)
+    # the trade-off p_new sets, one curve per prior: a curve above and right of another
+    # is better at every setting, whatever the number of states
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for belief, style in (('standard', 'o--'), ('recursive', 's-')):
+        pts = sorted((float(n.rsplit('-p', 1)[1]), means[n]) for n in means
+                     if n.startswith(f'{belief}-mean_field-p'))
+        ax.plot([m['recall'] for _, m in pts], [m['precision'] for _, m in pts], style,
+                label=belief)
+        for p_new, m in pts:
+            ax.annotate(f'{p_new:g} ({m["states"]:.0f})', (m['recall'], m['precision']),
+                        fontsize=7, xytext=(3, 3), textcoords='offset points')
+    ax.set_xlabel('mean recall per label')
+    ax.set_ylabel('mean precision per state')
+    ax.set_title('precision-recall over p_new (states)')
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, 'pr_curve.png'), dpi=110)
     plt.close(fig)
 
 
