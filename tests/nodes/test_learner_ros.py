@@ -221,5 +221,8 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     assert len(missed) <= len(window) // 100, f'{len(missed)} of {len(window)} not decided'
     f = _fields(statuses[-1])
     assert f['dropped'] == '0' and f['unpaired'] == '0'
+    if model == 'posmdp':              # the MAP state and the belief, legible in the status
+        top = f['belief_top'].split()
+        assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
     p = _fields(perception[-1])
     assert p['dropped'] == '0' and p['lost'] == '0'
