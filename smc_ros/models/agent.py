@@ -84,9 +84,9 @@ class LearnerConfig:
                           choices=('none', 'best'))
     t_i: float = spec(1.0, 'appearance: category similarity threshold T_I (1 = the same '
                       'word only)', 0.0, 1.0)
-    t_matches: int = spec(3, 'appearance: feature matches an observation needs to be a '
+    t_matches: int = spec(2, 'appearance: feature matches an observation needs to be a '
                           'known state', 1, 1000)
-    v_feature: float = spec(0.0025, 'appearance: position variance above which a feature is '
+    v_feature: float = spec(0.01, 'appearance: position variance above which a feature is '
                             'unstable (normalised units^2)', 1e-8, 1.0)
     belief: str = spec('recursive', 'posmdp: prior of the state estimate, standard (fixed), '
                        'recursive (through the learned transitions) or duration',

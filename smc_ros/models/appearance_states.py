@@ -46,9 +46,9 @@ from .experience_graph import ExperienceGraph
 class AppearanceStateConfig:
     t_i: float = spec(1.0, 'category similarity threshold T_I (1 = the same word only)',
                       0.0, 1.0)
-    t_matches: int = spec(3, 'feature matches an observation needs to be a known state',
+    t_matches: int = spec(2, 'feature matches an observation needs to be a known state',
                           1, 1000)
-    v: float = spec(0.0025, 'position variance above which a feature is unstable '
+    v: float = spec(0.01, 'position variance above which a feature is unstable '
                     '(normalised units^2)', 1e-8, 1.0)
     kappa: float = spec(2.5, 'match radius in standard deviations of the feature', 0.1, 100.0)
     sigma_min: float = spec(0.05, 'smallest spread a feature is matched with (normalised)',
