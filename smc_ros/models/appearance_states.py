@@ -130,6 +130,7 @@ class AppearanceGraph(ExperienceGraph):
         self._dead = 0                     # pruned features still in the category index
         self._visits = []                  # each state's assignments
         self._live = []                    # each state's live features
+        self._dirty_f, self._dirty_s = set(), set()   # changed since the model file's commit
         self._by_cat = {}                  # category -> list of feature ids
         self._h = []                       # each state's beam
 
@@ -154,6 +155,7 @@ class AppearanceGraph(ExperienceGraph):
         self._mean[ids], self._m2[ids], self._n[ids], self._alive[ids] = xy, 0.0, 1, True
         self._born[ids] = self._visits[s]
         self._live[s] += k
+        self._dirty_f.update(ids.tolist())
         self.num_features += k
         for f, c in zip(ids.tolist(), cats.tolist()):
             self._by_cat.setdefault(c, []).append(f)
@@ -164,6 +166,7 @@ class AppearanceGraph(ExperienceGraph):
         if not len(ids):
             return
         self._alive[ids] = False
+        self._dirty_f.update(ids.tolist())
         for st in self._fs[ids].tolist():
             self._live[st] -= 1
         self._dead += len(ids)
@@ -256,6 +259,8 @@ class AppearanceGraph(ExperienceGraph):
         i = np.asarray([p[0] for p in pairs])
         j = np.asarray([p[1] for p in pairs])
         self._visits[s] += 1
+        self._dirty_s.add(s)
+        self._dirty_f.update(j.tolist())
         self._n[j] += 1
         delta = xy[i] - self._mean[j]
         self._mean[j] += delta / self._n[j][:, None]
@@ -291,14 +296,68 @@ class AppearanceGraph(ExperienceGraph):
         h = np.fromiter((p.h for p in self.prototypes), int, m)
         return v, np.full(m, math.nan), np.full(m, math.nan), h
 
+    # --- the model file ------------------------------------------------------------------
+
+    def store_rows(self) -> tuple:
+        """(feature rows, visit rows) changed since :meth:`stored` (the model store writes
+        them with each epoch)."""
+        ids = sorted(self._dirty_f)
+        feats = [(f, int(self._fs[f]), int(self._fc[f]), float(self._mean[f, 0]),
+                  float(self._mean[f, 1]), float(self._m2[f, 0]), float(self._m2[f, 1]),
+                  int(self._n[f]), int(self._alive[f]), int(self._born[f])) for f in ids]
+        return feats, [(s, int(self._visits[s])) for s in sorted(self._dirty_s)]
+
+    def stored(self):
+        self._dirty_f.clear()
+        self._dirty_s.clear()
+
+    @classmethod
+    def from_store(cls, actions, config, similarity, graph, features, visits):
+        """The graph a model file held: ``graph`` its states and links (an
+        ExperienceGraph), ``features`` and ``visits`` from ModelStore.read_features."""
+        g = cls(actions, config, similarity)
+        for p in graph.prototypes:
+            g.add_state(AppearanceState(int(p.h), [], v=int(p.v)))
+        k = len(features)
+        g._grow(k)
+        if k:
+            arr = np.asarray(features, np.float64)
+            if arr[:, 1].max() >= g.num_states:
+                raise ValueError('a stored feature belongs to no stored state')
+            g._fs[:k], g._fc[:k] = arr[:, 1].astype(np.int64), arr[:, 2].astype(np.int64)
+            g._mean[:k], g._m2[:k] = arr[:, 3:5], arr[:, 5:7]
+            g._n[:k], g._alive[:k] = arr[:, 7].astype(np.int64), arr[:, 8] > 0
+            g._born[:k] = arr[:, 9].astype(np.int64)
+        g.num_features = k
+        for f in np.flatnonzero(g._alive[:k]).tolist():
+            s = int(g._fs[f])
+            g._by_cat.setdefault(int(g._fc[f]), []).append(f)
+            g.prototypes[s].features.append(f)
+            g._live[s] += 1
+        for s, n in visits.items():
+            if 0 <= s < g.num_states:
+                g._visits[s] = int(n)
+        src, act, dst, n, y = graph.links()
+        for row in zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()):
+            g.set_link(*row)
+        g.stored()
+        return g
+
 
 class _AppearanceSense:
     def _sense(self, observation, beam) -> tuple:
         return observation, int(bool(beam))
 
 
+def vocabulary_fingerprint(words) -> str:
+    """A short digest of a vocabulary's words: a model file's categories are its words."""
+    import hashlib
+    w = np.ascontiguousarray(words)
+    return f'{w.shape[0]}x{w.shape[1]}:{hashlib.sha256(w.tobytes()).hexdigest()[:16]}'
+
+
 def appearance_agent(primitives, config, goal, state_config=None, similarity=None,
-                     store=None, words=None):
+                     store=None, words=None, graph=None):
     """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states;
     T_I, T_matches and v from ``config`` (``t_i``, ``t_matches``, ``v_feature``) unless a
     ``state_config`` is given; with T_I < 1 the similarity comes from the vocabulary's
@@ -311,9 +370,20 @@ def appearance_agent(primitives, config, goal, state_config=None, similarity=Non
         if words is None:
             raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
         similarity = CategorySimilarity.from_words(words, state_config.t_i)
+    actions = tuple(p.name for p in primitives)
     if store is not None:
-        raise ValueError('appearance states are kept in memory for now; leave model_path empty')
+        if words is None:
+            raise ValueError('an appearance model file needs the vocabulary its categories '
+                             'are words of (learner_node: vocabulary)')
+        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+        if graph is not None and graph.actions != actions:
+            raise ValueError(f'the model was learned with actions {list(graph.actions)}, '
+                             f'this learner has {list(actions)}')
+        feats, visits = store.read_features()
+        graph = AppearanceGraph.from_store(actions, state_config, similarity, graph, feats,
+                                           visits)
+    else:
+        graph = AppearanceGraph(actions, state_config, similarity)
     base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
     cls = type(f'Appearance{base.__name__}', (_AppearanceSense, base), {})
-    graph = AppearanceGraph(tuple(p.name for p in primitives), state_config, similarity)
-    return cls(primitives, config, goal, graph=graph)
+    return cls(primitives, config, goal, graph=graph, store=store)

@@ -513,7 +513,8 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         return CombinatorialAgent(primitives, config, goal, store=store)
     if config.model == 'appearance':
         from .appearance_states import appearance_agent
-        return appearance_agent(primitives, config, goal, store=store, words=words)
+        return appearance_agent(primitives, config, goal, store=store, words=words,
+                                graph=graph)
     from .agent import make_agent
     return make_agent(primitives, config, goal, graph=graph, store=store)
 

@@ -40,7 +40,15 @@ import sqlite3
 from .experience_graph import ExperienceGraph, Prototype
 
 SCHEMA_VERSION = 2
-STORED_MODELS = ('single', 'distributed')
+STORED_MODELS = ('single', 'distributed', 'appearance')
+# appearance states (Ch.6) keep their features beside the graph
+FEATURE_TABLES = (
+    'CREATE TABLE IF NOT EXISTS features(id INTEGER PRIMARY KEY, state INTEGER NOT NULL, '
+    'category INTEGER NOT NULL, mx REAL NOT NULL, my REAL NOT NULL, m2x REAL NOT NULL, '
+    'm2y REAL NOT NULL, n INTEGER NOT NULL, alive INTEGER NOT NULL, born INTEGER NOT NULL)',
+    'CREATE TABLE IF NOT EXISTS state_visits(state INTEGER PRIMARY KEY, '
+    'visits INTEGER NOT NULL)',
+)
 KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
 
@@ -190,8 +198,11 @@ class ModelStore:
         conn.executemany('INSERT INTO meta VALUES (?, ?)', [
             ('schema_version', str(SCHEMA_VERSION)), ('kind', KIND), ('model', model),
             ('actions', json.dumps(list(actions))), ('r_state', repr(float(r_state)))])
-        if model == 'single':
+        if model in ('single', 'appearance'):
             conn.execute("INSERT INTO components VALUES ('', ?)", (float(r_state),))
+        if model == 'appearance':
+            for sql in FEATURE_TABLES:
+                conn.execute(sql)
         conn.execute('COMMIT')
 
     @classmethod
@@ -266,9 +277,9 @@ class ModelStore:
                 raise ModelFileError(f'{path}: invalid link ({comp!r}, {src}, {a}, {dst}, '
                                      f'n={n})')
             g.set_link(src, a, dst, n, y)
-        if model == 'single':
+        if model in ('single', 'appearance'):
             if set(graphs) != {''}:
-                raise ModelFileError(f'{path}: a single model has exactly one component')
+                raise ModelFileError(f'{path}: a {model} model has exactly one component')
             return graphs['']
         return graphs
 
@@ -304,13 +315,42 @@ class ModelStore:
     def commit_epoch(self, graph: ExperienceGraph, link, k: int, t: float, episode: int,
                      tau: float = None):
         """The single model: write new states, link ``link`` (an index into the graph, or
-        None) and epoch k (which lasted ``tau`` seconds)."""
+        None) and epoch k (which lasted ``tau`` seconds); for appearance states also the
+        features and visit counts changed since the last commit."""
+        rows = graph.store_rows() if hasattr(graph, 'store_rows') else None
+
         def write(c):
             done = self._new_states(c, '', graph)
             if link is not None:
                 self._link(c, '', graph, link, k, t, episode, tau)
+            if rows is not None:
+                c.executemany('INSERT OR REPLACE INTO features VALUES '
+                              '(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)', rows[0])
+                c.executemany('INSERT OR REPLACE INTO state_visits VALUES (?, ?)', rows[1])
             return {'': done}
         self._transaction(write)
+        if rows is not None:
+            graph.stored()
+
+    def read_features(self) -> tuple:
+        """(feature rows ordered by id, {state: visits}) of an appearance model."""
+        c = self._conn
+        rows = c.execute('SELECT id, state, category, mx, my, m2x, m2y, n, alive, born '
+                         'FROM features ORDER BY id').fetchall()
+        if rows and [r[0] for r in rows] != list(range(len(rows))):
+            raise ModelFileError(f'{self.path}: the appearance features are not contiguous')
+        return rows, dict(c.execute('SELECT state, visits FROM state_visits'))
+
+    def bind(self, key: str, value: str, what: str):
+        """Record ``value`` under ``key`` in a new file, or refuse a file that holds
+        another (e.g. the vocabulary an appearance model's categories are words of)."""
+        row = self._conn.execute('SELECT value FROM meta WHERE key = ?', (key,)).fetchone()
+        if row is None:
+            self._conn.execute('INSERT INTO meta VALUES (?, ?)', (key, value))
+        elif row[0] != value:
+            raise ModelFileError(f'{self.path} was learned with another {what} '
+                                 f'({row[0]}, this one is {value}); its states mean nothing '
+                                 f'under this one')
 
     def add_component(self, name: str, graph: ExperienceGraph):
         """The distributed model: a new component, with whatever its graph already holds

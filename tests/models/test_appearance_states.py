@@ -155,3 +155,42 @@ def test_the_learner_on_appearance_states_goes_for_what_broke_the_beam(policy):
     agent.reset_episode()
     assert agent.step(t, view(near_w, near_xy), False).name == 'forward'
     assert agent.model_size()[0] >= 3
+
+
+def test_appearance_states_are_kept_in_the_model_file_and_come_back(tmp_path):
+    """Learn on three views with a model file, reopen it: the same states, features, visit
+    counts and links, and learning goes on from them; another vocabulary is refused."""
+    from smc_ros.models.distributed import open_learner
+    from smc_ros.models.model_store import ModelFileError
+    rng = np.random.default_rng(7)
+    words = rng.integers(0, 256, (200, 32), dtype=np.uint8)
+    scenes = [scene(rng) for _ in range(3)]
+    cfg = LearnerConfig(model='appearance', policy='smdp', seed=2)
+    path = str(tmp_path / 'appearance.sqlite')
+    agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path, words=words)
+    t = 0.0
+    for k in range(40):
+        w, xy = scenes[(k // 4) % 3]
+        agent.step(t, view(w, xy + rng.normal(0, 0.004, xy.shape), t), False)
+        t += 0.5
+    before = agent.graph
+    agent.step(t, view(*scenes[1], t), False)      # an epoch (a new view) commits the lot
+    store.close()
+    again, store = open_learner(default_primitives(), cfg, Goal('beam'), path, words=words)
+    g = again.graph
+    assert g.num_states == before.num_states >= 3
+    assert g.num_links == before.num_links
+    for s in range(g.num_states):
+        a, b = g.features_of(s), before.features_of(s)
+        assert sorted(a['category'].tolist()) == sorted(b['category'].tolist())
+        assert np.allclose(np.sort(a['mean'], axis=0), np.sort(b['mean'], axis=0))
+    assert g._visits == before._visits
+    # the views are known states again, and learning goes on
+    assert again.step(t + 1.0, view(*scenes[2], t + 1.0), False) is not None
+    assert again.graph.num_states == before.num_states
+    store.close()
+    other = rng.integers(0, 256, (200, 32), dtype=np.uint8)
+    with pytest.raises(ModelFileError, match='vocabulary'):
+        open_learner(default_primitives(), cfg, Goal('beam'), path, words=other)
+    with pytest.raises(ValueError, match='vocabulary'):
+        open_learner(default_primitives(), cfg, Goal('beam'), path)
