@@ -328,7 +328,8 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
                 rows.append(run_eval_job(j))
                 bar.update(1)
         else:
-            with mp.get_context('spawn').Pool(workers) as pool:
+            from .runner import die_with_parent
+            with mp.get_context('spawn').Pool(workers, initializer=die_with_parent) as pool:
                 rows = []
                 for r in pool.imap(run_eval_job, jobs):
                     rows.append(r)

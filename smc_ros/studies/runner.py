@@ -40,8 +40,25 @@ def _progress():
         _QUEUE.put(1)
 
 
+def die_with_parent():
+    """On Linux, end this process when its parent ends: a study killed with SIGTERM or
+    SIGKILL (not Ctrl-C, which reaches the whole process group) would otherwise leave its
+    pool workers computing jobs nobody will collect."""
+    if not sys.platform.startswith('linux'):
+        return
+    import ctypes
+    import signal
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() == 1:              # the parent went before the call took effect
+        os._exit(1)
+
+
 def _init_worker(queue):
     global _QUEUE
+    die_with_parent()
     _QUEUE = queue
 
 

@@ -232,3 +232,54 @@ def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
                    'mean_traversals': 2.0, 'median_traversals': 1.0,
                    'links_traversed_once_pct': 55.0, 'median_time_to_goal_s': 75.0,
                    'reached': 0.5}
+
+
+def test_killing_a_study_ends_its_workers(tmp_path):
+    """SIGKILL to `smc-ros experiment` (as a scheduler or `kill -9` sends it) leaves no pool
+    worker computing on."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    def children(pid):
+        out = []
+        for d in os.listdir('/proc'):
+            if d.isdigit():
+                try:
+                    with open(f'/proc/{d}/stat') as f:
+                        fields = f.read().rsplit(')', 1)[1].split()
+                except OSError:
+                    continue
+                if int(fields[1]) == pid:
+                    out.append(int(d))
+        return out
+
+    def alive(pid):
+        try:
+            with open(f'/proc/{pid}/stat') as f:
+                return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+        except OSError:
+            return False
+    proc = subprocess.Popen([sys.executable, '-m', 'smc_ros.cli', 'experiment', 'ch4-study1',
+                             '--seeds', '2', '--runs', '200', '--workers', '2', '--out',
+                             str(tmp_path / 'study')], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        workers = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            workers = [c for c in children(proc.pid)
+                       if 'spawn_main' in open(f'/proc/{c}/cmdline').read()]
+            time.sleep(0.2)
+        assert len(workers) == 2, 'the pool did not start'
+        time.sleep(2.0)                          # the workers are running jobs
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(alive(w) for w in workers):
+            time.sleep(0.2)
+        assert not any(alive(w) for w in workers)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
