@@ -36,13 +36,12 @@ other h, so the goal (a state with h = 1) is a function of the state.
 
 **Location term (our form).** docs/algorithms.md section 11 gives a word-wise mixture,
 sum over present words seen at s of log(w N(x_q; mu_sq, Sigma_sq + sigma0^2 I) / U + 1 - w),
-capped at +-``location_cap``. Two changes, said here and in the docs: (a) a word seen at s
-only once has no variance yet, so its Sigma is the prior sigma0^2 alone rather than zero;
-(b) the term is *normalised by the state's own expectation*: a word of s seen at s in only
-a fraction r of its frames contributes r times its log-ratio. Without (b) a state that has
-collected many words scores more location evidence than one with few, for the same view,
-which is the size bias Ch.6's overlap rule removes; with it each word is weighted by how
-reliably the state shows it there.
+capped at +-``location_cap``. We change one thing, said here and in the docs: the term is
+*weighted by the state's own expectation*: a word of s seen at s in only a fraction r of its
+frames contributes r times its log-ratio (``location_weighting``; off gives the plain form).
+Without it a state that has collected many words scores more location evidence than one with
+few, for the same view, which is the size bias Ch.6's overlap rule removes; with it each word
+is weighted by how reliably the state shows it there.
 
 **Detector false positives (our choice).** OpenFABMAP's P(z = 1 | e = 0) is 0: a word a
 state has never shown makes the frame near-impossible for it, so any clutter word (a
@@ -94,6 +93,9 @@ class PosmdpConfig:
                                   0.0, 1.0)
     location_sigma: float = spec(0.05, 'location: sigma0, the least position spread '
                                  '(normalised)', 1e-4, 1.0)
+    location_weighting: bool = spec(True, 'location: weight each word by the share of the '
+                                    'state\'s frames that showed it (ours; off: the plain '
+                                    'mixture)')
     location_cap: float = spec(5.0, "location: bound on one word's log-ratio", 0.0, 100.0)
     assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
                                    'this belief', 0.0, 1.0)
@@ -222,7 +224,8 @@ class PosmdpEstimator:
 
     def location_term(self, present, xy):
         """sum over present words seen at s of r_sq * clip(log(w N / U + 1 - w)), with
-        r_sq = (times s saw q) / (frames of s) (module doc); ``xy`` per present word: the
+        r_sq = (times s saw q) / (frames of s), or 1 without ``location_weighting`` (module
+        doc); ``xy`` per present word: the
         position of each instance, the nearest to the state's mean used."""
         cfg = self.cfg
         out = np.zeros(self.num_states)
@@ -240,7 +243,9 @@ class PosmdpEstimator:
             dens = np.exp(-0.5 * d2) / (2.0 * math.pi * np.sqrt(var.prod(axis=1)))
             ratio = np.log(cfg.location_weight * dens + 1.0 - cfg.location_weight)
             ratio = np.clip(ratio, -cfg.location_cap, cfg.location_cap)
-            out[states] += np.minimum(n / frames[states], 1.0) * ratio
+            if cfg.location_weighting:
+                ratio = np.minimum(n / frames[states], 1.0) * ratio
+            out[states] += ratio
         return out
 
     def transition(self, s, a) -> tuple:
