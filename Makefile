@@ -9,7 +9,7 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test bench faults experiments venv clean
+.PHONY: all demo test bench faults experiments experiments-appearance venv clean
 
 all: test
 
@@ -60,6 +60,25 @@ experiments: $(VENV)/.installed
 	$(VENV)/bin/smc-ros experiment ch5-distributed --seeds 10 --out results/ch5-distributed
 	$(VENV)/bin/smc-ros experiment ch5-bootstrap --seeds 10 --out results/ch5-bootstrap \
 	    --pretrained results/ch5-distributed
+
+# Ch.6 and Ch.7 in the natural arena (one vocabulary for all, trained on views no run
+# uses): the Table 6.1 sweep, the appearance study, the POSMDP study, and five bags with
+# ground truth scored by every estimator (~4 h on 2 cores).
+experiments-appearance: $(VENV)/.installed
+	mkdir -p results
+	test -f results/vocabulary.npz || $(VENV)/bin/smc-ros train-vocabulary \
+	    --out results/vocabulary.npz --images 60 --words 500
+	$(VENV)/bin/smc-ros experiment ch6-sweep --seeds 1 --runs 10 --out results/ch6-sweep \
+	    --vocabulary results/vocabulary.npz
+	$(VENV)/bin/smc-ros experiment ch6-appearance --seeds 10 --out results/ch6-appearance \
+	    --vocabulary results/vocabulary.npz
+	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --out results/ch7-posmdp \
+	    --vocabulary results/vocabulary.npz
+	for s in 101 102 103 104 105; do test -d results/ch7-bags/bag$$s || \
+	    $(VENV)/bin/smc-ros posmdp record --out results/ch7-bags/bag$$s --seed $$s \
+	    --duration 300 --vocabulary results/vocabulary.npz; done
+	$(VENV)/bin/smc-ros posmdp evaluate results/ch7-bags/bag10[1-5] \
+	    --vocabulary results/vocabulary.npz --out results/ch7-eval
 
 clean:
 	rm -rf $(VENV) build *.egg-info
