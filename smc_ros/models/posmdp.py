@@ -94,7 +94,7 @@ class PosmdpConfig:
     location_sigma: float = spec(0.05, 'location: sigma0, the least position spread '
                                  '(normalised)', 1e-4, 1.0)
     location_weighting: bool = spec(True, 'location: weight each word by the share of the '
-                                    'state\'s frames that showed it (ours; off: the plain '
+                                    "state's frames that showed it (ours; off: the plain "
                                     'mixture)')
     location_cap: float = spec(5.0, "location: bound on one word's log-ratio", 0.0, 100.0)
     assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
