@@ -211,6 +211,9 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:learner.model:={model}',
                '-p', f'learner_node:vocabulary:={vocabulary}')
     probe.spin_until(lambda: len(statuses) >= 15, 60, 'the learner deciding')
+    # images that came before the first beam reading are 'unpaired' at start-up; from
+    # here on none may be
+    unpaired_at_start = int(_fields(statuses[-1])['unpaired'])
     probe.spin_for(8.0)
     decided = {_fields(s)['stamp'] for s in statuses}
     first = float(_fields(statuses[0])['stamp']) + 0.5
@@ -220,7 +223,7 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     missed = [t for t in window if f'{t:.3f}' not in decided]
     assert len(missed) <= len(window) // 100, f'{len(missed)} of {len(window)} not decided'
     f = _fields(statuses[-1])
-    assert f['dropped'] == '0' and f['unpaired'] == '0'
+    assert f['dropped'] == '0' and int(f['unpaired']) == unpaired_at_start
     if model == 'posmdp':              # the MAP state and the belief, legible in the status
         top = f['belief_top'].split()
         assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
