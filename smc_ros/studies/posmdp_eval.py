@@ -19,7 +19,7 @@ pairs in one state / pairs sharing a label) as a check that does not depend on t
 """
 
 import csv
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 import json
 import math
 import os
@@ -451,8 +451,3 @@ def plot_results(rows, means, out_dir):
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'pr_curve.png'), dpi=110)
     plt.close(fig)
-
-
-def condition_config(overrides: dict):
-    from ..models.posmdp import PosmdpConfig
-    return asdict(replace(PosmdpConfig(), **overrides))
