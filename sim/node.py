@@ -73,6 +73,25 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
 
+def odometry_message(o, stamp, odom_frame='odom', base_frame='base_link') -> Odometry:
+    """The wheel odometry ``o`` (x, y, yaw, v, omega) as nav_msgs/Odometry, with the
+    covariances the sim publishes (the node's topic and the recorded bags alike)."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = odom_frame
+    msg.child_frame_id = base_frame
+    msg.pose.pose.position.x, msg.pose.pose.position.y = o.x, o.y
+    msg.pose.pose.orientation = yaw_to_quaternion(o.yaw)
+    msg.twist.twist.linear.x, msg.twist.twist.angular.z = o.v, o.omega
+    cov = [0.0] * 36
+    cov[0] = cov[7] = 1e-3
+    cov[14] = cov[21] = cov[28] = 1e6   # z, roll, pitch: not estimated
+    cov[35] = 1e-2
+    msg.pose.covariance = cov
+    msg.twist.covariance = cov
+    return msg
+
+
 class SimNode(Node):
     def __init__(self, name: str = 'sim_node', **kwargs):
         super().__init__(name, **kwargs)
@@ -175,21 +194,8 @@ class SimNode(Node):
             self._publish_camera(stamp)
 
     def _publish_odom(self, stamp):
-        o = self.world.odometry
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.cfg.odom_frame
-        msg.child_frame_id = self.cfg.base_frame
-        msg.pose.pose.position.x, msg.pose.pose.position.y = o.x, o.y
-        msg.pose.pose.orientation = yaw_to_quaternion(o.yaw)
-        msg.twist.twist.linear.x, msg.twist.twist.angular.z = o.v, o.omega
-        cov = [0.0] * 36
-        cov[0] = cov[7] = 1e-3
-        cov[14] = cov[21] = cov[28] = 1e6   # z, roll, pitch: not estimated
-        cov[35] = 1e-2
-        msg.pose.covariance = cov
-        msg.twist.covariance = cov
-        self.pub_odom.publish(msg)
+        self.pub_odom.publish(odometry_message(self.world.odometry, stamp,
+                                               self.cfg.odom_frame, self.cfg.base_frame))
 
     def _publish_camera(self, stamp):
         img = self.world.render()

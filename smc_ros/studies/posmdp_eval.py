@@ -39,7 +39,6 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
     ``out`` (a new directory). Returns counts and the labels seen."""
     from builtin_interfaces.msg import Time
     from geometry_msgs.msg import Twist
-    from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -50,7 +49,7 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
     from smc_msg_bridge.beam import beam_to_range
     from smc_msg_bridge.image import array_to_image
     from smc_sim import PioneerWorld, WorldConfig
-    from smc_sim.node import yaw_to_quaternion
+    from smc_sim.node import odometry_message
 
     from ..models.agent import LearnerConfig
     from ..models.exploration import default_primitives
@@ -96,14 +95,7 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
             put(LABEL_TOPIC, Header(stamp=stamp, frame_id=info['view_label']), t)
             labels[info['view_label']] = labels.get(info['view_label'], 0) + 1
             put('/ir_bump', beam_to_range(obs['beam'], stamp, 'ir_beam_link', length=0.2), t)
-            o = world.odometry
-            odom = Odometry()
-            odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, 'odom', \
-                'base_link'
-            odom.pose.pose.position.x, odom.pose.pose.position.y = o.x, o.y
-            odom.pose.pose.orientation = yaw_to_quaternion(o.yaw)
-            odom.twist.twist.linear.x, odom.twist.twist.angular.z = o.v, o.omega
-            put('/odom', odom, t)
+            put('/odom', odometry_message(world.odometry, stamp), t)
             agent.resume_after(t, 2.0)
             prim = agent.step(t, perception.observe(obs['image'], t), obs['beam'])
             cmd = Twist()
