@@ -214,6 +214,8 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     # images that came before the first beam reading are 'unpaired' at start-up; from
     # here on none may be
     unpaired_at_start = int(_fields(statuses[-1])['unpaired'])
+    probe.spin_until(lambda: perception, 5, "perception's diagnostics")
+    lost_at_start = int(_fields(perception[-1])['lost'])     # gaps while starting up
     probe.spin_for(8.0)
     decided = {_fields(s)['stamp'] for s in statuses}
     first = float(_fields(statuses[0])['stamp']) + 0.5
@@ -228,4 +230,4 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
         top = f['belief_top'].split()
         assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
     p = _fields(perception[-1])
-    assert p['dropped'] == '0' and p['lost'] == '0'
+    assert p['dropped'] == '0' and int(p['lost']) == lost_at_start
