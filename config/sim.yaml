@@ -40,6 +40,8 @@
       epoch_cost: 0.5           # s charged per decision in the discount (stops dithering)
       q_untried: 0.5
       epsilon: 0.05
+      stall_retry: true         # give up on an action that changed nothing for stall_time
+      stall_time: 16.0          # s (one turn of the rotate primitives is 15.7 s)
       seed: 0
     goal:
       kind: beam                # beam | marker_at | avoid

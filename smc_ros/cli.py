@@ -103,8 +103,11 @@ def experiment(argv) -> int:
                     'from this ROS 2 parameter file (e.g. config/sim.yaml)')
     ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
                     help='override one learner parameter (after --params-file); repeatable')
+    ap.add_argument('--policies', default='', metavar='A,B',
+                    help="only these of the study's policies (default: all of them)")
     args = ap.parse_args(argv)
     try:
+        policies = select_policies(args.study, args.policies)
         arena = args.arena or ARENAS.get(args.study, 'single_object')
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena)
         if args.seeds < 1:
@@ -125,10 +128,12 @@ def experiment(argv) -> int:
     try:
         if args.path == 'ros':
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
-                                args.first_seed, ros_real_time_factor=args.real_time_factor)
+                                args.first_seed, ros_real_time_factor=args.real_time_factor,
+                                policies=policies)
         else:
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                                 args.first_seed, learner=learner, scheduler=args.scheduler,
+                                policies=policies,
                                 scheduler_timeout=args.scheduler_timeout,
                                 pretrained=args.pretrained, vocabulary=args.vocabulary)
     except SchedulerError as exc:
@@ -136,6 +141,19 @@ def experiment(argv) -> int:
         return 2
     print(json.dumps(summary.get('criteria', summary), indent=2))
     return 0
+
+
+def select_policies(study, text):
+    """The policies named in ``text`` ('a,b'), in the study's order; None for all."""
+    from smc_ros.studies.protocol import policies_of
+    names = [p.strip() for p in text.split(',') if p.strip()]
+    if not names:
+        return None
+    known = policies_of(study)
+    unknown = [p for p in names if p not in known]
+    if unknown:
+        raise ValueError(f'--policies: {study} has no policy {unknown}; it has {list(known)}')
+    return tuple(p for p in known if p in names)
 
 
 def learner_overrides(params_file, settings) -> dict:

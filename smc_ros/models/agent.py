@@ -57,6 +57,9 @@ class LearnerConfig:
     tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)
     max_sweeps: int = spec(500, 'value iteration sweep limit', 1, 100000)
     alpha: float = spec(0.2, 'qlearning: learning rate', 0.0001, 1.0)
+    trace_lambda: float = spec(0.0, 'qlearning: eligibility-trace decay per epoch (Watkins '
+                               'Q(lambda), replacing traces; 0 = one-step Q-learning)',
+                               0.0, 1.0)
     seed: int = spec(0, 'seed of the action choices', 0, 2 ** 31 - 1)
     model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
                       'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
@@ -97,6 +100,13 @@ class LearnerConfig:
                               'argmax_a sum_s b(s) Q(s, a) (qmdp)', choices=('map', 'qmdp'))
     bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '
                                   'scaled by this (at least 1)', 0.0, 1.0)
+    stall_retry: bool = spec(True, 'toward a terminal goal, an action held in one state for '
+                             'stall_time without a change of state (self-links forced by '
+                             'd_max) is left out of the next choices until every action has '
+                             'been (docs/learner.md)')
+    stall_time: float = spec(16.0, 'stall_retry: seconds of stalling before an action is '
+                             'left out (16: one turn of the rotate primitives, 15.7 s)',
+                             0.0, 3600.0)
 
     def __post_init__(self):
         validate_fields(self)
@@ -112,6 +122,59 @@ def sense(observation, beam: bool) -> tuple:
     if c is None:
         return 0, math.nan, math.nan, int(bool(beam))
     return 1, float(c.u), float(c.v), int(bool(beam))
+
+
+def random_action(rng, n: int, exclude=()) -> int:
+    """A uniformly random action index of ``n``, none of ``exclude`` (unless that is all)."""
+    allowed = [a for a in range(n) if a not in exclude] if exclude else ()
+    if exclude and 0 < len(allowed) < n:
+        return allowed[int(rng.integers(len(allowed)))]
+    return int(rng.integers(n))
+
+
+def greedy(rng, q, exclude=()) -> int:
+    """The index of the largest of ``q`` (ties at random), none of ``exclude`` (unless that
+    is all)."""
+    if exclude and len(exclude) < len(q):
+        q = np.array(q, dtype=float)
+        q[list(exclude)] = -np.inf
+    best = np.flatnonzero(q >= q.max() - 1e-12)
+    return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+
+
+class Stalls:
+    """The actions that changed nothing from the current state for long enough to give up
+    on (``LearnerConfig.stall_retry``, ``stall_time``).
+
+    A stall is an epoch that ``d_max`` forced with the state unchanged: the action held
+    did nothing the robot could see. That may be a search that needs longer (one turn of
+    the rotate primitives takes 2 pi / 0.4 = 15.7 s, more than ``d_max``) or an action
+    that can do nothing here (backing into a wall, rotating in a corner). The state may be
+    aliased (every out-of-view pose is one state), so its learned values say what an
+    action does *on average* there, not here. So an action that has stalled for
+    ``stall_time`` seconds in all since the state last changed is left out of the next
+    choices, until every action has been, and then they start over (from the last). A
+    change of state forgets them.
+    """
+
+    def __init__(self, n_actions: int, enabled: bool, limit: float):
+        self.n, self.enabled, self.limit = n_actions, enabled, limit
+        self.stalled = {}            # action -> seconds it stalled since the state changed
+        self.excluded = ()
+
+    def update(self, stalled: bool, action, d: float) -> tuple:
+        """After an epoch of ``d`` seconds with ``action`` held (``stalled``: forced by
+        d_max in the same state): the actions the next choice leaves out."""
+        if not (self.enabled and stalled):
+            self.stalled, self.excluded = {}, ()
+            return ()
+        self.stalled[action] = self.stalled.get(action, 0.0) + d
+        out = {a for a, s in self.stalled.items() if s >= self.limit - 1e-9}
+        if len(out) >= self.n:
+            self.stalled = {action: self.stalled[action]}
+            out = {action}
+        self.excluded = tuple(sorted(out))
+        return self.excluded
 
 
 class _EpochAgent(ABC):
@@ -147,6 +210,10 @@ class _EpochAgent(ABC):
         self.current_state = None
         self.last_observation = None
         self._goal_left = True
+        self._stalls = Stalls(len(self.primitives), self.cfg.stall_retry and
+                              self.cfg.policy != 'random' and self.goal.terminal,
+                              self.cfg.stall_time)
+        self._exclude = ()
         self.episode += 1
 
     def interrupt(self):
@@ -158,6 +225,7 @@ class _EpochAgent(ABC):
         self.s_k = None
         self.a_k = None
         self.t_k = None
+        self._exclude = ()
 
     def step(self, t: float, observation, beam: bool):
         """The primitive to execute now, given the observation stamped ``t`` (s)."""
@@ -199,6 +267,7 @@ class _EpochAgent(ABC):
             self.goal_time = t
             self.s_k = s
             return STOP
+        self._exclude = self._stalls.update(s == self.s_k and d >= self.cfg.d_max, self.a_k, d)
         self.s_k, self.t_k = s, t
         self.a_k = self._choose(s)
         return self.primitives[self.a_k]
@@ -227,11 +296,10 @@ class _EpochAgent(ABC):
         return self.graph.num_states, self.graph.num_links
 
     def _random_action(self) -> int:
-        return int(self.rng.integers(len(self.primitives)))
+        return random_action(self.rng, len(self.primitives), self._exclude)
 
     def _greedy(self, q) -> int:
-        best = np.flatnonzero(q >= q.max() - 1e-12)
-        return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+        return greedy(self.rng, q, self._exclude)
 
     def _learn(self, s, a, s2, tau):
         pass
@@ -291,12 +359,29 @@ class SMDPAgent(_EpochAgent):
 
 class QLearningAgent(_EpochAgent):
     """Tabular Q-learning on the generated states, updated at the same epochs:
-    Q(s,a) += alpha * (R(s') + gamma^(tau + epoch_cost) * max_a' Q(s',a') [non-terminal s']
-    - Q(s,a))."""
+    delta = R(s') + gamma^(tau + epoch_cost) * max_a' Q(s',a') [non-terminal s'] - Q(s,a),
+    Q(s,a) += alpha * delta.
+
+    With ``trace_lambda`` > 0 it is Watkins's Q(lambda) in its semi-Markov form: every pair
+    with a trace e takes Q += alpha * delta * e; the pair just left gets e = 1 (replacing
+    traces); traces decay by gamma^(tau + epoch_cost) * lambda per epoch and are cut when a
+    non-greedy (exploring) action is taken, at the goal and at a new episode. Traces below
+    1e-4 are dropped, so an update touches a few dozen pairs, not the table."""
+
+    TRACE_FLOOR = 1e-4
 
     def __init__(self, *args, **kwargs):
         self.Q = np.zeros((0, 0))
+        self.traces = {}
         super().__init__(*args, **kwargs)
+
+    def reset_episode(self):
+        super().reset_episode()
+        self.traces = {}
+
+    def interrupt(self):
+        super().interrupt()
+        self.traces = {}
 
     def _grow(self):
         m, a = self.graph.num_states, len(self.primitives)
@@ -310,13 +395,30 @@ class QLearningAgent(_EpochAgent):
         p = self.graph.prototypes[s2]
         r, terminal = self.goal.rewards([p.v], [p.x], [p.y], [p.h])
         future = 0.0 if terminal[0] else self.Q[s2].max()
-        target = r[0] + self.cfg.gamma ** (tau + self.cfg.epoch_cost) * future
-        self.Q[s, a] += self.cfg.alpha * (target - self.Q[s, a])
+        discount = self.cfg.gamma ** (tau + self.cfg.epoch_cost)
+        delta = r[0] + discount * future - self.Q[s, a]
+        lam = self.cfg.trace_lambda
+        if lam <= 0.0:
+            self.Q[s, a] += self.cfg.alpha * delta
+            return
+        self.traces[(s, a)] = 1.0
+        for (si, ai), e in self.traces.items():
+            self.Q[si, ai] += self.cfg.alpha * delta * e
+        if terminal[0]:
+            self.traces = {}
+            return
+        decay = discount * lam
+        self.traces = {k: e * decay for k, e in self.traces.items()
+                       if e * decay >= self.TRACE_FLOOR}
 
     def _choose(self, s) -> int:
         self._grow()
         if self.rng.random() < self.cfg.epsilon:
-            return self._random_action()
+            a = self._random_action()
+            q = self.Q[s]
+            if q[a] < q.max() - 1e-12:         # exploring: Watkins cuts the traces
+                self.traces = {}
+            return a
         return self._greedy(self.Q[s])
 
     def values(self) -> np.ndarray:

@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from .actions import STOP
-from .agent import SMDPAgent
+from .agent import SMDPAgent, Stalls, greedy, random_action
 from .experience_graph import ExperienceGraph
 from .planner import value_iteration
 
@@ -152,6 +152,10 @@ class DistributedAgent:
         self.last_observation = None
         self.steered = {}
         self._goal_left = True
+        self._stalls = Stalls(len(self.primitives), self.cfg.stall_retry and
+                              self.cfg.policy != 'random' and self.goal.terminal,
+                              self.cfg.stall_time)
+        self._exclude = ()
         self.episode += 1
 
     def interrupt(self):
@@ -159,6 +163,7 @@ class DistributedAgent:
             c.s = None
         self.a_k = None
         self.t_k = None
+        self._exclude = ()
 
     def resume_after(self, t: float, pause: float) -> bool:
         if self.at_goal and t - self.goal_time >= pause:
@@ -253,6 +258,9 @@ class DistributedAgent:
             for c in self.components.values():
                 c.s = c.current
             return STOP
+        # a stall (d_max with nothing changed): the action held is left out of this choice
+        # (as the Ch.4 agents, LearnerConfig.stall_retry)
+        self._exclude = self._stalls.update(not changed, self.a_k, d)
         self._begin(t)
         return self.primitives[self.a_k]
 
@@ -276,11 +284,11 @@ class DistributedAgent:
             self.winner = None
             return int(self.rng.integers(len(self.primitives)))
         names = sorted(self.components)
-        Q = np.asarray([self.components[k].replan(self.goal, cfg).Q[
-            self.components[k].current] for k in names])
         if cfg.arbitration == 'product':
             return self._product(names, cfg)
         if cfg.arbitration == 'affordance':
+            # only the steering component's plan is needed: the others are planned when
+            # they steer (or are read), warm-started from where they were left
             # a component out of view for UNSEEN_EPOCHS knows nothing of where the robot is
             # now (a marker taken away, one of another colour in its place): it cannot steer
             trust = {k: a for k, a in self._trust().items()
@@ -291,11 +299,11 @@ class DistributedAgent:
                 self.winner = min(k for k in names if trust.get(k, 0.0) == best_t)
                 self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
                 if self.rng.random() < cfg.epsilon:
-                    return int(self.rng.integers(len(self.primitives)))
-                q = self.components[self.winner].replan(self.goal, cfg).Q[
-                    self.components[self.winner].current]
-                best = np.flatnonzero(q >= q.max() - 1e-12)
-                return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+                    return self._random_action()
+                return self._greedy(self.components[self.winner].replan(self.goal, cfg).Q[
+                    self.components[self.winner].current])
+        Q = np.asarray([self.components[k].replan(self.goal, cfg).Q[
+            self.components[k].current] for k in names])
         if cfg.arbitration == 'learned':
             known = np.asarray([self.components[k].replan(self.goal, cfg, False).Q[
                 self.components[k].current].max() for k in names])
@@ -306,7 +314,7 @@ class DistributedAgent:
         self.winner = names[best_k]
         self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
         if self.rng.random() < cfg.epsilon:
-            return int(self.rng.integers(len(self.primitives)))
+            return self._random_action()
         if cfg.arbitration == 'learned' and known.max() > 0:
             q = Q[best_k]
         elif cfg.arbitration == 'sum':
@@ -315,8 +323,13 @@ class DistributedAgent:
             q = Q[rows].sum(axis=0)
         else:
             q = Q.max(axis=0)
-        best = np.flatnonzero(q >= q.max() - 1e-12)
-        return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+        return self._greedy(q)
+
+    def _random_action(self) -> int:
+        return random_action(self.rng, len(self.primitives), self._exclude)
+
+    def _greedy(self, q) -> int:
+        return greedy(self.rng, q, self._exclude)
 
     def _trust(self) -> dict:
         """Each component's affordance A_k (its learned values over its visible states),
@@ -344,10 +357,8 @@ class DistributedAgent:
             for k in names]), PRODUCT_FLOOR))
         if L.max() <= math.log(PRODUCT_FLOOR) or self.rng.random() < cfg.epsilon:
             self.winner = None
-            return int(self.rng.integers(len(self.primitives)))
-        q = L.sum(axis=0)
-        best = np.flatnonzero(q >= q.max() - 1e-12)
-        a = int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
+            return self._random_action()
+        a = self._greedy(L.sum(axis=0))
         others = np.delete(L, a, axis=1)
         margin = L[:, a] - (others.max(axis=1) if others.shape[1] else 0.0)
         self.winner = names[int(np.argmax(margin))]

@@ -11,6 +11,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
+           'qlambda': 'tab:green',
            'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue',
            'distributed': 'tab:blue', 'combinatorial': 'tab:red',
            'bootstrapped': 'tab:blue', 'fresh': 'tab:orange'}
@@ -64,6 +65,8 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'learning_curves.png'), dpi=100)
     plt.close(fig)
+    if study_name == 'ch4-study1':
+        efficiency_figure(rows, os.path.join(out_dir, 'sample_efficiency.png'))
     for name, snap in snapshots.items():
         title = f'{study_name} seed 0: {name.replace("_run", " after run ")}'
         if 'components' in snap:                 # the distributed model: one per component
@@ -73,6 +76,33 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
                              what=comp)
         else:
             graph_figure(snap, os.path.join(out_dir, f'graph_{name}.png'), title)
+
+
+def efficiency_figure(rows, path, reference='smdp', window=5):
+    """Every learner's rolling median time to the goal (``window`` runs pooled over seeds)
+    against the simulated robot minutes it had spent, per seed, by then: one time axis for
+    all, the reference's median over runs 16-20 as a line."""
+    from .summary import rolling_medians, sample_efficiency
+    eff = sample_efficiency(rows, reference, window)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for p in dict.fromkeys(r.policy for r in rows):
+        curve = rolling_medians(rows, p, window)
+        if curve:
+            ax.plot([m for _, _, m in curve], [med for _, med, _ in curve], '-',
+                    color=COLOURS.get(p), label=p)
+    if eff:
+        ax.axhline(eff['target_median_s'], color='k', ls=':', lw=1,
+                   label=f'{reference} runs 16-20 median')
+    ax.set_xscale('symlog', linthresh=10)
+    ax.set_xlabel('simulated robot minutes per seed (cumulative)')
+    ax.set_ylabel(f'time to goal (s), rolling median of {window} runs')
+    seeds = len({r.seed for r in rows})
+    ax.set_title(f'sample efficiency, {seeds} seed{"" if seeds == 1 else "s"}')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def affordance_figure(components, path, study_name):

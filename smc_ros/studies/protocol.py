@@ -25,17 +25,22 @@ from ..config import spec, validate_fields
 from ..models.agent import LearnerConfig
 from ..models.planner import Goal
 
-STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch5-distributed', 'ch5-bootstrap',
-           'ch6-appearance', 'ch6-sweep', 'ch7-posmdp')
+STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch4-qsweep', 'ch5-distributed',
+           'ch5-bootstrap', 'ch6-appearance', 'ch6-sweep', 'ch7-posmdp')
 GOAL_STUDY1 = Goal('beam')
 GOAL_STUDY2 = Goal('marker_at', x=0.5, y=0.85, radius=0.12)
 GOAL_STUDY3 = Goal('avoid', reward=-1.0)
 GOALS = {'ch4-study1': GOAL_STUDY1, 'ch4-study2': GOAL_STUDY2, 'ch4-study3': GOAL_STUDY3,
+         'ch4-qsweep': GOAL_STUDY1,
          'ch5-distributed': GOAL_STUDY1, 'ch5-bootstrap': GOAL_STUDY1,
          'ch6-appearance': GOAL_STUDY1, 'ch6-sweep': GOAL_STUDY1, 'ch7-posmdp': GOAL_STUDY1}
-POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
+POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'qlambda', 'random'),
             'ch4-study2': ('smdp_fresh', 'smdp_reused'),
             'ch4-study3': ('smdp', 'random'),
+            # the model-free baseline's own tuning: Q(lambda) on study 1 at each
+            # (alpha, lambda, epsilon); the best setting is study 1's 'qlambda'
+            'ch4-qsweep': tuple(f'a{a}-l{lam}-e{e}' for a in (0.1, 0.5) for lam in (0.0, 0.9)
+                                for e in (0.05, 0.2)),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped'),
             'ch6-appearance': ('smdp', 'qlearning', 'random'),
@@ -45,6 +50,9 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'random'),
             # (median; 5 at the 10th percentile), so 10 matches would make most frames new
             'ch6-sweep': tuple(f'TI{ti}-Tm{tm}-v{v}' for ti in (1.0, 0.8, 0.6)
                                for tm in (2, 3, 5) for v in (0.0004, 0.0025, 0.01))}
+# study 1's tuned model-free baseline: Q(lambda) at the best setting of ch4-qsweep
+# (docs/studies.md has the sweep); 'qlearning' stays the untuned one-step learner
+QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.05}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
@@ -147,7 +155,13 @@ def stages_of(job: Job, prefix: str = '') -> list:
     s, k = job.seed, job.study_name
     if k == 'ch4-study1':
         model = f'{prefix}study1-seed{s}.sqlite' if job.policy == 'smdp' else None
-        return [Stage(job.policy, GOAL_STUDY1, replace(base, policy=job.policy), model)]
+        cfg = replace(base, policy='qlearning', **QLAMBDA) if job.policy == 'qlambda' \
+            else replace(base, policy=job.policy)
+        return [Stage(job.policy, GOAL_STUDY1, cfg, model)]
+    if k == 'ch4-qsweep':
+        alpha, lam, eps = (float(x[1:]) for x in job.policy.split('-'))
+        cfg = replace(base, policy='qlearning', alpha=alpha, trace_lambda=lam, epsilon=eps)
+        return [Stage(job.policy, GOAL_STUDY1, cfg)]
     if k == 'ch4-study2':
         smdp = replace(base, policy='smdp')
         if job.policy == 'smdp_fresh':

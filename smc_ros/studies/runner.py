@@ -127,7 +127,7 @@ def check_pretrained(study_name, pretrained, seeds, first_seed):
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
               ros_real_time_factor=None, learner=None, scheduler=None,
-              scheduler_timeout=30.0, pretrained='', vocabulary='') -> dict:
+              scheduler_timeout=30.0, pretrained='', vocabulary='', policies=None) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
@@ -138,6 +138,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     after another in this process; otherwise on the fast path, on ``workers`` local
     processes or, with ``scheduler``, on that Dask cluster (given up on, with
     :class:`SchedulerError`, if not reached in ``scheduler_timeout`` seconds).
+    ``policies`` runs only those of the study's policies (all by default).
     """
     from tqdm import tqdm
     if study_name not in STUDIES:
@@ -145,6 +146,10 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     if seeds < 1:
         raise ValueError(f'--seeds must be at least 1, got {seeds}')
     cfg = learner_config(learner)          # refuse a bad override before any work
+    unknown = sorted(set(policies or ()) - set(policies_of(study_name)))
+    if unknown:
+        raise ValueError(f'{study_name} has no policy {unknown}; it has '
+                         f'{list(policies_of(study_name))}')
     ros = ros_real_time_factor is not None
     if ros and learner:
         raise ValueError('learner overrides are for the fast path; the ROS path reads the '
@@ -164,7 +169,8 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
                 os.path.abspath(pretrained) if pretrained else '',
                 os.path.abspath(vocabulary) if vocabulary else '')
-            for s in range(first_seed, first_seed + seeds) for p in policies_of(study_name)]
+            for s in range(first_seed, first_seed + seeds)
+            for p in (policies or policies_of(study_name))]
     t0 = time.monotonic()
     total = sum(runs_per_job(j) for j in jobs)
     desc = study_name + (' (ros)' if ros else '')

@@ -217,3 +217,112 @@ def test_incompatible_models_are_refused(tmp_path):
     with pytest.raises(ModelFileError, match='schema version 99'):
         ModelStore.open(path, ACTIONS, 0.05)
     assert os.path.getsize(path) > 0
+
+
+def _backing_pays(cfg, to_goal=True):
+    """A model in which 'backward' from out of view is the greedy action by far: it has
+    always led straight to the goal (or, for an avoid goal, kept the robot out of view)."""
+    g = ExperienceGraph(ACTIONS, cfg.r_state)
+    out, _ = g.state_for(0, math.nan, math.nan, 0)
+    goal, _ = g.state_for(1, 0.5, 0.9, 1)
+    for _ in range(50):
+        g.record(out, ACTIONS.index('backward'), goal if to_goal else out, 1.0)
+    return g
+
+
+@pytest.mark.parametrize('policy', ['smdp', 'qlearning'])
+def test_an_action_that_changed_nothing_for_d_max_is_not_held_again(policy):
+    """The robot backs into a wall out of view: the state never changes. After d_max of it
+    (a self-link) the next choice is another action, however good the model thinks
+    backing is; with stall_retry off it backs on, and toward a goal that is not terminal
+    (avoidance: staying put out of view is what it wants) too."""
+    hidden = ColourObservation(0.0)
+    for retry, goal, expect_other in ((True, Goal('beam'), True),
+                                      (False, Goal('beam'), False),
+                                      (True, Goal('avoid', reward=-1.0), False)):
+        reach = goal.terminal
+        cfg = LearnerConfig(policy=policy, epsilon=0.0, d_max=2.0, stall_retry=retry,
+                            stall_time=2.0, q_untried=0.5 if reach else -0.5)
+        agent = make_agent(default_primitives(), cfg, goal, graph=_backing_pays(cfg, reach))
+        if policy == 'qlearning':           # its table learned the same lesson
+            agent._grow()
+            agent.Q[0, ACTIONS.index('backward')] = 5.0
+        chosen = script(agent, [(0.0, hidden, False), (1.0, hidden, False),
+                                (2.0, hidden, False)])
+        assert chosen[:2] == ['backward', 'backward'], (retry, goal.kind)
+        assert agent.epochs == 1                           # the stall's self-link
+        assert (chosen[2] != 'backward') is expect_other, (retry, goal.kind)
+
+
+def test_in_a_corner_every_action_that_stalled_long_enough_is_left_out_until_all_have():
+    """Backed into a corner out of view, backward and rotate_left both change nothing; the
+    model prefers them (on average, out of view, they paid). Each is held on until it has
+    stalled for stall_time (a turn takes longer than d_max: giving up at once would undo
+    every search), then left out; once all four have been, the choice starts over."""
+    cfg = LearnerConfig(epsilon=0.0, d_max=2.0, stall_time=4.0)
+    g = _backing_pays(cfg)
+    out, goal = 0, 1
+    for _ in range(30):
+        g.record(out, ACTIONS.index('rotate_left'), goal, 2.0)
+    agent = SMDPAgent(default_primitives(), cfg, Goal('beam'), graph=g)
+    hidden = ColourObservation(0.0)
+    held = [agent.step(2.0 * k, hidden, False).name for k in range(10)]  # an epoch each
+    assert held[:4] == ['backward', 'backward', 'rotate_left', 'rotate_left']
+    assert sorted(held[4:8]) == ['forward', 'forward', 'rotate_right', 'rotate_right']
+    assert held[8] != held[7]                                      # starting over
+    # seeing something forgets the stalls
+    agent.step(21.0, seen(0.5, 0.5), False)
+    assert agent._exclude == ()
+
+
+def test_a_stall_leaves_the_held_actions_out_of_the_random_choice_too():
+    from smc_ros.models.agent import random_action
+    rng = np.random.default_rng(0)
+    assert {random_action(rng, 4, exclude=(1,)) for _ in range(400)} == {0, 2, 3}
+    assert {random_action(rng, 4, exclude=(1, 2)) for _ in range(400)} == {0, 3}
+    assert random_action(rng, 1, exclude=(0,)) == 0        # nothing else to take
+
+
+def test_q_lambda_carries_the_goal_back_along_the_path_in_one_episode():
+    """A corridor of three states to the goal, walked once: one-step Q-learning credits
+    only the last step; Q(lambda) credits every step taken, each by the discounted,
+    lambda-decayed trace of the epochs since."""
+    path = [seen(0.1, 0.5), seen(0.3, 0.5), seen(0.5, 0.5)]
+    results = {}
+    for lam in (0.0, 0.9):
+        cfg = LearnerConfig(policy='qlearning', epsilon=0.0, q_untried=0.0, alpha=0.5,
+                            trace_lambda=lam, epoch_cost=0.0)
+        agent = QLearningAgent(default_primitives(), cfg, Goal('beam'))
+        actions = [agent.step(float(t), o, False) for t, o in enumerate(path)]
+        agent.step(3.0, seen(0.5, 0.9), True)
+        assert agent.at_goal
+        a = [default_primitives().index(p) for p in actions]
+        results[lam] = [agent.Q[s, a[s]] for s in range(3)]
+    one, lam = results[0.0], results[0.9]
+    assert one[0] == one[1] == 0.0 and one[2] == pytest.approx(0.5)
+    # the goal's TD error is 1 (R = 1, nothing after): each earlier pair takes
+    # alpha * 1 * (gamma * lambda)^k, k epochs back
+    decay = 0.96 * 0.9
+    assert lam == pytest.approx([0.5 * decay ** 2, 0.5 * decay, 0.5])
+    assert agent.traces == {}                   # cut at the goal
+
+
+def test_q_lambda_cuts_its_traces_when_it_explores():
+    cfg = LearnerConfig(policy='qlearning', epsilon=1.0, trace_lambda=0.9, seed=3)
+    agent = QLearningAgent(default_primitives(), cfg, Goal('beam'))
+    agent._grow()
+    agent.step(0.0, seen(0.1, 0.5), False)
+    agent.Q[0] = [1.0, 0.0, 0.0, 0.0]
+    agent.traces = {(0, 1): 0.5}
+    agent.a_k = 1
+    agent.s_k, agent.t_k = 0, 0.0
+    cuts = 0
+    for t in range(1, 30):                     # random actions: some are the greedy one
+        agent.step(float(t), seen(0.1 + 0.1 * (t % 2), 0.5), False)
+        s = agent.s_k
+        if agent.Q[s, agent.a_k] < agent.Q[s].max() - 1e-12:     # an exploring action
+            assert agent.traces == {}
+            cuts += 1
+        else:
+            assert agent.traces                 # the pair just left keeps its trace
+    assert cuts >= 3

@@ -331,3 +331,18 @@ def test_with_the_steering_trigger_a_bystander_moving_in_view_is_no_epoch():
     agent.step(1.5, obs(comp(0, 0.5, 0.8), comp(9, 0.5, 0.2)), False)
     agent.step(2.0, obs(comp(0, 0.5, 0.8), comp(9, 0.9, 0.2)), False)
     assert agent.epochs == 3
+
+
+def test_the_distributed_learner_does_not_hold_an_action_that_changed_nothing_for_d_max():
+    g = ExperienceGraph(ACTIONS, 0.05)
+    out, _ = g.state_for(0, float('nan'), float('nan'), 0)
+    goal, _ = g.state_for(1, 0.5, 0.9, 1)
+    for _ in range(50):
+        g.record(out, ACTIONS.index('backward'), goal, 1.0)
+    for retry in (True, False):
+        agent = DistributedAgent(PRIMS, cfg(arbitration='max', d_max=2.0, stall_retry=retry,
+                                     stall_time=2.0),
+                                 Goal('beam'), components={'hue0': copy_graph(g, 1.0)})
+        chosen = [agent.step(t, obs(), False).name for t in (0.0, 1.0, 2.0)]
+        assert chosen[:2] == ['backward', 'backward'] and agent.epochs == 1
+        assert (chosen[2] != 'backward') is retry

@@ -14,7 +14,7 @@ from smc_ros.studies.runner import run_study
 
 
 @pytest.mark.parametrize('study, policies', [
-    ('ch4-study1', {'smdp', 'qlearning', 'random'}),
+    ('ch4-study1', {'smdp', 'qlearning', 'qlambda', 'random'}),
     ('ch4-study2', {'smdp_fresh', 'smdp_reused'}),
     ('ch4-study3', {'smdp', 'random'}),
 ])
@@ -283,3 +283,62 @@ def test_killing_a_study_ends_its_workers(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_study_runs_only_the_policies_asked_for_and_refuses_others(tmp_path):
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '1', '--runs', '2',
+                          '--time-limit', '3', '--policies', 'qlambda,smdp', '--out',
+                          str(tmp_path / 'a')], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / 'a' / 'runs.csv') as f:
+        assert [r['policy'] for r in csv.DictReader(f)] == ['smdp'] * 2 + ['qlambda'] * 2
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--policies', 'dqn', '--out',
+                          str(tmp_path / 'b')], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "ch4-study1 has no policy ['dqn']" in out.stderr
+
+
+def test_the_q_lambda_sweep_reports_each_setting_and_picks_the_fastest():
+    from smc_ros.studies.protocol import POLICIES, Job, RunRecord, stages_of
+    from smc_ros.studies.summary import summarise
+    settings = POLICIES['ch4-qsweep']
+    assert len(settings) == len(set(settings)) == 8
+    cfg = stages_of(Job('ch4-qsweep', 0, 'a0.5-l0.9-e0.2', StudyConfig(), '/tmp'))[0].learner
+    assert (cfg.policy, cfg.alpha, cfg.trace_lambda, cfg.epsilon) == \
+        ('qlearning', 0.5, 0.9, 0.2)
+    rows = [RunRecord(0, p, r, t, int(t < 120), 0, 0.0, 1, 1)
+            for p, late in (('a0.1-l0.0-e0.05', 120.0), ('a0.5-l0.9-e0.2', 40.0))
+            for r, t in ((1, 120.0), (2, 120.0), (3, late), (4, late / 2))]
+    s = summarise('ch4-qsweep', rows, StudyConfig(runs=4))
+    assert s['sweep']['a0.5-l0.9-e0.2'] == {'mean_time_second_half_s': 30.0,
+                                           'median_time_second_half_s': 30.0,
+                                           'reached_second_half': 1.0}
+    assert s['sweep']['a0.1-l0.0-e0.05']['reached_second_half'] == 0.5
+    assert s['best'] == 'a0.5-l0.9-e0.2'
+
+
+def test_sample_efficiency_counts_runs_and_robot_minutes_to_the_smdps_late_median():
+    """Hand-made rows: the SMDP's runs 16-20 take 20 s; a baseline's rolling median (5 runs)
+    first gets to 20 s at its run 30; another never does."""
+    from smc_ros.studies.protocol import RunRecord
+    from smc_ros.studies.summary import sample_efficiency
+
+    def rows(policy, times):
+        return [RunRecord(s, policy, r, t, int(t < 120), 0, 0.0, 1, 1)
+                for s in (0, 1) for r, t in enumerate(times, 1)]
+    smdp = [120.0] * 5 + [60.0] * 5 + [20.0] * 10
+    slow = [120.0] * 25 + [20.0] * 15
+    never = [120.0] * 40
+    eff = sample_efficiency(rows('smdp', smdp) + rows('qlambda', slow) + rows('random', never))
+    assert eff['target_median_s'] == 20.0
+    s, q, r = (eff['policies'][p] for p in ('smdp', 'qlambda', 'random'))
+    # a window of 5 runs pooled over seeds has its median at 20 s once 3 of the 5 are:
+    # smdp at run 13 (runs 9-13), with the robot minutes per seed up to then
+    assert s['reached_at_run'] == 13
+    assert s['robot_minutes'] == pytest.approx((5 * 120 + 5 * 60 + 3 * 20) / 60)
+    assert q['reached_at_run'] == 28
+    assert q['robot_minutes'] == pytest.approx((25 * 120 + 3 * 20) / 60)
+    assert q['minutes_over_reference'] == pytest.approx(q['robot_minutes'] / s['robot_minutes'],
+                                                        abs=1e-3)
+    assert r['reached_at_run'] is None and r['best_rolling_median_s'] == 120.0
+    assert r['minutes_over_reference'] is None and r['runs'] == 40
