@@ -9,7 +9,8 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test bench faults experiments experiments-appearance venv clean
+.PHONY: all demo test bench faults experiments experiments-appearance experiments-baselines \
+	venv clean
 
 all: test
 
@@ -60,6 +61,14 @@ experiments: $(VENV)/.installed
 	$(VENV)/bin/smc-ros experiment ch5-distributed --seeds 10 --out results/ch5-distributed
 	$(VENV)/bin/smc-ros experiment ch5-bootstrap --seeds 10 --out results/ch5-bootstrap \
 	    --pretrained results/ch5-distributed
+
+# The model-free baselines against the SMDP in robot time: Q(lambda)'s own sweep (its best
+# setting is study 1's qlambda), then study 1 for 200 runs, SMDP and Q(lambda), whose
+# summary.json has sample_efficiency and sample_efficiency.png the curves (~1 h, 2 cores).
+experiments-baselines: $(VENV)/.installed
+	$(VENV)/bin/smc-ros experiment ch4-qsweep --seeds 2 --out results/ch4-qsweep
+	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 3 --runs 200 --policies smdp,qlambda \
+	    --out results/study1-200
 
 # Ch.6 and Ch.7 in the natural arena (one vocabulary for all, trained on views no run
 # uses): the Table 6.1 sweep, the appearance study, the POSMDP study, and five bags with

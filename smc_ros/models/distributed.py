@@ -23,9 +23,10 @@ Each component plans with the Ch.4 value iteration (warm-started), the goal on i
 prototypes (the beam is in every component's state, so the goal is shared).
 
 **Bootstrapping** (``bootstrap: best``): a new component's model starts as a copy of the
-existing component whose model promises the goal most surely from somewhere in view (the
-highest V_k over its visible states; [choice] not the mean A_k, which also counts every
-view of the marker from which the goal is far), its counts scaled by
+existing component likeliest to reach the goal soon from its views (the highest P_k, the
+mean probability of the goal within 30 s over its visible states, ties broken by the
+highest V_k over them; [choice] not the mean A_k nor the best V_k alone, which the aliased
+states of walls and floor come close to), its counts scaled by
 ``bootstrap_scale`` (at least 1), so it acts on the copied policy at once and its own
 experience soon outweighs the copy.
 
@@ -193,10 +194,16 @@ class DistributedAgent:
         if c is None:
             graph = None
             if self.cfg.bootstrap == 'best' and self.components:
-                scores = {k: best_value(x, self.goal, self.cfg)
+                # [choice] the source is the component likeliest to reach the goal soon
+                # from its views (P_k, the mean over its visible states of P(goal within
+                # 30 s)), its best value breaking ties: the best value alone picked a wall or
+                # the floor in 2 of 10 seeds, whose aliased states all look as good as the
+                # best view of the marker; P_k ranked the marker first in 10 of 10
+                scores = {k: (affordance(x, self.goal, self.cfg)[1],
+                              best_value(x, self.goal, self.cfg))
                           for k, x in self.components.items()}
                 best = max(sorted(scores), key=lambda k: scores[k])
-                if scores[best] > 0:
+                if scores[best][1] > 0:
                     graph = copy_graph(self.components[best].graph, self.cfg.bootstrap_scale)
                     self.bootstrapped[name] = best
             if graph is None:

@@ -236,16 +236,21 @@ def ch5_criteria(rows, study, policies, components) -> dict:
     def median_first10(policy):
         return _median([r.time_to_goal_s for r in rows if r.policy == policy
                         and r.run <= min(10, study.runs)])
+    def first10(policy, key):
+        return float(np.mean([getattr(r, key) for r in rows if r.policy == policy
+                              and r.run <= min(10, study.runs)]))
     size = c['final_states_median'] / max(d['final_states_median'], 1e-9)
-    seeds_ok, ratios = 0, {}
+    seeds_ok, ratios, p_highest = 0, {}, 0
     for seed in sorted({x['seed'] for x in components}):
         mine = [x for x in components if x['seed'] == seed and x['policy'] == 'distributed']
-        marker = [x['affordance'] for x in mine if x['object'] == 'marker']
-        others = [x['affordance'] for x in mine if x['object'] and x['object'] != 'marker']
+        marker = [x for x in mine if x['object'] == 'marker']
+        others = [x for x in mine if x['object'] and x['object'] != 'marker']
         if marker and others:
-            ratio = marker[0] / max(max(others), 1e-12)
+            ratio = marker[0]['affordance'] / max(max(x['affordance'] for x in others), 1e-12)
             ratios[str(seed)] = round(ratio, 3)
             seeds_ok += ratio >= 3.0
+            p_highest += marker[0]['reach_probability_30s'] > \
+                max(x['reach_probability_30s'] for x in others)
     return {
         'late_over_early_median_ratio': d['late_over_early_median_ratio'],
         'ratio_at_most_0.30': d['late_over_early_median_ratio'] <= 0.30,
@@ -259,6 +264,12 @@ def ch5_criteria(rows, study, policies, components) -> dict:
             median_first10('combinatorial') > median_first10('distributed'),
         'marker_affordance_over_best_other_by_seed': ratios,
         'seeds_marker_at_least_3x_every_other': seeds_ok,
+        # the figures proposed where the cannot separate the models (docs/studies.md)
+        'mean_time_runs_first10_s': {p: round(first10(p, 'time_to_goal_s'), 3)
+                                     for p in ('distributed', 'combinatorial')},
+        'reached_runs_first10': {p: round(first10(p, 'reached'), 4)
+                                 for p in ('distributed', 'combinatorial')},
+        'seeds_marker_reach_probability_highest': p_highest,
     }
 
 

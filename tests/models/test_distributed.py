@@ -346,3 +346,32 @@ def test_the_distributed_learner_does_not_hold_an_action_that_changed_nothing_fo
         chosen = [agent.step(t, obs(), False).name for t in (0.0, 1.0, 2.0)]
         assert chosen[:2] == ['backward', 'backward'] and agent.epochs == 1
         assert (chosen[2] != 'backward') is retry
+
+
+def test_bootstrapping_copies_the_component_likeliest_to_reach_the_goal_not_the_best_view():
+    """A wall-like component: one view led to the goal at once (its best value beats the
+    marker's), four never did. The marker-like one reaches the goal from every view in
+    1 s. The new class starts from the marker's model."""
+    fwd = ACTIONS.index('forward')
+    marker, wall = ExperienceGraph(ACTIONS, 0.05), ExperienceGraph(ACTIONS, 0.05)
+    mg, _ = marker.state_for(1, 0.5, 0.9, 1)
+    for i in range(3):
+        s, _ = marker.state_for(1, 0.2 + 0.2 * i, 0.5, 0)
+        for _ in range(5):
+            marker.record(s, fwd, mg, 1.0)
+    wg, _ = wall.state_for(1, 0.5, 0.1, 1)
+    quick, _ = wall.state_for(1, 0.5, 0.3, 0)
+    for _ in range(5):
+        wall.record(quick, fwd, wg, 0.1)
+    for i in range(4):
+        s, _ = wall.state_for(1, 0.1 + 0.2 * i, 0.6, 0)
+        for a in range(len(ACTIONS)):
+            wall.record(s, a, s, 6.0)
+    agent = DistributedAgent(PRIMS, cfg(bootstrap='best'), Goal('beam'),
+                             components={'hue0': marker, 'hue9': wall})
+    from smc_ros.models.distributed import best_value
+    c = agent.components
+    assert best_value(c['hue9'], agent.goal, agent.cfg) > \
+        best_value(c['hue0'], agent.goal, agent.cfg)
+    agent.step(0.0, obs(comp(6, 0.5, 0.5)), False)
+    assert agent.bootstrapped == {'hue6': 'hue0'}

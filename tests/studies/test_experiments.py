@@ -342,3 +342,24 @@ def test_sample_efficiency_counts_runs_and_robot_minutes_to_the_smdps_late_media
                                                         abs=1e-3)
     assert r['reached_at_run'] is None and r['best_rolling_median_s'] == 120.0
     assert r['minutes_over_reference'] is None and r['runs'] == 40
+
+
+def test_the_ch5_criteria_count_the_seeds_where_the_marker_is_likeliest_to_reach_the_goal():
+    from smc_ros.studies.protocol import RunRecord
+    from smc_ros.studies.summary import summarise
+    study = StudyConfig(runs=10, arena='multi_object')
+    rows = [RunRecord(s, p, r, t, int(t < 120), 0, 0.0, 5, 9, 'hue0', 'marker' if t < 120 else '')
+            for s in (0, 1) for p, t in (('distributed', 60.0), ('combinatorial', 120.0))
+            for r in range(1, 11)]
+
+    def comp(seed, obj, a, p):
+        return {'seed': seed, 'policy': 'distributed', 'component': obj, 'object': obj,
+                'affordance': a, 'reach_probability_30s': p}
+    # seed 0: the marker's P is the highest, its A is not 3x a wall's; seed 1: a wall's P wins
+    comps = [comp(0, 'marker', 0.9, 0.95), comp(0, 'wall_0', 0.8, 0.4),
+             comp(1, 'marker', 0.9, 0.5), comp(1, 'wall_0', 0.2, 0.6)]
+    c = summarise('ch5-distributed', rows, study, comps)['criteria']
+    assert c['seeds_marker_reach_probability_highest'] == 1
+    assert c['seeds_marker_at_least_3x_every_other'] == 1          # seed 1: 0.9 / 0.2
+    assert c['reached_runs_first10'] == {'distributed': 1.0, 'combinatorial': 0.0}
+    assert c['mean_time_runs_first10_s'] == {'distributed': 60.0, 'combinatorial': 120.0}
