@@ -9,8 +9,8 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test bench faults experiments experiments-appearance experiments-baselines \
-	venv clean
+.PHONY: all demo test test-baselines bench faults experiments experiments-appearance \
+	experiments-baselines venv clean
 
 all: test
 
@@ -43,6 +43,14 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PYTEST) -q
+
+# The deep baseline's extra (torch CPU build from this machine's disk, stable-baselines3,
+# gymnasium) and its tests; not in 'make test', which stays free of a 200 MB download.
+test-baselines: $(VENV)/.installed
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q --no-build-isolation '.[baselines]'
+	$(PY) -m pip install -q --no-deps --no-build-isolation --force-reinstall .
+	$(PYTEST) -q tests/studies/test_deep_baseline.py
 
 bench: $(VENV)/.installed
 	$(PY) bench/run.py

@@ -104,7 +104,9 @@ def experiment(argv) -> int:
     ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
                     help='override one learner parameter (after --params-file); repeatable')
     ap.add_argument('--policies', default='', metavar='A,B',
-                    help="only these of the study's policies (default: all of them)")
+                    help="only these of the study's policies (default: all of them); "
+                    "ch4-study1 also has dqn and dqn_image, the deep baseline (pip install "
+                    "'.[baselines]')")
     args = ap.parse_args(argv)
     try:
         policies = select_policies(args.study, args.policies)
@@ -149,7 +151,7 @@ def select_policies(study, text):
     names = [p.strip() for p in text.split(',') if p.strip()]
     if not names:
         return None
-    known = policies_of(study)
+    known = policies_of(study, extras=True)
     unknown = [p for p in names if p not in known]
     if unknown:
         raise ValueError(f'--policies: {study} has no policy {unknown}; it has {list(known)}')

@@ -99,7 +99,10 @@ def efficiency_figure(rows, path, reference='smdp', window=5):
     seeds = len({r.seed for r in rows})
     ax.set_title(f'sample efficiency, {seeds} seed{"" if seeds == 1 else "s"}')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    else:                                 # fewer runs than the window: nothing to draw
+        ax.text(0.5, 0.5, f'fewer than {window} runs', ha='center', transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -53,6 +53,9 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'qlambda', 'random'),
 # study 1's tuned model-free baseline: Q(lambda) at the best setting of ch4-qsweep
 # (docs/studies.md has the sweep); 'qlearning' stays the untuned one-step learner
 QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.05}
+# policies a study runs only when asked (--policies): study 1's deep baseline, an optional
+# extra (studies/deep_baseline.py), on the perceived features or on the image
+EXTRA_POLICIES = {'ch4-study1': ('dqn', 'dqn_image')}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
@@ -93,10 +96,11 @@ class RunRecord:
 COLUMNS = tuple(f.name for f in fields(RunRecord))
 
 
-def policies_of(study_name):
+def policies_of(study_name, extras=False):
+    """The study's policies (with ``extras``, also those it runs only when asked)."""
     if study_name not in POLICIES:
         raise ValueError(f'study must be one of {STUDIES}, got {study_name!r}')
-    return POLICIES[study_name]
+    return POLICIES[study_name] + (EXTRA_POLICIES.get(study_name, ()) if extras else ())
 
 
 def learner_config(overrides=None, seed=0) -> LearnerConfig:
@@ -153,6 +157,8 @@ def stages_of(job: Job, prefix: str = '') -> list:
     """The stages of a job. ``prefix`` distinguishes the model files of the two paths."""
     base = learner_config(dict(job.learner), job.seed)
     s, k = job.seed, job.study_name
+    if k == 'ch4-study1' and job.policy in EXTRA_POLICIES[k]:      # not an epoch learner
+        return [Stage(job.policy, GOAL_STUDY1, base)]
     if k == 'ch4-study1':
         model = f'{prefix}study1-seed{s}.sqlite' if job.policy == 'smdp' else None
         cfg = replace(base, policy='qlearning', **QLAMBDA) if job.policy == 'qlambda' \

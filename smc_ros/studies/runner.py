@@ -29,7 +29,15 @@ import os
 import sys
 import time
 
-from .protocol import STUDIES, Job, StudyConfig, learner_config, policies_of, runs_per_job
+from .protocol import (
+    EXTRA_POLICIES,
+    STUDIES,
+    Job,
+    StudyConfig,
+    learner_config,
+    policies_of,
+    runs_per_job,
+)
 from .summary import write_study
 
 _QUEUE = None
@@ -146,10 +154,13 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     if seeds < 1:
         raise ValueError(f'--seeds must be at least 1, got {seeds}')
     cfg = learner_config(learner)          # refuse a bad override before any work
-    unknown = sorted(set(policies or ()) - set(policies_of(study_name)))
+    unknown = sorted(set(policies or ()) - set(policies_of(study_name, extras=True)))
     if unknown:
         raise ValueError(f'{study_name} has no policy {unknown}; it has '
-                         f'{list(policies_of(study_name))}')
+                         f'{list(policies_of(study_name, extras=True))}')
+    if ros_real_time_factor is not None and \
+            set(policies or ()) & set(EXTRA_POLICIES.get(study_name, ())):
+        raise ValueError('the deep baseline runs on the fast path only')
     ros = ros_real_time_factor is not None
     if ros and learner:
         raise ValueError('learner overrides are for the fast path; the ROS path reads the '

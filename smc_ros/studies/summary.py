@@ -25,7 +25,7 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
                 learner=None) -> dict:
     """Write the study's files from its jobs' results (in any order); return the summary."""
     from . import plots
-    policies = policies_of(study_name)
+    policies = policies_of(study_name, extras=True)
     rows, pretrain, snapshots, components, stats = [], [], {}, [], []
     for res in results:
         rows.extend(res.rows)
