@@ -293,9 +293,9 @@ def test_a_study_runs_only_the_policies_asked_for_and_refuses_others(tmp_path):
     assert out.returncode == 0, out.stderr
     with open(tmp_path / 'a' / 'runs.csv') as f:
         assert [r['policy'] for r in csv.DictReader(f)] == ['smdp'] * 2 + ['qlambda'] * 2
-    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--policies', 'dqn', '--out',
+    out = subprocess.run([smc, 'experiment', 'ch4-study1', '--policies', 'ppo', '--out',
                           str(tmp_path / 'b')], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and "ch4-study1 has no policy ['dqn']" in out.stderr
+    assert out.returncode == 2 and "ch4-study1 has no policy ['ppo']" in out.stderr
 
 
 def test_the_q_lambda_sweep_reports_each_setting_and_picks_the_fastest():
