@@ -52,7 +52,7 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'qlambda', 'random'),
                                for tm in (2, 3, 5) for v in (0.0004, 0.0025, 0.01))}
 # study 1's tuned model-free baseline: Q(lambda) at the best setting of ch4-qsweep
 # (docs/studies.md has the sweep); 'qlearning' stays the untuned one-step learner
-QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.05}
+QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.2}
 # policies a study runs only when asked (--policies): study 1's deep baseline, an optional
 # extra (studies/deep_baseline.py), on the perceived features or on the image
 EXTRA_POLICIES = {'ch4-study1': ('dqn', 'dqn_image')}
