@@ -265,9 +265,8 @@ class DistributedAgent:
             for c in self.components.values():
                 c.s = c.current
             return STOP
-        # a stall (d_max with nothing changed): the action held is left out of this choice
-        # (as the Ch.4 agents, LearnerConfig.stall_retry)
-        self._exclude = self._stalls.update(not changed, self.a_k, d)
+        # a stall (d_max with nothing changed), as the Ch.4 agents (LearnerConfig.stall_retry)
+        self._exclude = self._stalls.update(not changed and d >= self.cfg.d_max, self.a_k, d)
         self._begin(t)
         return self.primitives[self.a_k]
 
