@@ -49,7 +49,6 @@ test: $(VENV)/.installed
 test-baselines: $(VENV)/.installed
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q --no-build-isolation '.[baselines]'
-	$(PY) -m pip install -q --no-deps --no-build-isolation --force-reinstall .
 	$(PYTEST) -q tests/studies/test_deep_baseline.py
 
 bench: $(VENV)/.installed
