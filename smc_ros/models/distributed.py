@@ -138,7 +138,7 @@ class DistributedAgent:
         self.winner = None              # the component that chose the last action
         self.steered = {}               # component -> epochs it won (this episode)
         self.bootstrapped = {}          # component -> the one it was copied from
-        self._trust_cache, self._trust_at, self._trust_episode = {}, None, None
+        self._trust_cache, self._trust_at, self._trust_episode = {}, {}, None
         self.reset_episode()
 
     # --- the Ch.4 agents' interface ------------------------------------------------------
@@ -338,16 +338,27 @@ class DistributedAgent:
         return greedy(self.rng, q, self._exclude)
 
     def _trust(self) -> dict:
-        """Each component's affordance A_k (its learned values over its visible states),
-        recomputed at the start of every episode and every ``TRUST_EPOCHS`` epochs (and
-        for a component new since): how far each model has learned to predict the goal."""
-        stale = self._trust_at is None or self.epochs - self._trust_at >= TRUST_EPOCHS or \
-            self._trust_episode != self.episode or set(self._trust_cache) != \
-            set(self.components)
-        if stale:
-            self._trust_cache = {k: affordance(c, self.goal, self.cfg, horizon=0.0)[0]
-                                 for k, c in self.components.items()}
-            self._trust_at, self._trust_episode = self.epochs, self.episode
+        """Each component's affordance A_k (its learned values over its visible states):
+        how far each model has learned to predict the goal. All are computed at the start
+        of every episode; within one, a component's A_k is recomputed once it is
+        ``TRUST_EPOCHS`` epochs old (a new component at once), at most one per epoch, the
+        oldest first, so no decision pays for every component's plan at once."""
+        def compute(k):
+            self._trust_cache[k] = affordance(self.components[k], self.goal, self.cfg,
+                                              horizon=0.0)[0]
+            self._trust_at[k] = self.epochs
+        if self._trust_episode != self.episode:
+            self._trust_cache, self._trust_at = {}, {}
+            for k in self.components:
+                compute(k)
+            self._trust_episode = self.episode
+            return self._trust_cache
+        for k in self.components:
+            if k not in self._trust_cache:
+                compute(k)
+        oldest = min(sorted(self._trust_at), key=self._trust_at.get, default=None)
+        if oldest is not None and self.epochs - self._trust_at[oldest] >= TRUST_EPOCHS:
+            compute(oldest)
         return self._trust_cache
 
     def _product(self, names, cfg) -> int:

@@ -375,3 +375,31 @@ def test_bootstrapping_copies_the_component_likeliest_to_reach_the_goal_not_the_
         best_value(c['hue0'], agent.goal, agent.cfg)
     agent.step(0.0, obs(comp(6, 0.5, 0.5)), False)
     assert agent.bootstrapped == {'hue6': 'hue0'}
+
+
+def test_affordances_are_refreshed_one_component_per_epoch_never_all_at_once(monkeypatch):
+    """Every component's A_k at an episode's start; within it, each one once it is
+    TRUST_EPOCHS old, the oldest first and at most one per decision (so no decision pays for
+    every component's plan: the bench's p99)."""
+    import smc_ros.models.distributed as D
+    models = two_models()
+    models['hue4'] = copy_graph(models['hue9'], 1.0)
+    agent = DistributedAgent(PRIMS, cfg(arbitration='affordance', d_max=1.0), Goal('beam'),
+                             components=models)
+    calls = []
+    real = D.affordance
+    monkeypatch.setattr(D, 'affordance', lambda c, *a, **k: calls.append(c.name) or
+                        real(c, *a, **k))
+    seen = obs(comp(0, 0.5, 0.8), comp(4, 0.5, 0.2), comp(9, 0.5, 0.2))
+    per_step, t = [], 0.0
+    agent.step(t, seen, False)
+    assert sorted(calls) == ['hue0', 'hue4', 'hue9']           # the episode's start
+    for _ in range(3 * D.TRUST_EPOCHS):
+        calls.clear()
+        t += 1.0                                                 # d_max: an epoch each
+        agent.step(t, seen, False)
+        per_step.append(list(calls))
+    assert max(len(c) for c in per_step) == 1
+    refreshed = [c[0] for c in per_step if c]
+    assert refreshed[:3] == ['hue0', 'hue4', 'hue9'] and len(refreshed) >= 6
+    assert all(agent.epochs - at <= D.TRUST_EPOCHS for at in agent._trust_at.values())
