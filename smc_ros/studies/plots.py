@@ -82,7 +82,7 @@ def efficiency_figure(rows, path, reference='smdp', window=5):
     """Every learner's rolling median time to the goal (``window`` runs pooled over seeds)
     against the simulated robot minutes it had spent, per seed, by then: one time axis for
     all, the reference's median over runs 16-20 as a line."""
-    from .summary import rolling_medians, sample_efficiency
+    from .efficiency import rolling_medians, sample_efficiency
     eff = sample_efficiency(rows, reference, window)
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for p in dict.fromkeys(r.policy for r in rows):

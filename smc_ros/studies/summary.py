@@ -5,12 +5,13 @@ ran the jobs. ``docs/studies.md`` explains each number."""
 import csv
 from dataclasses import asdict, fields
 import json
-import math
 import os
 import time
 
 import numpy as np
 
+from .efficiency import median as _median
+from .efficiency import sample_efficiency
 from .protocol import COLUMNS, StudyConfig, policies_of
 
 
@@ -73,10 +74,6 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
         plots.traversal_figure(snap, os.path.join(out_dir, f'traversals_{name}.png'),
                                f'{study_name} seed 0, {name.replace("_run", " after run ")}')
     return summary
-
-
-def _median(values):
-    return float(np.median(values)) if len(values) else math.nan
 
 
 def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
@@ -182,48 +179,6 @@ def second_half(rs) -> dict:
                                                              for r in half])), 3),
             'median_time_second_half_s': _median([r.time_to_goal_s for r in half]),
             'reached_second_half': round(float(np.mean([r.reached for r in half])), 4)}
-
-
-def rolling_medians(rows, policy, window=5):
-    """[(run r, pooled median time to goal over runs r-window+1..r of every seed, mean
-    simulated robot minutes per seed up to and including run r)] for r >= window."""
-    rs = [r for r in rows if r.policy == policy]
-    runs = sorted({r.run for r in rs})
-    seeds = sorted({r.seed for r in rs})
-    out = []
-    for r in runs:
-        if r < window:
-            continue
-        pool = [x.time_to_goal_s for x in rs if r - window < x.run <= r]
-        minutes = sum(x.time_to_goal_s for x in rs if x.run <= r) / 60.0 / len(seeds)
-        out.append((r, _median(pool), round(minutes, 3)))
-    return out
-
-
-def sample_efficiency(rows, reference='smdp', window=5) -> dict:
-    """For each policy: the first run (and the robot minutes, per seed, up to it) at which
-    its rolling median time to the goal (``window`` runs, pooled over seeds) is at or below
-    the reference's median over runs 16-20; the ratio of those minutes to the reference's
-    own. A policy that never gets there: ``reached_at_run`` None and its best rolling
-    median."""
-    ref = [r.time_to_goal_s for r in rows if r.policy == reference and 16 <= r.run <= 20]
-    if not ref:
-        return {}
-    target = _median(ref)
-    out = {'target_median_s': target, 'window_runs': window, 'policies': {}}
-    for policy in sorted({r.policy for r in rows}):
-        curve = rolling_medians(rows, policy, window)
-        hit = next(((r, m) for r, med, m in curve if med <= target), None)
-        out['policies'][policy] = {
-            'runs': max((r.run for r in rows if r.policy == policy), default=0),
-            'reached_at_run': hit[0] if hit else None,
-            'robot_minutes': hit[1] if hit else None,
-            'best_rolling_median_s': min((med for _, med, _ in curve), default=None)}
-    mine = out['policies'].get(reference, {}).get('robot_minutes')
-    for p in out['policies'].values():
-        p['minutes_over_reference'] = round(p['robot_minutes'] / mine, 3) \
-            if mine and p['robot_minutes'] is not None else None
-    return out
 
 
 def ch5_criteria(rows, study, policies, components) -> dict:

@@ -319,9 +319,9 @@ def test_the_q_lambda_sweep_reports_each_setting_and_picks_the_fastest():
 
 def test_sample_efficiency_counts_runs_and_robot_minutes_to_the_smdps_late_median():
     """Hand-made rows: the SMDP's runs 16-20 take 20 s; a baseline's rolling median (5 runs)
-    first gets to 20 s at its run 30; another never does."""
+    first gets to 20 s at its run 28; another never does."""
+    from smc_ros.studies.efficiency import sample_efficiency
     from smc_ros.studies.protocol import RunRecord
-    from smc_ros.studies.summary import sample_efficiency
 
     def rows(policy, times):
         return [RunRecord(s, policy, r, t, int(t < 120), 0, 0.0, 1, 1)
