@@ -11,7 +11,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
-           'qlambda': 'tab:green',
+           'qlambda': 'tab:green', 'dqn': 'tab:red', 'dqn_image': 'tab:purple',
            'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue',
            'distributed': 'tab:blue', 'combinatorial': 'tab:red',
            'bootstrapped': 'tab:blue', 'fresh': 'tab:orange'}
@@ -24,27 +24,31 @@ def _by_run(rows, policy, key, runs):
 
 def plot_study(study_name, rows, snapshots, out_dir, study):
     policies = list(dict.fromkeys(r.policy for r in rows))
-    runs = max((r.run for r in rows), default=study.runs)
-    x = np.arange(1, runs + 1)
     key = 'time_in_view_s' if study_name == 'ch4-study3' else 'time_to_goal_s'
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for p in policies:
-        vals = _by_run(rows, p, key, runs)
+        # a policy may have fewer runs than another (the deep baseline's 200 beside 20)
+        n = max(r.run for r in rows if r.policy == p)
+        x = np.arange(1, n + 1)
+        vals = _by_run(rows, p, key, n)
         med = [np.median(v) for v in vals]
         lo = [np.percentile(v, 25) for v in vals]
         hi = [np.percentile(v, 75) for v in vals]
         c = COLOURS.get(p)
-        axes[0].plot(x, med, '-o', ms=3, color=c, label=p)
+        ms = 3 if n <= 50 else 0
+        axes[0].plot(x, med, '-o', ms=ms, color=c, label=p)
         axes[0].fill_between(x, lo, hi, color=c, alpha=0.15)
         if study_name == 'ch4-study3':
-            coll = [np.mean(v) for v in _by_run(rows, p, 'collisions', runs)]
-            axes[1].plot(x, coll, '-o', ms=3, color=c, label=p)
+            coll = [np.mean(v) for v in _by_run(rows, p, 'collisions', n)]
+            axes[1].plot(x, coll, '-o', ms=ms, color=c, label=p)
         else:
-            axes[1].plot(x, [np.mean(v) for v in _by_run(rows, p, 'reached', runs)], '-o',
-                         ms=3, color=c, label=p)
-        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'states', runs)], '-', color=c,
+            axes[1].plot(x, [np.mean(v) for v in _by_run(rows, p, 'reached', n)], '-o',
+                         ms=ms, color=c, label=p)
+        if not any(r.states for r in rows if r.policy == p):
+            continue                     # no model to size (the deep baseline)
+        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'states', n)], '-', color=c,
                      label=f'{p} states')
-        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'links', runs)], '--',
+        axes[2].plot(x, [np.median(v) for v in _by_run(rows, p, 'links', n)], '--',
                      color=c, label=f'{p} links')
     seeds = len({r.seed for r in rows})
     axes[0].set_ylabel('time marker in view (s)' if study_name == 'ch4-study3'
@@ -88,16 +92,16 @@ def efficiency_figure(rows, path, reference='smdp', window=5):
     for p in dict.fromkeys(r.policy for r in rows):
         curve = rolling_medians(rows, p, window)
         if curve:
+            k = len({r.seed for r in rows if r.policy == p})
             ax.plot([m for _, _, m in curve], [med for _, med, _ in curve], '-',
-                    color=COLOURS.get(p), label=p)
+                    color=COLOURS.get(p), label=f'{p} ({k} seed{"" if k == 1 else "s"})')
     if eff:
         ax.axhline(eff['target_median_s'], color='k', ls=':', lw=1,
                    label=f'{reference} runs 16-20 median')
     ax.set_xscale('symlog', linthresh=10)
     ax.set_xlabel('simulated robot minutes per seed (cumulative)')
     ax.set_ylabel(f'time to goal (s), rolling median of {window} runs')
-    seeds = len({r.seed for r in rows})
-    ax.set_title(f'sample efficiency, {seeds} seed{"" if seeds == 1 else "s"}')
+    ax.set_title('sample efficiency: time to the goal against robot time spent')
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)

@@ -363,3 +363,17 @@ def test_the_ch5_criteria_count_the_seeds_where_the_marker_is_likeliest_to_reach
     assert c['seeds_marker_at_least_3x_every_other'] == 1          # seed 1: 0.9 / 0.2
     assert c['reached_runs_first10'] == {'distributed': 1.0, 'combinatorial': 0.0}
     assert c['mean_time_runs_first10_s'] == {'distributed': 60.0, 'combinatorial': 120.0}
+
+
+def test_plots_take_policies_with_different_numbers_of_runs(tmp_path):
+    """A 200-run baseline beside 20-run learners (the sample-efficiency study): every
+    policy drawn over its own runs, the efficiency figure on one time axis."""
+    from smc_ros.studies.plots import plot_study
+    from smc_ros.studies.protocol import RunRecord
+    rows = [RunRecord(s, 'smdp', r, 120.0 / r, 1, 0, 1.0, 10, 20) for s in (0, 1)
+            for r in range(1, 21)] + \
+        [RunRecord(0, 'dqn', r, 120.0 if r < 30 else 20.0, int(r >= 30), 0, 1.0, 0, 0)
+         for r in range(1, 61)]
+    plot_study('ch4-study1', rows, {}, str(tmp_path), StudyConfig(runs=20))
+    assert (tmp_path / 'learning_curves.png').stat().st_size > 10_000
+    assert (tmp_path / 'sample_efficiency.png').stat().st_size > 10_000
