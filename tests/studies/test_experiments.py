@@ -91,7 +91,8 @@ def test_a_study_runs_through_the_ros_nodes(tmp_path, ros_env):
     assert out.returncode == 0, out.stderr[-3000:]
     with open(tmp_path / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
-    assert {r['policy'] for r in rows} == {'smdp', 'qlearning', 'random'} and len(rows) == 6
+    assert {r['policy'] for r in rows} == {'smdp', 'qlearning', 'qlambda', 'random'} and \
+        len(rows) == 8
     assert all(int(r['states']) >= 1 for r in rows)
     assert all(int(r['links']) >= 1 for r in rows if r['run'] == '2')      # d_max 6 s
     assert json.loads((tmp_path / 'summary.json').read_text())['path'] == 'ros'
@@ -377,3 +378,13 @@ def test_plots_take_policies_with_different_numbers_of_runs(tmp_path):
     plot_study('ch4-study1', rows, {}, str(tmp_path), StudyConfig(runs=20))
     assert (tmp_path / 'learning_curves.png').stat().st_size > 10_000
     assert (tmp_path / 'sample_efficiency.png').stat().st_size > 10_000
+
+
+def test_the_ros_path_gives_the_learner_node_the_stages_q_lambda_setting():
+    from smc_ros.studies.protocol import QLAMBDA, Job, stages_of
+    from smc_ros.studies.ros_path import learner_parameters
+    stage = stages_of(Job('ch4-study1', 0, 'qlambda', StudyConfig(), '/tmp'))[0]
+    got = {p.name: p.value for p in learner_parameters(stage, None)}
+    assert got['learner.policy'] == 'qlearning'
+    assert (got['learner.alpha'], got['learner.trace_lambda'], got['learner.epsilon']) == \
+        (QLAMBDA['alpha'], QLAMBDA['trace_lambda'], QLAMBDA['epsilon'])
