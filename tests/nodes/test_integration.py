@@ -194,8 +194,18 @@ def test_a_namespaced_node_takes_its_values_from_the_shipped_parameter_file_form
     start_node('smc_ros.nodes.learner_node', '-r', '__ns:=/robot1', params_file=str(params))
     client = probe.create_client(GetParameters, '/robot1/learner_node/get_parameters')
     probe.spin_until(client.service_is_ready, 30, 'the namespaced learner')
-    future = client.call_async(GetParameters.Request(names=['goal_pause', 'learner.epsilon']))
-    probe.spin_until(future.done, 10, 'its parameters')
+    # a request sent before the service's reply path is matched can be lost (DDS discovery
+    # of the two halves of a service is not atomic): ask again, as a client would
+    for attempt in range(3):
+        future = client.call_async(GetParameters.Request(names=['goal_pause',
+                                                                'learner.epsilon']))
+        try:
+            probe.spin_until(future.done, 10, 'its parameters')
+            break
+        except AssertionError:
+            client.remove_pending_request(future)
+            if attempt == 2:
+                raise
     values = [v.double_value for v in future.result().values]
     assert values == [42.0, 0.25]
     with open(os.path.join(REPO, 'config', 'sim.yaml')) as f:
