@@ -157,10 +157,9 @@ def select_policies(study, text):
         raise ValueError(f'--policies: {study} has no policy {unknown}; it has {list(known)}')
     from smc_ros.studies.protocol import EXTRA_POLICIES
     if set(names) & set(EXTRA_POLICIES.get(study, ())):
-        from smc_ros.studies.deep_baseline import available
+        from smc_ros.studies.deep_baseline import MISSING, available
         if not available():
-            raise ValueError('--policies dqn, dqn_image need the baselines extra: pip install '
-                             'torch==2.13.0 && pip install ".[baselines]"')
+            raise ValueError(MISSING)
     return tuple(p for p in known if p in names)
 
 

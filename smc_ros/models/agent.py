@@ -160,21 +160,19 @@ class Stalls:
     def __init__(self, n_actions: int, enabled: bool, limit: float):
         self.n, self.enabled, self.limit = n_actions, enabled, limit
         self.stalled = {}            # action -> seconds it stalled since the state changed
-        self.excluded = ()
 
     def update(self, stalled: bool, action, d: float) -> tuple:
         """After an epoch of ``d`` seconds with ``action`` held (``stalled``: forced by
         d_max in the same state): the actions the next choice leaves out."""
         if not (self.enabled and stalled):
-            self.stalled, self.excluded = {}, ()
+            self.stalled = {}
             return ()
         self.stalled[action] = self.stalled.get(action, 0.0) + d
         out = {a for a, s in self.stalled.items() if s >= self.limit - 1e-9}
         if len(out) >= self.n:
             self.stalled = {action: self.stalled[action]}
             out = {action}
-        self.excluded = tuple(sorted(out))
-        return self.excluded
+        return tuple(sorted(out))
 
 
 class _EpochAgent(ABC):

@@ -39,6 +39,10 @@ DQN_SETTINGS = dict(learning_rate=5e-4, buffer_size=50_000, learning_starts=1000
                     exploration_fraction=0.2, exploration_final_eps=0.05)
 
 
+MISSING = ('the deep baseline (policies dqn, dqn_image) needs the baselines extra: pip '
+           'install torch==2.13.0 && pip install ".[baselines]"')
+
+
 def available() -> bool:
     """True when the extra (stable-baselines3 and gymnasium) is installed."""
     try:
@@ -51,8 +55,7 @@ def available() -> bool:
 
 def _require():
     if not available():
-        raise RuntimeError('the deep baseline needs the baselines extra: pip install '
-                           'torch==2.13.0 && pip install ".[baselines]"')
+        raise RuntimeError(MISSING)
 
 
 def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD_S):

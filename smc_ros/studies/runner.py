@@ -159,12 +159,11 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
         raise ValueError(f'{study_name} has no policy {unknown}; it has '
                          f'{list(policies_of(study_name, extras=True))}')
     if set(policies or ()) & set(EXTRA_POLICIES.get(study_name, ())):
-        from .deep_baseline import available
+        from .deep_baseline import MISSING, available
         if ros_real_time_factor is not None:
             raise ValueError('the deep baseline runs on the fast path only')
         if not available():
-            raise ValueError('policies dqn and dqn_image need the baselines extra: pip '
-                             'install torch==2.13.0 && pip install ".[baselines]"')
+            raise ValueError(MISSING)
     ros = ros_real_time_factor is not None
     if ros and learner:
         raise ValueError('learner overrides are for the fast path; the ROS path reads the '
