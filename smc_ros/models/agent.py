@@ -37,7 +37,8 @@ from .planner import Goal, value_iteration
 
 POLICIES = ('smdp', 'random', 'qlearning', 'explore')
 EXPLORATION = ('optimistic', 'random_until_success')
-MODELS = ('single', 'distributed', 'combinatorial', 'appearance', 'posmdp')
+MODELS = ('single', 'distributed', 'combinatorial', 'appearance', 'categories', 'posmdp')
+WORD_MODELS = ('appearance', 'categories', 'posmdp')     # the learners on smc/words
 
 
 @dataclass(frozen=True)
@@ -64,8 +65,10 @@ class LearnerConfig:
     model: str = spec('single', 'single (Ch.4: the largest component); distributed (Ch.5: '
                       'one SMDP per colour component); combinatorial (Ch.5 baseline: one SMDP '
                       'over the joint observation); appearance (Ch.6: states are sets of '
-                      'appearance features, on smc/words); posmdp (Ch.7: hidden states '
-                      'with FAB-MAP models, the belief over them, on smc/words)',
+                      'appearance features, on smc/words); categories (Ch.6 reading B: '
+                      'the distributed learner, one component per appearance category, on '
+                      'smc/words); posmdp (Ch.7: hidden states with FAB-MAP models, the '
+                      'belief over them, on smc/words)',
                       choices=MODELS)
     arbitration: str = spec('affordance', 'distributed: the action of the component '
                             'promising most (max: argmax_a max_k Q_k), of the summed Q over '
@@ -110,7 +113,7 @@ class LearnerConfig:
 
     def __post_init__(self):
         validate_fields(self)
-        if self.model in ('distributed', 'combinatorial') and \
+        if self.model in ('distributed', 'combinatorial', 'categories') and \
                 self.policy not in ('smdp', 'random'):
             raise ValueError(f'model {self.model!r} runs with policy smdp or random, got '
                              f'{self.policy!r}')

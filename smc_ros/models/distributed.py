@@ -117,6 +117,10 @@ class DistributedAgent:
     ``step(t, observation, beam)``, ``reset_episode()``, ``interrupt()``,
     ``resume_after(t, pause)``, ``at_goal``, ``goals_reached``, ``epochs``."""
 
+    # an epoch when any component comes into or goes out of view (epoch_trigger steering);
+    # the category learner, whose words flicker in and out frame by frame, sets it False
+    visibility_epochs = True
+
     def __init__(self, primitives, config, goal, components=None, store=None):
         if not primitives:
             raise ValueError('need at least one motor primitive')
@@ -189,6 +193,10 @@ class DistributedAgent:
 
     # --- one observation -----------------------------------------------------------------
 
+    def _seen(self, observation) -> dict:
+        """{component name: (x, y)} of the components this observation shows."""
+        return sense_components(observation)
+
     def _component(self, name):
         c = self.components.get(name)
         if c is None:
@@ -219,7 +227,7 @@ class DistributedAgent:
             raise ValueError(f'observation time must be finite, got {t}')
         if self.at_goal:
             return STOP
-        seen = sense_components(observation)
+        seen = self._seen(observation)
         h = int(bool(beam))
         self.last_observation = (seen, h)
         for name in sorted(seen):
@@ -236,7 +244,7 @@ class DistributedAgent:
                 continue
             if not steering_only or name == self.winner:
                 changed = True
-            else:                        # a component came into or went out of view
+            elif self.visibility_epochs:  # a component came into or went out of view
                 p, q = c.graph.prototypes[c.s], c.graph.prototypes[s]
                 changed |= p.v != q.v or p.h != q.h
         if not self._goal_left and self.components:
@@ -344,8 +352,7 @@ class DistributedAgent:
         ``TRUST_EPOCHS`` epochs old (a new component at once), at most one per epoch, the
         oldest first, so no decision pays for every component's plan at once."""
         def compute(k):
-            self._trust_cache[k] = affordance(self.components[k], self.goal, self.cfg,
-                                              horizon=0.0)[0]
+            self._trust_cache[k] = self._affordance(self.components[k])
             self._trust_at[k] = self.epochs
         if self._trust_episode != self.episode:
             self._trust_cache, self._trust_at = {}, {}
@@ -360,6 +367,10 @@ class DistributedAgent:
         if oldest is not None and self.epochs - self._trust_at[oldest] >= TRUST_EPOCHS:
             compute(oldest)
         return self._trust_cache
+
+    def _affordance(self, component) -> float:
+        """The A_k the affordance arbitration ranks components by."""
+        return affordance(component, self.goal, self.cfg, horizon=0.0)[0]
 
     def _product(self, names, cfg) -> int:
         """Product of experts: each component's learned Q(s_k, .) read as evidence about
@@ -537,6 +548,10 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
                             vocabulary.training_bows, pcfg, store=store)
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
+    if config.model == 'categories':
+        from .categories import category_agent
+        return category_agent(primitives, config, goal, words=words, store=store,
+                              components=components)
     if config.model == 'combinatorial':
         return CombinatorialAgent(primitives, config, goal, store=store)
     if config.model == 'appearance':
@@ -557,9 +572,10 @@ def open_learner(primitives, config, goal, model_path=None, words=None, vocabula
         store, contents = ModelStore.open(model_path, [p.name for p in primitives],
                                           config.r_state, model=config.model)
     try:
-        if config.model == 'distributed':
+        if config.model in ('distributed', 'categories'):
             return make_learner(primitives, config, goal, store=store,
-                                components=contents), store
+                                components=contents, words=words,
+                                vocabulary=vocabulary), store
         return make_learner(primitives, config, goal, graph=contents, store=store,
                             words=words, vocabulary=vocabulary), store
     except BaseException:

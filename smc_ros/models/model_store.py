@@ -40,7 +40,7 @@ import sqlite3
 from .experience_graph import ExperienceGraph, Prototype
 
 SCHEMA_VERSION = 2
-STORED_MODELS = ('single', 'distributed', 'appearance')
+STORED_MODELS = ('single', 'distributed', 'appearance', 'categories')
 # appearance states (Ch.6) keep their features beside the graph
 FEATURE_TABLES = (
     'CREATE TABLE IF NOT EXISTS features(id INTEGER PRIMARY KEY, state INTEGER NOT NULL, '

@@ -36,7 +36,7 @@ from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
 from smc_ros.config import spec, validate_fields
-from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.agent import WORD_MODELS, LearnerConfig
 from smc_ros.models.beam_sync import BeamSync, stamp_problem
 from smc_ros.models.distributed import open_learner
 from smc_ros.models.experience_graph import layout
@@ -72,6 +72,9 @@ class LearnerNodeConfig:
         validate_fields(self)
 
 
+GRAPH_COMPONENTS = 8       # the most components smc/graph draws
+
+
 class LearnerNode(Node):
     def __init__(self, name: str = 'learner_node', **kwargs):
         super().__init__(name, **kwargs)
@@ -103,7 +106,7 @@ class LearnerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_graph = self.create_publisher(MarkerArray, 'smc/graph', GRAPH_QOS)
         # the appearance models learn on perception's words, the others on its components
-        on_words = self.lcfg.model in ('appearance', 'posmdp')
+        on_words = self.lcfg.model in WORD_MODELS
         self._parse = cloud_to_appearance if on_words else cloud_to_observation
         self.create_subscription(PointCloud2, 'smc/words' if on_words else 'smc/observation',
                                  self._on_observation, qos.SENSOR_SUB)
@@ -259,13 +262,21 @@ class LearnerNode(Node):
             return
         stamp = self.get_clock().now().to_msg()
         if hasattr(a, 'components'):      # each component in its namespace, side by side
-            arr, values = None, a.values()
-            for i, (name, c) in enumerate(sorted(a.components.items())):
+            # the categories learner has hundreds: the ones that steered most this episode
+            # (the steering one first), at most GRAPH_COMPONENTS, each planned only here
+            names = sorted(a.components)
+            if len(names) > GRAPH_COMPONENTS:
+                names = sorted(names, key=lambda k: (k != a.winner, -a.steered.get(k, 0),
+                                                     k))[:GRAPH_COMPONENTS]
+            arr = None
+            for i, name in enumerate(sorted(names)):
+                c = a.components[name]
                 pos = layout(c.graph)
                 pos[:, 1] += 2.5 * i
                 src, _, dst, _, _ = c.graph.links()
-                part = graph_markers(pos, values[name], src, dst, c.current, stamp,
-                                     self.ncfg.graph_frame, ns=name, clear=arr is None)
+                part = graph_markers(pos, c.replan(a.goal, a.cfg).V, src, dst, c.current,
+                                     stamp, self.ncfg.graph_frame, ns=name,
+                                     clear=arr is None)
                 arr = part if arr is None else arr
                 if part is not arr:
                     arr.markers += part.markers

@@ -9,6 +9,7 @@ observation stream); no ROS graph is involved, so jobs run side by side in worke
 
 from typing import Optional
 
+from ..models.agent import WORD_MODELS
 from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
@@ -37,7 +38,7 @@ class FastPath:
             self.world.close()
             self.world = self._world(arena)
         self._appearance = None
-        if stage.learner.model in ('appearance', 'posmdp'):
+        if stage.learner.model in WORD_MODELS:
             from ..perception.appearance import AppearancePerception
             if not job.vocabulary:
                 raise ValueError(f'learner.model {stage.learner.model} needs a vocabulary '

@@ -43,7 +43,8 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'qlambda', 'random'),
                                 for e in (0.05, 0.2)),
             'ch5-distributed': ('distributed', 'combinatorial'),
             'ch5-bootstrap': ('fresh', 'bootstrapped'),
-            'ch6-appearance': ('smdp', 'qlearning', 'random'),
+            # categories: Ch.6 reading B, the distributed learner on appearance categories
+            'ch6-appearance': ('smdp', 'categories', 'qlearning', 'random'),
             'ch7-posmdp': ('smdp', 'random'),
             # Table 6.1: every (T_I, T_matches, v) of three values each, one job per setting;
             # T_matches 2, 3, 5, not 3, 5, 10: a view of the natural arena has ~15 features
@@ -201,7 +202,9 @@ def stages_of(job: Job, prefix: str = '') -> list:
                       f'{prefix}ch5-bootstrapped-seed{s}.sqlite', copy_from=pre,
                       arena='multi_object_cyan', runs=first)]
     if k == 'ch6-appearance':      # appearance states in the natural arena, beam goal
-        cfg = replace(base, policy=job.policy, model='appearance')
+        cfg = replace(base, policy='smdp', model='categories') \
+            if job.policy == 'categories' else \
+            replace(base, policy=job.policy, model='appearance')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]
     if k == 'ch7-posmdp':          # the POSMDP's MAP states in the natural arena, beam goal
         cfg = replace(base, policy=job.policy, model='posmdp')

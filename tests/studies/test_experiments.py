@@ -208,7 +208,8 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
                         vocabulary=vocabulary, learner={'t_matches': 8})
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
-    assert {r['policy'] for r in rows} == {'smdp', 'qlearning', 'random'} and len(rows) == 6
+    assert {r['policy'] for r in rows} == {'smdp', 'categories', 'qlearning', 'random'} and \
+        len(rows) == 8
     # the appearance states were made from what the camera saw: more than the empty view
     # (a 64-word vocabulary matches loosely: 8 matches keep views of it apart)
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')

@@ -1,0 +1,133 @@
+"""Ch.6 reading B: every appearance category a component of the Ch.5 distributed SMDP
+(docs/algorithms.md section 10, "reading B").
+
+The primary reading (``learner.model: appearance``, :mod:`.appearance_states`) makes a
+state of a set of features. This one (``learner.model: categories``) keeps Ch.5's learner
+unchanged and only says what its components are: a component is a category, the vocabulary
+word ``c`` (named ``word<c>``), or, with T_I < 1, the group of words similar to it; its
+observation o^c = (v^c, x^c, y^c) is whether the category is in this frame and where, and
+the shared beam h. A category seen at several places in one frame gives one position only
+when those places agree: the mean, if the within-frame position variance (the mean of the
+two axes') is at most ``v_feature``; scattered, it is left out of that frame, as if unseen.
+Which category affords the goal is what the learner finds out (A_k, P_k), as it found the
+marker's hue in Ch.5; nothing names the marker.
+
+Two choices are ours [choice, docs/algorithms.md section 10]:
+
+* **Groups under T_I.** "Similar" (I >= T_I) is not transitive, so a word joins the group
+  of the lowest-numbered word it is similar to (its representative): every word is in
+  exactly one group, and with T_I = 1 each word is its own.
+* **A_k weighs experience.** Ch.5's A_k, the plain mean of V_k over a component's
+  visible states, ranks a word seen a few times, once just before the goal, above the word
+  that reliably precedes it: a state tried once has a maximum over few samples. Here each
+  state counts by its visits N(s), and each action's Q(s,a) is shrunk by
+  N(s,a) / (N(s,a) + 1), as if every action had once also led nowhere.
+* **Epochs.** Words come into and go out of view from frame to frame as MSER regions appear
+  and vanish, so a word entering or leaving view is *not* an epoch here (with hue classes it
+  is, ``epoch_trigger: steering``): an epoch is the steering category's change of state, a
+  beam change or ``d_max``. Otherwise the robot would decide at nearly every frame and
+  never hold an action.
+"""
+
+import numpy as np
+
+from .distributed import DistributedAgent
+
+AFFORDANCE_PRIOR = 1.0     # phantom traversals, worth nothing, behind every action's Q
+
+
+def component_word(name: str) -> int:
+    """The word a component named ``word<c>`` stands for."""
+    return int(name[4:])
+
+
+def representatives(similarity, vocabulary_size: int) -> np.ndarray:
+    """For every word, the lowest-numbered word it is similar to (itself with T_I = 1)."""
+    rep = np.arange(vocabulary_size)
+    if similarity is None:
+        return rep
+    for c in range(vocabulary_size):
+        similar = np.atleast_1d(similarity.similar(c))
+        if len(similar):
+            rep[c] = min(int(similar.min()), c)
+    return rep
+
+
+def sense_categories(observation, v_max: float, groups=None) -> dict:
+    """{``word<c>``: (x, y)} for the categories of an ``AppearanceObservation`` that are at
+    one place in the frame (module doc); ``groups`` maps a word to its group's word."""
+    seen = {}
+    if observation is None or not len(observation.words):
+        return seen
+    words = np.asarray(observation.words, np.int64)
+    if groups is not None:
+        inside = (words >= 0) & (words < len(groups))
+        words = np.where(inside, groups[np.clip(words, 0, len(groups) - 1)], words)
+    u = np.asarray(observation.u, np.float64)
+    v = np.asarray(observation.v, np.float64)
+    if not (np.isfinite(u).all() and np.isfinite(v).all()):
+        raise ValueError('appearance features need finite positions')
+    order = np.argsort(words, kind='stable')
+    words, u, v = words[order], u[order], v[order]
+    starts = np.flatnonzero(np.r_[True, words[1:] != words[:-1]])
+    ends = np.r_[starts[1:], len(words)]
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        if b - a > 1 and (u[a:b].var() + v[a:b].var()) / 2.0 > v_max:
+            continue                          # scattered over the frame: no one place
+        seen[f'word{int(words[a])}'] = (float(u[a:b].mean()), float(v[a:b].mean()))
+    return seen
+
+
+class CategoryAgent(DistributedAgent):
+    """The distributed SMDP (Ch.5) with appearance categories as its components (module
+    doc); the observation is an ``AppearanceObservation``."""
+
+    visibility_epochs = False
+
+    def __init__(self, primitives, config, goal, components=None, store=None, groups=None):
+        self.groups = groups
+        super().__init__(primitives, config, goal, components=components, store=store)
+
+    def _seen(self, observation) -> dict:
+        return sense_categories(observation, self.cfg.v_feature, self.groups)
+
+    def _affordance(self, component) -> float:
+        return category_affordance(component, self.goal, self.cfg)
+
+
+def category_affordance(component, goal, cfg, prior: float = AFFORDANCE_PRIOR) -> float:
+    """A_k for a category: over its visible non-goal states, the mean of
+    max_a N(s,a) / (N(s,a) + ``prior``) Q(s,a) / R_G, each state weighted by its visits
+    N(s) (module doc)."""
+    from .distributed import _visible_non_goal
+    g = component.graph
+    vis = _visible_non_goal(g, goal)
+    if len(vis) == 0 or goal.reward <= 0:
+        return 0.0
+    src, act, _, n, _ = g.links()
+    counts = np.zeros((g.num_states, len(g.actions)))
+    np.add.at(counts, (src, act), n)
+    q = component.replan(goal, cfg, optimistic=False).Q[vis]
+    shrunk = (counts[vis] / (counts[vis] + prior) * q).max(axis=1)
+    visits = counts[vis].sum(axis=1)
+    if visits.sum() <= 0:
+        return 0.0
+    return float((visits * shrunk).sum() / visits.sum() / goal.reward)
+
+
+def category_agent(primitives, config, goal, words=None, store=None, components=None):
+    """The reading-B learner; with T_I < 1 the vocabulary's ``words`` give the groups (and
+    a model file is bound to them, as the appearance states' file is)."""
+    from .appearance_states import CategorySimilarity, vocabulary_fingerprint
+    groups = None
+    if config.t_i < 1.0:
+        if words is None:
+            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
+        groups = representatives(CategorySimilarity.from_words(words, config.t_i), len(words))
+    if store is not None:
+        if words is None:
+            raise ValueError('a categories model file needs the vocabulary its components '
+                             'are words of (learner_node: vocabulary)')
+        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+    return CategoryAgent(primitives, config, goal, components=components, store=store,
+                         groups=groups)
