@@ -17,11 +17,6 @@ Two choices are ours [choice, docs/algorithms.md section 10]:
 * **Groups under T_I.** "Similar" (I >= T_I) is not transitive, so a word joins the group
   of the lowest-numbered word it is similar to (its representative): every word is in
   exactly one group, and with T_I = 1 each word is its own.
-* **A_k weighs experience.** Ch.5's A_k, the plain mean of V_k over a component's
-  visible states, ranks a word seen a few times, once just before the goal, above the word
-  that reliably precedes it: a state tried once has a maximum over few samples. Here each
-  state counts by its visits N(s), and each action's Q(s,a) is shrunk by
-  N(s,a) / (N(s,a) + 1), as if every action had once also led nowhere.
 * **Epochs.** Words come into and go out of view from frame to frame as MSER regions appear
   and vanish, so a word entering or leaving view is *not* an epoch here (with hue classes it
   is, ``epoch_trigger: steering``): an epoch is the steering category's change of state, a
@@ -32,8 +27,6 @@ Two choices are ours [choice, docs/algorithms.md section 10]:
 import numpy as np
 
 from .distributed import DistributedAgent
-
-AFFORDANCE_PRIOR = 1.0     # phantom traversals, worth nothing, behind every action's Q
 
 
 def component_word(name: str) -> int:
@@ -90,29 +83,6 @@ class CategoryAgent(DistributedAgent):
 
     def _seen(self, observation) -> dict:
         return sense_categories(observation, self.cfg.v_feature, self.groups)
-
-    def _affordance(self, component) -> float:
-        return category_affordance(component, self.goal, self.cfg)
-
-
-def category_affordance(component, goal, cfg, prior: float = AFFORDANCE_PRIOR) -> float:
-    """A_k for a category: over its visible non-goal states, the mean of
-    max_a N(s,a) / (N(s,a) + ``prior``) Q(s,a) / R_G, each state weighted by its visits
-    N(s) (module doc)."""
-    from .distributed import _visible_non_goal
-    g = component.graph
-    vis = _visible_non_goal(g, goal)
-    if len(vis) == 0 or goal.reward <= 0:
-        return 0.0
-    src, act, _, n, _ = g.links()
-    counts = np.zeros((g.num_states, len(g.actions)))
-    np.add.at(counts, (src, act), n)
-    q = component.replan(goal, cfg, optimistic=False).Q[vis]
-    shrunk = (counts[vis] / (counts[vis] + prior) * q).max(axis=1)
-    visits = counts[vis].sum(axis=1)
-    if visits.sum() <= 0:
-        return 0.0
-    return float((visits * shrunk).sum() / visits.sum() / goal.reward)
 
 
 def category_agent(primitives, config, goal, words=None, store=None, components=None):

@@ -23,9 +23,8 @@ Each component plans with the Ch.4 value iteration (warm-started), the goal on i
 prototypes (the beam is in every component's state, so the goal is shared).
 
 **Bootstrapping** (``bootstrap: best``): a new component's model starts as a copy of the
-existing component likeliest to reach the goal soon from its views (the highest P_k, the
-mean probability of the goal within 30 s over its visible states, ties broken by the
-highest V_k over them; [choice] not the mean A_k nor the best V_k alone, which the aliased
+existing component with the affordance (the highest A_k, ties broken by P_k, then by the
+highest V_k over its visible states; [choice] not the best V_k alone, which the aliased
 states of walls and floor come close to), its counts scaled by
 ``bootstrap_scale`` (at least 1), so it acts on the copied policy at once and its own
 experience soon outweighs the copy.
@@ -34,10 +33,20 @@ experience soon outweighs the copy.
 are joint observations: a state matches when the set of visible components and h are equal
 and every visible component is within ``r_state`` of the prototype's position.
 
-**Affordances** (:func:`affordance`): A_k = mean over component k's visible states of
-V_k(s) / R_G, and the probability of reaching the goal within H seconds from them under
-k's greedy policy on k's own model (:func:`reach_probability`, dynamic programming over
-time steps of ``dt``).
+**Affordances** (:func:`affordance`). A_k is how well component k's own states predict
+the goal (:func:`goal_predictability`): over the epochs that entered a goal state from one
+of k's visible states s by action a, the mean of k's estimate P(goal | s, a) =
+N(s, a, goal) / (N(s, a) + 5). The marker's "low in the middle, forward" leads to the beam
+most of the times it is taken; no single view of a wall or the floor does. [choice] The
+design's A_k, the mean of V_k / R_G over k's visible states (:func:`mean_value`), cannot
+tell them apart here: epochs and actions are shared, so a wall's states carry the same
+returns as the marker's whenever the marker steers, and on ten Ch.5 models its marker/
+best-other ratio was 1.00-1.49 (docs/learner.md). The prior of 5 phantom traversals
+was chosen among 0, 1 and 5 on those models (the marker over the best other at least 3x
+in 9 of 10 and 5 of 5 seeds, against 9/10 and 3/5 with 1) and checked on three seeds no
+choice used (2 of 3). P_k is the probability of reaching the goal within H seconds from
+k's visible states under k's greedy policy on k's own model (:func:`reach_probability`,
+dynamic programming over time steps of ``dt``).
 """
 
 from dataclasses import dataclass
@@ -53,6 +62,7 @@ from .planner import value_iteration
 PRODUCT_FLOOR = 1e-3        # the product arbitration's floor on a learned Q (a veto)
 TRUST_EPOCHS = 50           # the affordance arbitration recomputes A_k this often
 UNSEEN_EPOCHS = 100         # ... and passes over a component out of view this many epochs
+PREDICTABILITY_PRIOR = 5.0  # A_k's phantom traversals behind every (state, action)
 
 
 def component_name(label: int) -> str:
@@ -202,16 +212,18 @@ class DistributedAgent:
         if c is None:
             graph = None
             if self.cfg.bootstrap == 'best' and self.components:
-                # [choice] the source is the component likeliest to reach the goal soon
-                # from its views (P_k, the mean over its visible states of P(goal within
-                # 30 s)), its best value breaking ties: the best value alone picked a wall or
-                # the floor in 2 of 10 seeds, whose aliased states all look as good as the
-                # best view of the marker; P_k ranked the marker first in 10 of 10
-                scores = {k: (affordance(x, self.goal, self.cfg)[1],
+                # [choice] the source is the component with the affordance: the highest
+                # A_k (its states predict the goal), then P_k (likeliest to reach it
+                # within 30 s from its views), then its best value. The best value alone
+                # picked a wall or the floor in 2 of 10 seeds, whose aliased states all
+                # look as good as the best view of the marker; A_k ranked the marker first
+                # on all 18 Ch.5 models we have, P_k on 15 of 15, but P_k can favour a
+                # component that is out of view wherever the robot gets lost
+                scores = {k: (*affordance(x, self.goal, self.cfg),
                               best_value(x, self.goal, self.cfg))
                           for k, x in self.components.items()}
                 best = max(sorted(scores), key=lambda k: scores[k])
-                if scores[best][1] > 0:
+                if scores[best][2] > 0:
                     graph = copy_graph(self.components[best].graph, self.cfg.bootstrap_scale)
                     self.bootstrapped[name] = best
             if graph is None:
@@ -514,20 +526,55 @@ def best_value(component: Component, goal, cfg) -> float:
     return float(component.replan(goal, cfg, optimistic=False).V[vis].max())
 
 
+def mean_value(component: Component, goal, cfg) -> float:
+    """The mean of V_k / R_G over the component's visible non-goal states (0 when it has
+    none): the design's first A_k, which does not tell the marker from a wall here (module
+    doc)."""
+    vis = _visible_non_goal(component.graph, goal)
+    if len(vis) == 0 or goal.reward <= 0:
+        return 0.0
+    return float(np.mean(component.replan(goal, cfg, optimistic=False).V[vis]) / goal.reward)
+
+
+def goal_predictability(graph: ExperienceGraph, goal, prior: float = PREDICTABILITY_PRIOR) \
+        -> float:
+    """A_k: over the epochs that entered a goal state from one of the component's visible
+    non-goal states s by action a, the mean of P(goal | s, a) = N(s, a, goal) /
+    (N(s, a) + ``prior``), the component's own estimate that s and a lead to the goal
+    (0 before any such entry). ``prior`` phantom traversals that led elsewhere keep a
+    state seen once, just before the goal, from counting as certain."""
+    m = graph.num_states
+    if m == 0:
+        return 0.0
+    _, terminal = goal.rewards(*graph.prototype_arrays())
+    src, act, dst, n, _ = graph.links()
+    k = len(graph.actions)
+    counts = np.bincount(src * k + act, weights=n, minlength=m * k)
+    hit = terminal[dst] & ~terminal[src]
+    vis = graph.prototype_arrays()[0] == 1
+    hit &= vis[src]
+    into = np.bincount(src[hit] * k + act[hit], weights=n[hit], minlength=m * k)
+    total = into.sum()
+    if total <= 0:
+        return 0.0
+    return float((into * into / (counts + prior)).sum() / total)
+
+
 def affordance(component: Component, goal, cfg, horizon: float = 30.0) -> tuple:
-    """(A_k, P_k): the mean of V_k / R_G and of the probability of reaching the goal within
-    ``horizon`` s, over the component's visible states that are not goal states (0, 0 when
-    it has none)."""
+    """(A_k, P_k): the goal predictability of the component's states
+    (:func:`goal_predictability`) and the mean probability of reaching the goal within
+    ``horizon`` s from its visible non-goal states (0, 0 when it has none)."""
     g = component.graph
-    # [choice] goal states are left out: their value is 0 by convention (the episode ends
-    # there), which would count against the component that reaches them most
+    # [choice] goal states are left out: the episode ends there, and they would count for
+    # or against the component that reaches them most
     vis = _visible_non_goal(g, goal)
     if len(vis) == 0 or goal.reward <= 0:
         return 0.0, 0.0
+    a = goal_predictability(g, goal)
+    if horizon <= 0:
+        return a, 0.0
     plan = component.replan(goal, cfg, optimistic=False)
-    a = float(np.mean(plan.V[vis]) / goal.reward)
-    p = float(np.mean(reach_probability(g, plan, goal, horizon)[vis])) if horizon > 0 else 0.0
-    return a, p
+    return a, float(np.mean(reach_probability(g, plan, goal, horizon)[vis]))
 
 
 def make_learner(primitives, config, goal, graph=None, store=None, components=None,

@@ -118,7 +118,7 @@ def affordance_figure(components, path, study_name):
     rows = [c for c in components if c['object']]
     objects = sorted({c['object'] for c in rows}, key=lambda o: (o != 'marker', o))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, key, label in ((axes[0], 'affordance', 'affordance A_k (mean V / R)'),
+    for ax, key, label in ((axes[0], 'affordance', 'affordance A_k (goal predictability)'),
                            (axes[1], 'reach_probability_30s', 'P(goal within 30 s)')):
         data = [[c[key] for c in rows if c['object'] == o] for o in objects]
         ax.boxplot(data, showfliers=False)

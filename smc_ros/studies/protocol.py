@@ -365,9 +365,10 @@ def graph_stats_row(job: Job, stage: Stage, agent) -> dict:
 
 def component_rows(job: Job, stage: Stage, agent, objects: dict) -> list:
     """One row per component of a distributed learner after its stage (components.csv):
-    its size, affordance A_k, probability of the goal within 30 s, and what it is in the
+    its size, affordance A_k, probability of the goal within 30 s, mean value (the design's
+    first A_k, for comparison), and what it is in the
     arena (``objects``, simulator truth, for scoring only)."""
-    from ..models.distributed import affordance
+    from ..models.distributed import affordance, mean_value
     rows = []
     for name, c in sorted(agent.components.items()):
         a, p = affordance(c, agent.goal, agent.cfg)
@@ -375,6 +376,7 @@ def component_rows(job: Job, stage: Stage, agent, objects: dict) -> list:
                      'object': objects.get(name, ''), 'states': c.graph.num_states,
                      'links': c.graph.num_links, 'affordance': round(a, 6),
                      'reach_probability_30s': round(p, 6),
+                     'mean_value': round(mean_value(c, agent.goal, agent.cfg), 6),
                      'bootstrapped_from': agent.bootstrapped.get(name, '')})
     return rows
 

@@ -56,8 +56,9 @@ def regenerate(run_dir) -> dict:
             for c in csv.DictReader(f):
                 for k in ('seed', 'states', 'links'):
                     c[k] = int(c[k])
-                for k in ('affordance', 'reach_probability_30s'):
-                    c[k] = float(c[k])
+                for k in ('affordance', 'reach_probability_30s', 'mean_value'):
+                    if k in c:                 # (mean_value: files from before it)
+                        c[k] = float(c[k])
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'wall_s', 'learner'):

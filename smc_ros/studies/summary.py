@@ -129,15 +129,21 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         ratio = pooled_mean('bootstrapped') / pooled_mean('fresh')
         out['criteria'] = {'bootstrapped_over_fresh_first5_pooled_mean': ratio,
                            'ratio_at_most_0.60': ratio <= 0.60}
-    if study_name == 'ch6-appearance' and {'smdp', 'random'} <= set(out['policies']):
-        sm, rnd = out['policies']['smdp'], out['policies']['random']
-        out['criteria'] = {
-            'late_over_early_median_ratio': sm['late_over_early_median_ratio'],
-            'ratio_at_most_0.50': sm['late_over_early_median_ratio'] <= 0.50,
-            'late_median_below_random': sm['median_time_runs_last5_s'] <
-            rnd['median_time_runs_last5_s'],
-            'reached_last5': sm['reached_last5'],
-            'reached_last5_at_least_0.70': sm['reached_last5'] >= 0.70}
+    if study_name == 'ch6-appearance' and 'random' in out['policies']:
+        # the figure for each reading: appearance states (smdp) and categories (reading B)
+        rnd = out['policies']['random']
+
+        def ch6(sm):
+            return {'late_over_early_median_ratio': sm['late_over_early_median_ratio'],
+                    'ratio_at_most_0.50': sm['late_over_early_median_ratio'] <= 0.50,
+                    'late_median_below_random': sm['median_time_runs_last5_s'] <
+                    rnd['median_time_runs_last5_s'],
+                    'reached_last5': sm['reached_last5'],
+                    'reached_last5_at_least_0.70': sm['reached_last5'] >= 0.70}
+        if 'smdp' in out['policies']:
+            out['criteria'] = ch6(out['policies']['smdp'])
+        if 'categories' in out['policies']:
+            out.setdefault('criteria', {})['categories'] = ch6(out['policies']['categories'])
     if study_name == 'ch7-posmdp' and {'smdp', 'random'} <= set(out['policies']):
         sm, rnd = out['policies']['smdp'], out['policies']['random']
         out['criteria'] = {
@@ -195,7 +201,7 @@ def ch5_criteria(rows, study, policies, components) -> dict:
         return float(np.mean([getattr(r, key) for r in rows if r.policy == policy
                               and r.run <= min(10, study.runs)]))
     size = c['final_states_median'] / max(d['final_states_median'], 1e-9)
-    seeds_ok, ratios, p_highest = 0, {}, 0
+    seeds_ok, ratios, p_highest, v_ratios = 0, {}, 0, {}
     for seed in sorted({x['seed'] for x in components}):
         mine = [x for x in components if x['seed'] == seed and x['policy'] == 'distributed']
         marker = [x for x in mine if x['object'] == 'marker']
@@ -206,6 +212,9 @@ def ch5_criteria(rows, study, policies, components) -> dict:
             seeds_ok += ratio >= 3.0
             p_highest += marker[0]['reach_probability_30s'] > \
                 max(x['reach_probability_30s'] for x in others)
+            if 'mean_value' in marker[0]:      # the design's first A_k, for comparison
+                v_ratios[str(seed)] = round(marker[0]['mean_value'] / max(
+                    max(x['mean_value'] for x in others), 1e-12), 3)
     return {
         'late_over_early_median_ratio': d['late_over_early_median_ratio'],
         'ratio_at_most_0.30': d['late_over_early_median_ratio'] <= 0.30,
@@ -225,6 +234,7 @@ def ch5_criteria(rows, study, policies, components) -> dict:
         'reached_runs_first10': {p: round(first10(p, 'reached'), 4)
                                  for p in ('distributed', 'combinatorial')},
         'seeds_marker_reach_probability_highest': p_highest,
+        'marker_mean_value_over_best_other_by_seed': v_ratios,
     }
 
 

@@ -182,7 +182,7 @@ def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
     assert int(f['states']) == 3 and int(f['epochs']) >= 10
 
 
-@pytest.mark.parametrize('model', ['appearance', 'posmdp'])
+@pytest.mark.parametrize('model', ['appearance', 'categories', 'posmdp'])
 def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node, probe,
                                                                      tmp_path, model):
     """Ch.6/7 live: the sim's camera at 15 Hz in the natural arena, perception making words,
