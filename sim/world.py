@@ -304,6 +304,18 @@ class PioneerWorld:
                 names.add(obj.name)
         return sorted(names)
 
+    def labels_at(self, u, v) -> list:
+        """The names of the bodies at normalised image positions (``u``, ``v``) of the last
+        rendered image ('' where nothing was rendered), from its segmentation mask: ground
+        truth for scoring perception, never given to a learner."""
+        if self._last_mask is None:
+            raise RuntimeError('labels_at needs a rendered image first')
+        h, w = self._last_mask.shape
+        px = np.clip((np.asarray(u, float) * w).astype(int), 0, w - 1)
+        py = np.clip((np.asarray(v, float) * h).astype(int), 0, h - 1)
+        ids = self._last_mask[py, px] & ((1 << 24) - 1)
+        return [self._names.get(int(i), '') if i >= 0 else '' for i in ids]
+
     def in_view(self) -> list:
         """Objects visible in the last rendered image (from its segmentation mask)."""
         if self._last_mask is None:

@@ -19,15 +19,19 @@
     smc-ros posmdp evaluate BAG [BAG ...] --vocabulary FILE --out DIR
                                                   Ch.7: the state estimators on the bags,
                                                   precision/recall against the labels
-    smc-ros train-vocabulary --out FILE [--images N] [--words V]
+    smc-ros train-vocabulary --out FILE [--images N] [--words V] [--width W --height H]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
+    smc-ros word-purity --vocabulary FILE [--poses N] [--width W --height H]
+                                                  how distinctive each object's words are
+                                                  (simulator truth; docs/studies.md)
 """
 
 import os
 import sys
 
-COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary')
+COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary',
+            'word-purity')
 
 
 def main(argv=None):
@@ -58,6 +62,8 @@ def _main(argv=None):
         return report.main(rest)
     if cmd == 'train-vocabulary':
         return train_vocabulary(rest)
+    if cmd == 'word-purity':
+        return word_purity(rest)
     if cmd == 'bag':
         return bag(rest)
     if cmd == 'posmdp':
@@ -312,15 +318,53 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--out', required=True, help='output file (.npz)')
     ap.add_argument('--images', type=int, default=100, help='arena poses (2 views each)')
     ap.add_argument('--words', type=int, default=1000, help='vocabulary size')
+    ap.add_argument('--width', type=int, default=None,
+                    help="view width (default: the simulated camera's, 160)")
+    ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
     args = ap.parse_args(argv)
     if args.images < 1 or args.words < 2:
         ap.error('need --images >= 1 and --words >= 2')
+    if (args.width is None) != (args.height is None) or \
+            (args.width is not None and min(args.width, args.height) < 16):
+        ap.error('give --width and --height together, each at least 16')
     with tqdm(total=2 * args.images, desc='views', unit='img', file=sys.stderr) as bar:
         try:
-            summary = train(args.out, args.images, args.words, progress=bar.update)
+            summary = train(args.out, args.images, args.words, progress=bar.update,
+                            width=args.width, height=args.height)
         except ValueError as exc:
             ap.error(str(exc))
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+def word_purity(argv) -> int:
+    import argparse
+    import json
+
+    from tqdm import tqdm
+
+    from smc_ros.studies.vocabulary import word_purity as purity
+    ap = argparse.ArgumentParser(prog='smc-ros word-purity',
+                                 description="how distinctive each object's words are in "
+                                 'the natural arena (features labelled by simulator truth)')
+    ap.add_argument('--vocabulary', required=True, help='vocabulary file (.npz)')
+    ap.add_argument('--poses', type=int, default=300, help='random poses, two views each')
+    ap.add_argument('--width', type=int, default=160, help='image width (the studies: 160)')
+    ap.add_argument('--height', type=int, default=120, help='image height (120)')
+    ap.add_argument('--min-count', type=int, default=5,
+                    help='sightings on an object for a word to count as one of its (5)')
+    args = ap.parse_args(argv)
+    if args.poses < 1 or args.min_count < 1:
+        ap.error('need --poses >= 1 and --min-count >= 1')
+    if not os.path.isfile(args.vocabulary):
+        ap.error(f'no vocabulary file {args.vocabulary} (smc-ros train-vocabulary)')
+    with tqdm(total=args.poses, desc='poses', unit='pose', file=sys.stderr) as bar:
+        try:
+            out = purity(args.vocabulary, args.poses, args.width, args.height,
+                         args.min_count, progress=bar.update)
+        except ValueError as exc:
+            ap.error(str(exc))
+    print(json.dumps(out, indent=2))
     return 0
 
 

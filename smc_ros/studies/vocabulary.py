@@ -11,8 +11,19 @@ from smc_ros.perception.appearance import AppearanceConfig, train_vocabulary
 TRAINING_SEED_OFFSET = 10_000_000     # the experiments use world seeds below this
 
 
-def training_views(n_images, width=320, height=240):
-    """Views of the natural arena: each of ``n_images`` poses, and the same pose turned."""
+def camera_size() -> tuple:
+    """(width, height) of the simulated camera's images, as the studies and the sim node
+    render them by default: a vocabulary is trained on views of that size, since words
+    learned at another scale quantise the camera's features poorly (docs/studies.md)."""
+    from smc_sim import WorldConfig
+    return WorldConfig.image_width, WorldConfig.image_height
+
+
+def training_views(n_images, width=None, height=None):
+    """Views of the natural arena: each of ``n_images`` poses, and the same pose turned,
+    at the camera's image size unless ``width`` and ``height`` say otherwise."""
+    if width is None or height is None:
+        width, height = camera_size()
     from smc_sim import PioneerWorld, WorldConfig
     world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
     try:
@@ -27,6 +38,66 @@ def training_views(n_images, width=320, height=240):
 
 
 def train_from_arena(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
-                     progress=None) -> dict:
+                     progress=None, width=None, height=None) -> dict:
     """Train and write a vocabulary file from ``2 * n_images`` arena views (see above)."""
-    return train_vocabulary(out_path, training_views(n_images), n_words, config, progress)
+    return train_vocabulary(out_path, training_views(n_images, width, height), n_words,
+                            config, progress)
+
+
+DIAGNOSTIC_SEED_OFFSET = 20_000_000   # views neither the studies nor training use
+
+
+def word_purity(vocabulary_path, n_poses=300, width=160, height=120, min_count=5,
+                progress=None) -> dict:
+    """How distinctive each object's words are in the natural arena: render ``n_poses``
+    random poses (two views each, as for training), quantise the appearance features with
+    the vocabulary, and label every feature with the body under it (simulator truth, for
+    this diagnosis only). Per object: its share of all features, and over the words seen on
+    it at least ``min_count`` times, how many are mostly its own (purity, the share of a
+    word's sightings that fall on the object, at least 0.5 and 0.8) and the median purity.
+    A learner that must find the marker by its words alone (Ch.6/7) can only do so when
+    some of its words are its own."""
+    from collections import Counter, defaultdict
+
+    import numpy as np
+
+    from smc_ros.perception.appearance import AppearancePerception
+    from smc_sim import PioneerWorld, WorldConfig
+    perception = AppearancePerception(vocabulary_path)
+    world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
+    per_word = defaultdict(Counter)
+    frames = 0
+    try:
+        for k in range(n_poses):
+            world.reset(seed=DIAGNOSTIC_SEED_OFFSET + k)
+            for turn in range(2):
+                if turn:
+                    for _ in range(3):
+                        world.step((0.0, 1.0))
+                o = perception.observe(world.render())
+                for word, body in zip(np.asarray(o.words).tolist(),
+                                      world.labels_at(o.u, o.v)):
+                    # the wall posters are the natural arena's only unnamed bodies
+                    per_word[word][body or 'walls'] += 1
+                frames += 1
+            if progress:
+                progress(1)
+    finally:
+        world.close()
+    totals = Counter()
+    for c in per_word.values():
+        totals.update(c)
+    n_all = sum(totals.values())
+    objects = {}
+    for obj in sorted(totals):
+        seen = {w: c for w, c in per_word.items() if c[obj] >= min_count}
+        purity = [c[obj] / sum(c.values()) for c in seen.values()]
+        objects[obj] = {'features': totals[obj],
+                        'share_of_features': round(totals[obj] / max(n_all, 1), 4),
+                        'words_seen_on_it': len(seen),
+                        'words_purity_at_least_0.5': int(sum(p >= 0.5 for p in purity)),
+                        'words_purity_at_least_0.8': int(sum(p >= 0.8 for p in purity)),
+                        'median_purity': round(float(np.median(purity)), 3) if purity
+                        else 0.0}
+    return {'frames': frames, 'features_per_frame': round(n_all / max(frames, 1), 2),
+            'image': f'{width}x{height}', 'min_count': min_count, 'objects': objects}

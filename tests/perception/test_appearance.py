@@ -12,9 +12,27 @@ from smc_ros.studies.vocabulary import train_from_arena
 @pytest.fixture(scope='module')
 def vocabulary(tmp_path_factory):
     path = str(tmp_path_factory.mktemp('vocab') / 'natural.npz')
-    summary = train_from_arena(path, n_images=25, n_words=300)
+    summary = train_from_arena(path, n_images=25, n_words=300, width=320, height=240)
     assert summary['descriptors'] > 1000 and summary['mean_words_per_image'] > 20
     return path
+
+
+def test_word_purity_labels_every_feature_with_the_body_under_it(vocabulary, capsys):
+    from smc_ros.cli import main
+    from smc_ros.studies.vocabulary import camera_size, word_purity
+    out = word_purity(vocabulary, n_poses=4, width=320, height=240, min_count=1)
+    objects = out['objects']
+    assert out['frames'] == 8 and 'walls' in objects
+    assert sum(o['features'] for o in objects.values()) == \
+        round(out['features_per_frame'] * out['frames'])
+    assert sum(o['share_of_features'] for o in objects.values()) == pytest.approx(1, abs=1e-3)
+    for o in objects.values():
+        assert o['words_purity_at_least_0.8'] <= o['words_purity_at_least_0.5'] <= \
+            o['words_seen_on_it']
+    assert camera_size() == (160, 120)      # what the studies' vocabularies are trained at
+    with pytest.raises(SystemExit):
+        main(['word-purity', '--vocabulary', '/nonexistent.npz'])
+    assert 'no vocabulary file' in capsys.readouterr().err
 
 
 def test_a_trained_vocabulary_quantises_views_and_recognises_a_revisited_place(vocabulary):
