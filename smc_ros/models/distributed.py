@@ -41,7 +41,7 @@ most of the times it is taken; no single view of a wall or the floor does. [choi
 design's A_k, the mean of V_k / R_G over k's visible states (:func:`mean_value`), cannot
 tell them apart here: epochs and actions are shared, so a wall's states carry the same
 returns as the marker's whenever the marker steers, and on ten Ch.5 models its marker/
-best-other ratio was 1.00-1.49 (docs/learner.md). The prior of 5 phantom traversals
+best-other ratio was 1.00-1.49 (docs/algorithms.md section 9). The prior of 5 phantom traversals
 was chosen among 0, 1 and 5 on those models (the marker over the best other at least 3x
 in 9 of 10 and 5 of 5 seeds, against 9/10 and 3/5 with 1) and checked on three seeds no
 choice used (2 of 3). P_k is the probability of reaching the goal within H seconds from

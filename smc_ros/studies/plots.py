@@ -14,7 +14,7 @@ COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
            'qlambda': 'tab:green', 'dqn': 'tab:red', 'dqn_image': 'tab:purple',
            'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue',
            'distributed': 'tab:blue', 'combinatorial': 'tab:red',
-           'bootstrapped': 'tab:blue', 'fresh': 'tab:orange'}
+           'bootstrapped': 'tab:blue', 'fresh': 'tab:orange', 'categories': 'tab:green'}
 
 
 def _by_run(rows, policy, key, runs):

@@ -62,6 +62,7 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
+SNAPSHOT_COMPONENTS = 8    # ... of at most this many components, those with the highest A_k
 
 
 @dataclass(frozen=True)
@@ -331,11 +332,15 @@ def graph_snapshot(agent) -> dict:
     """The learned graph as plain lists (graphs.json, the graph figures); the distributed
     model's as {'components': {name: graph}} with each component's affordance."""
     if hasattr(agent, 'components'):
-        from ..models.distributed import affordance
-        values = agent.values()
+        from ..models.distributed import affordance, goal_predictability
+        names = sorted(agent.components)
+        if len(names) > SNAPSHOT_COMPONENTS:   # the categories learner: the likeliest few
+            names = sorted(names, key=lambda k: -goal_predictability(
+                agent.components[k].graph, agent.goal))[:SNAPSHOT_COMPONENTS]
         out = {}
-        for name, c in agent.components.items():
-            snap = _snapshot(c.graph, values[name])
+        for name in names:
+            c = agent.components[name]
+            snap = _snapshot(c.graph, c.replan(agent.goal, agent.cfg).V)
             snap['affordance'], snap['reach_probability'] = affordance(c, agent.goal,
                                                                        agent.cfg)
             out[name] = snap
