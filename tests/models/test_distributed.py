@@ -183,6 +183,34 @@ def test_affordance_ranks_a_component_whose_states_predict_the_goal_above_one_wh
     assert p_m == 1.0 and 0.0 < p_w < 1.0 and a_m > 3 * a_w > 0
 
 
+def test_goal_predictability_by_hand_and_why_not_the_mean_value():
+    from smc_ros.models.distributed import Component, goal_predictability, mean_value
+    goal, c = Goal('beam'), cfg()
+    # the marker low in the middle: forward reached the goal 8 times in 10
+    marker = ExperienceGraph(ACTIONS, 0.05)
+    marker.state_for(1, 0.5, 0.8, 0)
+    marker.state_for(1, 0.3, 0.5, 0)
+    marker.state_for(1, 0.5, 0.95, 1)
+    marker.set_link(0, 0, 2, 8, 1.0)
+    marker.set_link(0, 0, 1, 2, 1.0)
+    marker.set_link(1, 2, 0, 10, 1.0)
+    # a wall seen through the same epochs: one view, the marker anywhere; the same 8 goal
+    # entries, now out of 50 tries of forward
+    wall = ExperienceGraph(ACTIONS, 0.05)
+    wall.state_for(1, 0.5, 0.3, 0)
+    wall.state_for(1, 0.5, 0.3, 1)
+    wall.set_link(0, 0, 1, 8, 1.0)
+    wall.set_link(0, 0, 0, 42, 1.0)
+    assert goal_predictability(marker, goal) == pytest.approx(8 / (10 + 5))
+    assert goal_predictability(wall, goal) == pytest.approx(8 / (50 + 5))
+    assert goal_predictability(ExperienceGraph(ACTIONS, 0.05), goal) == 0.0
+    # the mean value hardly tells them apart: the wall's one view is worth about what the
+    # marker's two are, on average
+    vm, vw = (mean_value(Component(k, g), goal, c) for k, g in (('m', marker), ('w', wall)))
+    assert vw > 0.5 * vm
+    assert goal_predictability(marker, goal) > 3 * goal_predictability(wall, goal)
+
+
 def test_reach_probability_by_hand():
     g = ExperienceGraph(ACTIONS, 0.05)
     for v, x, y, h in ((1, 0.5, 0.5, 0), (1, 0.2, 0.2, 0), (1, 0.5, 0.9, 1)):
