@@ -161,8 +161,8 @@ def select_policies(study, text):
     unknown = [p for p in names if p not in known]
     if unknown:
         raise ValueError(f'--policies: {study} has no policy {unknown}; it has {list(known)}')
-    from smc_ros.studies.protocol import EXTRA_POLICIES
-    if set(names) & set(EXTRA_POLICIES.get(study, ())):
+    from smc_ros.studies.protocol import DEEP_POLICIES
+    if set(names) & set(DEEP_POLICIES.get(study, ())):
         from smc_ros.studies.deep_baseline import MISSING, available
         if not available():
             raise ValueError(MISSING)

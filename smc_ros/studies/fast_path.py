@@ -14,7 +14,7 @@ from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
 from ..perception.observation import ros_time, stamp_seconds
-from .protocol import EXTRA_POLICIES, Job, JobResult, Stage, run_job
+from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job
 
 
 class FastPath:
@@ -113,7 +113,7 @@ def component_objects(arena: str, colour: ColourConfig = ColourConfig()) -> dict
 
 def run_fast_job(job: Job, progress=None) -> JobResult:
     """A whole job on a fresh world (what a worker process or a Dask worker runs)."""
-    if job.policy in EXTRA_POLICIES.get(job.study_name, ()):
+    if job.policy in DEEP_POLICIES.get(job.study_name, ()):
         from .deep_baseline import run_job as run_deep_job
         return run_deep_job(job, progress=progress)
     path = FastPath(job.study)

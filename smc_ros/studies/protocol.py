@@ -55,8 +55,13 @@ POLICIES = {'ch4-study1': ('smdp', 'qlearning', 'qlambda', 'random'),
 # (docs/studies.md has the sweep); 'qlearning' stays the untuned one-step learner
 QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.2}
 # policies a study runs only when asked (--policies): study 1's deep baseline, an optional
-# extra (studies/deep_baseline.py), on the perceived features or on the image
-EXTRA_POLICIES = {'ch4-study1': ('dqn', 'dqn_image')}
+# extra (studies/deep_baseline.py), on the perceived features or on the image; and the
+# Q(lambda) settings one step past the sweep's edge from its best (a0.5-l0.9-e0.2, at the
+# top of every range), to see whether the grid cut the baseline short
+DEEP_POLICIES = {'ch4-study1': ('dqn', 'dqn_image')}
+EXTRA_POLICIES = {**DEEP_POLICIES,
+                  'ch4-qsweep': ('a0.9-l0.9-e0.2', 'a0.5-l0.97-e0.2', 'a0.5-l0.9-e0.4',
+                                 'a0.9-l0.97-e0.4')}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's

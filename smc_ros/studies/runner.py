@@ -30,7 +30,7 @@ import sys
 import time
 
 from .protocol import (
-    EXTRA_POLICIES,
+    DEEP_POLICIES,
     STUDIES,
     Job,
     StudyConfig,
@@ -158,7 +158,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     if unknown:
         raise ValueError(f'{study_name} has no policy {unknown}; it has '
                          f'{list(policies_of(study_name, extras=True))}')
-    if set(policies or ()) & set(EXTRA_POLICIES.get(study_name, ())):
+    if set(policies or ()) & set(DEEP_POLICIES.get(study_name, ())):
         from .deep_baseline import MISSING, available
         if ros_real_time_factor is not None:
             raise ValueError('the deep baseline runs on the fast path only')
