@@ -47,6 +47,14 @@ in 9 of 10 and 5 of 5 seeds, against 9/10 and 3/5 with 1) and checked on three s
 choice used (2 of 3). P_k is the probability of reaching the goal within H seconds from
 k's visible states under k's greedy policy on k's own model (:func:`reach_probability`,
 dynamic programming over time steps of ``dt``).
+
+**Who leads** [choice]. The affordance arbitration ranks components by A_k times
+(g_k + 1) / (e_k + 1), e_k the episodes component k led (steered most of their epochs by
+A_k) and g_k those of them that reached the goal. A_k alone can lock in: on a seed no
+choice was made on (21), one goal entry in run 1 gave the floor A 1/6 (a view seen once)
+against the marker's 1/8 (a view tried three times), and the floor led the other 19 runs,
+never reaching the goal again, so no A_k changed. With the record it hands the lead back
+after one such episode. The record is kept in memory (a reopened model starts it afresh).
 """
 
 from dataclasses import dataclass
@@ -152,12 +160,19 @@ class DistributedAgent:
         self.winner = None              # the component that chose the last action
         self.steered = {}               # component -> epochs it won (this episode)
         self.bootstrapped = {}          # component -> the one it was copied from
+        self.record = {}                # component -> (episodes it led most by A_k, goals)
+        self._led = {}                  # component -> epochs it steered by A_k (episode)
         self._trust_cache, self._trust_at, self._trust_episode = {}, {}, None
         self.reset_episode()
 
     # --- the Ch.4 agents' interface ------------------------------------------------------
 
     def reset_episode(self):
+        if self._led:                     # the episode ending: who led it by A_k, and how
+            k = max(sorted(self._led), key=self._led.get)
+            trials, goals = self.record.get(k, (0, 0))
+            self.record[k] = (trials + 1, goals + int(self.at_goal))
+        self._led = {}
         for c in self.components.values():
             c.s = c.current = None
         self.a_k = None
@@ -324,6 +339,7 @@ class DistributedAgent:
             if best_t > 0:
                 self.winner = min(k for k in names if trust.get(k, 0.0) == best_t)
                 self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
+                self._led[self.winner] = self._led.get(self.winner, 0) + 1
                 if self.rng.random() < cfg.epsilon:
                     return self._random_action()
                 return self._greedy(self.components[self.winner].replan(self.goal, cfg).Q[
@@ -381,8 +397,12 @@ class DistributedAgent:
         return self._trust_cache
 
     def _affordance(self, component) -> float:
-        """The A_k the affordance arbitration ranks components by."""
-        return affordance(component, self.goal, self.cfg, horizon=0.0)[0]
+        """What the affordance arbitration ranks components by: A_k, times (goals + 1) /
+        (episodes + 1) over the episodes it led, steering most of their epochs by A_k
+        (module doc)."""
+        trials, goals = self.record.get(component.name, (0, 0))
+        return affordance(component, self.goal, self.cfg, horizon=0.0)[0] * \
+            (goals + 1) / (trials + 1)
 
     def _product(self, names, cfg) -> int:
         """Product of experts: each component's learned Q(s_k, .) read as evidence about

@@ -132,11 +132,15 @@ def test_a_new_component_bootstraps_from_the_best_one_with_scaled_counts():
     for (s, a, d, n, y) in zip(*(x.tolist() for x in src.links())):
         got = new.link(s, a, d)
         assert got[0] == max(1, round(0.1 * n)) and got[1] == pytest.approx(y)
-    # and the copy is acted on at once: forward, as the marker's model learned
+    # and the copy is acted on at once: forward, as the marker's model learned, once the
+    # red marker has been gone long enough (UNSEEN_EPOCHS) that it can no longer steer
+    from smc_ros.models.distributed import UNSEEN_EPOCHS
     agent.cfg = cfg(bootstrap='best')
     agent.reset_episode()
+    agent.components['hue0'].last_seen = agent.epochs - UNSEEN_EPOCHS - 1
     assert agent.step(6000.0, obs(comp(6, 0.5, 0.8), comp(9, 0.3, 0.2)), False).name == \
         'forward'
+    assert agent.winner == 'hue6'
     assert copy_graph(src, 1.0).links()[3].tolist() == src.links()[3].tolist()
     plain = DistributedAgent(PRIMS, cfg(), Goal('beam'))
     plain.step(0.0, obs(comp(6, 0.5, 0.8)), False)
@@ -209,6 +213,33 @@ def test_goal_predictability_by_hand_and_why_not_the_mean_value():
     vm, vw = (mean_value(Component(k, g), goal, c) for k, g in (('m', marker), ('w', wall)))
     assert vw > 0.5 * vm
     assert goal_predictability(marker, goal) > 3 * goal_predictability(wall, goal)
+
+
+def test_a_component_that_led_episodes_to_nothing_hands_the_lead_over():
+    """Held-out seed 21: one goal entry, early, gave the floor a higher A_k than the marker
+    (a view seen once against one tried three times), and the floor led the next 19 runs
+    without reaching the goal again. Its record of episodes led stops that."""
+    def one_entry(tries):          # seen at (0.5, 0.8); forward reached the goal once
+        g = ExperienceGraph(ACTIONS, 0.05)
+        g.state_for(1, 0.5, 0.8, 0)
+        g.state_for(1, 0.5, 0.95, 1)
+        g.set_link(0, 0, 1, 1, 1.0)
+        if tries > 1:
+            g.set_link(0, 0, 0, tries - 1, 1.0)
+        return g
+    agent = DistributedAgent(PRIMS, cfg(), Goal('beam'),
+                             components={'hue0': one_entry(3), 'hue1': one_entry(1)})
+    view = obs(comp(0, 0.5, 0.8), comp(1, 0.5, 0.8))
+    agent.step(0.0, view, False)
+    assert agent.winner == 'hue1'                  # A 1/6 against the marker's 1/8
+    agent.step(7.0, view, False)
+    agent.reset_episode()                          # a run without the goal, hue1 leading
+    assert agent.record == {'hue1': (1, 0)}
+    agent.step(100.0, view, False)
+    assert agent.winner == 'hue0'                  # 1/6 x 1/2 < 1/8
+    agent.at_goal = True                           # (as if it had reached the goal)
+    agent.reset_episode()
+    assert agent.record == {'hue1': (1, 0), 'hue0': (1, 1)}
 
 
 def test_reach_probability_by_hand():
