@@ -1,5 +1,7 @@
 """Ch.6 reading B: every appearance category a component of the Ch.5 distributed SMDP
-(docs/algorithms.md section 10, "reading B").
+(docs/algorithms.md section 10, "reading B"). What a component is and sees lives here; the
+learner, :class:`~smc_ros.models.distributed.CategoryAgent`, is the distributed one with
+these components.
 
 The primary reading (``learner.model: appearance``, :mod:`.appearance_states`) makes a
 state of a set of features. This one (``learner.model: categories``) keeps Ch.5's learner
@@ -25,8 +27,6 @@ Two choices are ours [choice, docs/algorithms.md section 10]:
 """
 
 import numpy as np
-
-from .distributed import DistributedAgent
 
 
 def component_word(name: str) -> int:
@@ -69,35 +69,3 @@ def sense_categories(observation, v_max: float, groups=None) -> dict:
             continue                          # scattered over the frame: no one place
         seen[f'word{int(words[a])}'] = (float(u[a:b].mean()), float(v[a:b].mean()))
     return seen
-
-
-class CategoryAgent(DistributedAgent):
-    """The distributed SMDP (Ch.5) with appearance categories as its components (module
-    doc); the observation is an ``AppearanceObservation``."""
-
-    visibility_epochs = False
-
-    def __init__(self, primitives, config, goal, components=None, store=None, groups=None):
-        self.groups = groups
-        super().__init__(primitives, config, goal, components=components, store=store)
-
-    def _seen(self, observation) -> dict:
-        return sense_categories(observation, self.cfg.v_feature, self.groups)
-
-
-def category_agent(primitives, config, goal, words=None, store=None, components=None):
-    """The reading-B learner; with T_I < 1 the vocabulary's ``words`` give the groups (and
-    a model file is bound to them, as the appearance states' file is)."""
-    from .appearance_states import CategorySimilarity, vocabulary_fingerprint
-    groups = None
-    if config.t_i < 1.0:
-        if words is None:
-            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
-        groups = representatives(CategorySimilarity.from_words(words, config.t_i), len(words))
-    if store is not None:
-        if words is None:
-            raise ValueError('a categories model file needs the vocabulary its components '
-                             'are words of (learner_node: vocabulary)')
-        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
-    return CategoryAgent(primitives, config, goal, components=components, store=store,
-                         groups=groups)

@@ -64,6 +64,7 @@ import numpy as np
 
 from .actions import STOP
 from .agent import SMDPAgent, Stalls, greedy, random_action
+from .categories import representatives, sense_categories
 from .experience_graph import ExperienceGraph
 from .planner import value_iteration
 
@@ -430,6 +431,40 @@ class DistributedAgent:
         return {k: c.replan(self.goal, self.cfg).V for k, c in self.components.items()}
 
 
+# --- Ch.6 reading B: appearance categories as the components ------------------------------
+
+class CategoryAgent(DistributedAgent):
+    """The distributed SMDP with appearance categories as its components
+    (:mod:`smc_ros.models.categories`); the observation is an ``AppearanceObservation``."""
+
+    visibility_epochs = False
+
+    def __init__(self, primitives, config, goal, components=None, store=None, groups=None):
+        self.groups = groups
+        super().__init__(primitives, config, goal, components=components, store=store)
+
+    def _seen(self, observation) -> dict:
+        return sense_categories(observation, self.cfg.v_feature, self.groups)
+
+
+def category_agent(primitives, config, goal, words=None, store=None, components=None):
+    """The reading-B learner; with T_I < 1 the vocabulary's ``words`` give the groups (and
+    a model file is bound to them, as the appearance states' file is)."""
+    from .appearance_states import CategorySimilarity, vocabulary_fingerprint
+    groups = None
+    if config.t_i < 1.0:
+        if words is None:
+            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
+        groups = representatives(CategorySimilarity.from_words(words, config.t_i), len(words))
+    if store is not None:
+        if words is None:
+            raise ValueError('a categories model file needs the vocabulary its components '
+                             'are words of (learner_node: vocabulary)')
+        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+    return CategoryAgent(primitives, config, goal, components=components, store=store,
+                         groups=groups)
+
+
 # --- the combinatorial baseline ----------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -616,7 +651,6 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'categories':
-        from .categories import category_agent
         return category_agent(primitives, config, goal, words=words, store=store,
                               components=components)
     if config.model == 'combinatorial':

@@ -6,8 +6,8 @@ import pytest
 
 from smc_ros.models.agent import LearnerConfig
 from smc_ros.models.appearance_states import CategorySimilarity
-from smc_ros.models.categories import CategoryAgent, representatives, sense_categories
-from smc_ros.models.distributed import open_learner
+from smc_ros.models.categories import representatives, sense_categories
+from smc_ros.models.distributed import CategoryAgent, open_learner
 from smc_ros.models.exploration import default_primitives
 from smc_ros.models.model_store import ModelFileError
 from smc_ros.models.planner import Goal
