@@ -29,11 +29,6 @@ Two choices are ours [choice, docs/algorithms.md section 10]:
 import numpy as np
 
 
-def component_word(name: str) -> int:
-    """The word a component named ``word<c>`` stands for."""
-    return int(name[4:])
-
-
 def representatives(similarity, vocabulary_size: int) -> np.ndarray:
     """For every word, the lowest-numbered word it is similar to (itself with T_I = 1)."""
     rep = np.arange(vocabulary_size)

@@ -214,7 +214,13 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     # (a 64-word vocabulary matches loosely: 8 matches keep views of it apart)
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')
     assert 'reached_last5_at_least_0.70' in summary['criteria']
+    assert 'reached_last5_at_least_0.70' in summary['criteria']['categories']
     assert (out / 'traversals_smdp_run2.png').stat().st_size > 5_000
+    # reading B has a component per word seen: the graphs drawn are the 8 likeliest only
+    with open(out / 'components.csv') as f:
+        assert sum(r['policy'] == 'categories' for r in csv.DictReader(f)) > 8
+    drawn = list(out.glob('graph_categories_run2_*.png'))
+    assert 0 < len(drawn) <= 8
 
 
 def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
