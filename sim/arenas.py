@@ -8,7 +8,7 @@
   cyan, a hue no wall or floor has, so the learner meets a new component.
 * ``natural`` (Ch.6/7): procedurally textured walls and several textured objects, so feature
   detectors (MSER, ORB) find structure; the textures are fixed (seeded by the arena, not by
-  ``reset``), so the scene looks the same in every run.
+  ``reset``), so the scene looks the same in every run. Only the marker breaks the beam.
 
 An arena is described by an :class:`ArenaLayout` (plain data, used for placement and plots)
 and built by :func:`build`.
@@ -46,6 +46,8 @@ class ArenaLayout:
     floor_rgba: tuple
     objects: tuple = field(default_factory=tuple)
     textured_walls: bool = False
+    # names of the bodies the gripper's IR beam responds to; empty = any body across it
+    beam_objects: tuple = ()
 
 
 MARKER = ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (0.9, 0.08, 0.08, 1.0))
@@ -71,8 +73,13 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
             ObjectSpec('panel', 'box', (0.05, 0.25, 0.3), 5.0, (1, 1, 1, 1), texture=True,
                        movable=False),
         )
+        # the task (issue 13, thesis Ch.6): the goal is the beam, which only the marker can
+        # break; the crate's corner or the panel's edge fits between the paddles, so here
+        # the beam sees the marker alone (the others are scenery: across it, the beam
+        # stays clear). Before this, 33 of 71 goals in the Ch.6/7 studies were the
+        # panel's or the crate's, so "the goal" was four different things.
         return ArenaLayout(name, half, ((1, 1, 1, 1),) * 4, (0.5, 0.5, 0.5, 1.0), objects,
-                           textured_walls=True)
+                           textured_walls=True, beam_objects=('marker',))
     raise ValueError(f'arena must be one of {ARENAS}, got {name!r}')
 
 

@@ -266,8 +266,9 @@ class PioneerWorld:
         self._last_mask = np.asarray(mask, dtype=np.int32).reshape(h, w)
         return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
 
-    def beam_broken_by(self):
-        """Name of the body across the gripper's IR beam, or None when the beam is clear."""
+    def body_across_beam(self):
+        """Name of the first body across the gripper's IR beam, whatever the arena's beam
+        objects, or None."""
         p = self._client
         pos, orn = p.getBasePositionAndOrientation(self._robot)
         rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
@@ -275,11 +276,21 @@ class PioneerWorld:
         z = pioneer.BEAM_Z - pioneer.WHEEL_RADIUS
         a = np.array(pos) + rot @ [pioneer.BEAM_X, half, z]
         b = np.array(pos) + rot @ [pioneer.BEAM_X, -half, z]
-        hit = p.rayTest(a.tolist(), b.tolist())[0]
-        body = hit[0]
+        body = p.rayTest(a.tolist(), b.tolist())[0][0]
         if body < 0 or body == self._robot:
             return None
         return self._names.get(body, f'body_{body}')
+
+    def beam_broken_by(self):
+        """Name of the body across the gripper's IR beam, or None when the beam is clear.
+
+        In an arena whose layout names ``beam_objects``, only those break it: another body
+        first across the beam leaves it clear."""
+        name = self.body_across_beam()
+        if name is not None and self.layout.beam_objects and \
+                name not in self.layout.beam_objects:
+            return None
+        return name
 
     def beam(self) -> bool:
         return self.beam_broken_by() is not None

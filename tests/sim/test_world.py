@@ -101,6 +101,26 @@ def test_beam_breaks_when_the_marker_sits_in_the_gripper(world):
     assert obs['beam'] and info['beam_broken_by'] == 'marker'
 
 
+def test_in_the_natural_arena_only_the_marker_breaks_the_beam():
+    """The Ch.6/7 task: the goal is the beam, which only the marker can break. The panel's
+    end (0.1 m, narrower than the gripper) reaches across the beam and leaves it clear."""
+    w = PioneerWorld(WorldConfig(arena='natural'))
+    try:
+        far = {'marker': (-1.5, -1.5), 'crate': (-1.5, 1.5), 'drum': (1.5, -1.5),
+               'panel': (-1.0, 0.0)}
+        facing_y = {'robot_pose': (0.0, 0.0, math.pi / 2)}
+        # the panel is 0.5 m long in y: its end 2 cm past the beam, its body ahead
+        panel_in_gripper = {**far, 'panel': (0.0, pioneer.BEAM_X + 0.23)}
+        obs, info = w.reset(seed=0, options={**facing_y, 'objects': panel_in_gripper})
+        assert w.body_across_beam() == 'panel'
+        assert obs['beam'] is False and info['beam_broken_by'] is None
+        obs, info = w.reset(seed=0, options={**facing_y, 'objects': {
+            **far, 'marker': (0.0, pioneer.BEAM_X)}})
+        assert obs['beam'] is True and info['beam_broken_by'] == 'marker'
+    finally:
+        w.close()
+
+
 def test_marker_behind_is_not_in_view(world):
     _, info = world.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0),
                                            'objects': {'marker': (-1.0, 0.0)}})
