@@ -98,7 +98,7 @@ class LearnerConfig:
                        'recursive (through the learned transitions) or duration',
                        choices=('standard', 'recursive', 'duration'))
     p_new: float = spec(0.1, 'posmdp: prior probability of a state not yet made', 1e-6, 0.999)
-    location_term: bool = spec(False, "posmdp: the words' image positions in the likelihood")
+    location_term: bool = spec(True, "posmdp: the words' image positions in the likelihood")
     action_choice: str = spec('map', 'posmdp: act on the MAP state (map) or by QMDP, '
                               'argmax_a sum_s b(s) Q(s, a) (qmdp)', choices=('map', 'qmdp'))
     bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '

@@ -49,6 +49,15 @@ quantisation flip, a feature at an object's edge) sends the frame to the new hyp
 On a 300 s bag of the ``natural`` arena (3,000 frames, 13 labels) that made 146 states;
 0.01 made 29, 0.02 made 20 (recursive Bayes, mean-field new place). The default is 0.02.
 
+**T from the evidence (our choice).** T(s' | s, a) counts, after the MAP state s and the
+action a, the state the frame's *evidence* favours: the argmax of the likelihood under the
+fixed prior, when that is a known state and beats the new hypothesis; else the MAP state
+(``transitions: evidence``). Counting the MAP state instead (``map``, docs/algorithms.md
+section 11's reading) feeds the filter its own inertia: a frame the prior held on s
+counts as s -> s, which makes T hold on s harder next time. On five tuning bags (seeds
+11-15) the evidence rule raised mean precision per state by 0.003 without the location term
+and 0.009 with it, recall unchanged (docs/studies.md, Ch.7).
+
 **Duration-aware prior** (``belief: duration``): recursive, but while the robot stays in
 the MAP state s under action a for d seconds the mass kept on s is exp(-d / y(s, a)), y the
 mean time spent in s under a so far, and the rest goes by T to the other states.
@@ -88,7 +97,8 @@ class PosmdpConfig:
                         0.0, 1e6)
     new_place: str = spec('mean_field', 'the new-state likelihood: mean_field or sampled',
                           choices=('mean_field', 'sampled'))
-    location: bool = spec(False, "add the words' image positions to the likelihood")
+    location: bool = spec(True, "add the words' image positions to the likelihood (on: "
+                          'docs/studies.md, Ch.7)')
     location_weight: float = spec(0.8, 'location: weight w of the Gaussian against uniform',
                                   0.0, 1.0)
     location_sigma: float = spec(0.05, 'location: sigma0, the least position spread '
@@ -99,6 +109,10 @@ class PosmdpConfig:
     location_cap: float = spec(5.0, "location: bound on one word's log-ratio", 0.0, 100.0)
     assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
                                    'this belief', 0.0, 1.0)
+    transitions: str = spec('evidence', "recursive: T counts the state the frame's "
+                            'evidence alone favours (evidence; module doc) or the MAP state '
+                            'after it (map)',
+                            choices=('map', 'evidence'))
     predict_floor: float = spec(1e-3, "recursive: belief below which a state's mass is "
                                 'not pushed through T', 0.0, 1.0)
     pzge: float = spec(0.39, 'FAB-MAP detector P(z = 1 | e = 1)', 1e-6, 1.0 - 1e-6)
@@ -335,7 +349,12 @@ class PosmdpEstimator:
         if prev is not None and action is not None:
             key = (prev, int(action))
             row = self._counts.setdefault(key, {})
-            row[s] = row.get(s, 0) + 1
+            nxt = s
+            if cfg.transitions == 'evidence' and len(ll) and not created:
+                e = int(np.argmax(ll))
+                if ll[e] + math.log((1.0 - cfg.p_new) / len(ll)) >= l_new + math.log(cfg.p_new):
+                    nxt = e
+            row[nxt] = row.get(nxt, 0) + 1
             self._totals[key] = self._totals.get(key, 0) + 1
             if t is not None and s != prev and self._stay_t0 is not None:
                 total, visits = self._dwell.get(key, (0.0, 0))

@@ -13,9 +13,14 @@ the given vocabulary), then each condition (standard or recursive Bayes, locatio
 new-place term, p_new) runs the estimator over the same frames; a condition on a bag is a
 job, run on a process pool. Scores (docs/algorithms.md section 11): per state its precision
 (share of its frames with its most common label), per label its recall (the most of its
-frames one state holds), the number of states against the number of labels, and pairwise
-frame-level precision and recall (pairs of frames in one state that share a label, over
-pairs in one state / pairs sharing a label) as a check that does not depend on the mapping.
+frames one state holds), the number of states against the number of labels, the frame
+precision (the share of all frames whose state's most common label is theirs: the mean
+per state counts a state of one frame, always pure, as much as a state of a thousand), and
+pairwise frame-level precision and recall (pairs of frames in one state that share a
+label, over pairs in one state / pairs sharing a label) as a check that does not depend on
+the mapping. Standard and recursive Bayes are compared bag by bag too (:func:`paired`):
+the mean difference, its 95% bootstrap interval and the bags where recursive is at least
+standard, since five bags' means move by more than the conditions differ.
 """
 
 import csv
@@ -209,6 +214,9 @@ def scores(states, labels) -> dict:
     same_label = pairs(table.sum(axis=0).astype(np.float64))
     return {'states': int(len(ids)), 'labels': int(len(names)),
             'precision': float(per_state.mean()), 'recall': float(per_label.mean()),
+            # each frame counted once (a state of 1 frame is pure and weighs 1 frame here,
+            # one state's worth in 'precision')
+            'frame_precision': float(table.max(axis=1).sum() / table.sum()),
             'pairwise_precision': float(same_both / same_state) if same_state else 1.0,
             'pairwise_recall': float(same_both / same_label) if same_label else 1.0,
             'per_label_recall': dict(zip(names.tolist(), np.round(per_label, 4).tolist()))}
@@ -231,24 +239,62 @@ def estimate(frames: Frames, tree, config, training_bows=None) -> np.ndarray:
 P_NEW_SWEEP = (0.05, 0.1, 0.5, 0.9)
 
 
+def condition_name(belief, location, new_place='mean_field', p_new=None, tag='') -> str:
+    from ..models.posmdp import PosmdpConfig
+    p = PosmdpConfig().p_new if p_new is None else p_new
+    return f'{belief}{"+loc" if location else ""}{tag}-{new_place}-p{p:g}'
+
+
 def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     """(name, PosmdpConfig overrides): standard vs recursive, each with and without the
-    location term and with either new-place term, at the default p_new; then p_new swept
-    for standard and recursive."""
+    location term and with either new-place term, at the default p_new; recursive with T
+    counted between MAP states (``-mapT``, the rule before ``transitions: evidence``); then
+    p_new swept for standard and recursive, with and without the location term."""
     from ..models.posmdp import PosmdpConfig
     base = PosmdpConfig()
     out = []
     for belief in ('standard', 'recursive'):
         for location in (False, True):
             for new_place in ('mean_field', 'sampled'):
-                name = f'{belief}{"+loc" if location else ""}-{new_place}-p{base.p_new:g}'
-                out.append((name, {'belief': belief, 'location': location,
-                                   'new_place': new_place}))
-    for belief in ('standard', 'recursive'):
-        for p in p_new_sweep:
-            if p != base.p_new:
-                out.append((f'{belief}-mean_field-p{p:g}', {'belief': belief, 'p_new': p}))
+                out.append((condition_name(belief, location, new_place),
+                            {'belief': belief, 'location': location,
+                             'new_place': new_place}))
+    for location in (False, True):
+        out.append((condition_name('recursive', location, tag='-mapT'),
+                    {'belief': 'recursive', 'location': location, 'transitions': 'map'}))
+    for location in (False, True):
+        for belief in ('standard', 'recursive'):
+            for p in p_new_sweep:
+                if p != base.p_new:
+                    out.append((condition_name(belief, location, p_new=p),
+                                {'belief': belief, 'location': location, 'p_new': p}))
     return out
+
+
+def default_condition() -> str:
+    """The name of the condition the learner node runs by default (PosmdpConfig's)."""
+    from ..models.posmdp import PosmdpConfig
+    c = PosmdpConfig()
+    return condition_name(c.belief, c.location, c.new_place)
+
+
+def paired(rows, a, b, metric, resamples=10_000, seed=0) -> dict:
+    """Per bag, ``metric`` of condition ``a`` minus that of ``b``: the mean, a 95% bootstrap
+    interval over bags (percentile, ``resamples`` draws, seeded), and how many bags have
+    ``a`` at least ``b``. The bags differ far more from each other than the conditions do
+    on one bag, so the pairing is what makes a difference of 0.01 readable."""
+    by_bag = {}
+    for r in rows:
+        if r['condition'] in (a, b):
+            by_bag.setdefault(r['bag'], {})[r['condition']] = r[metric]
+    d = np.array([v[a] - v[b] for v in by_bag.values() if a in v and b in v])
+    if not len(d):
+        return {}
+    draws = np.random.default_rng(seed).choice(d, (resamples, len(d))).mean(axis=1)
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return {'mean': round(float(d.mean()), 4), 'ci95': [round(float(lo), 4),
+                                                          round(float(hi), 4)],
+            'bags_at_least': int((d >= 0).sum()), 'bags': int(len(d))}
 
 
 @dataclass(frozen=True)
@@ -330,7 +376,7 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
 
 
 FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall',
-          'pairwise_precision', 'pairwise_recall')
+          'frame_precision', 'pairwise_precision', 'pairwise_recall')
 
 
 def write_results(rows, out_dir, log=print) -> dict:
@@ -345,30 +391,37 @@ def write_results(rows, out_dir, log=print) -> dict:
         rs = [r for r in rows if r['condition'] == name]
         means[name] = {k: round(float(np.mean([r[k] for r in rs])), 4)
                        for k in ('states', 'labels', 'precision', 'recall',
-                                 'pairwise_precision', 'pairwise_recall')}
+                                 'frame_precision', 'pairwise_precision',
+                                 'pairwise_recall')}
         means[name]['bags'] = len(rs)
     criteria = {}
-    for loc in ('', '+loc'):
+    for loc in (False, True):
         for new_place in ('mean_field', 'sampled'):
-            s = means.get(f'standard{loc}-{new_place}-p0.1')
-            r = means.get(f'recursive{loc}-{new_place}-p0.1')
+            sn = condition_name('standard', loc, new_place)
+            rn = condition_name('recursive', loc, new_place)
+            s, r = means.get(sn), means.get(rn)
             if s and r:
-                key = f'recursive_ge_standard{loc.replace("+", "_")}_{new_place}'
+                key = f'recursive_ge_standard{"_loc" if loc else ""}_{new_place}'
                 criteria[key] = {'standard': [s['precision'], s['recall']],
                                  'recursive': [r['precision'], r['recall']],
                                  'met': bool(r['precision'] >= s['precision'] and
-                                             r['recall'] >= s['recall'])}
+                                             r['recall'] >= s['recall']),
+                                 # recursive minus standard, bag by bag
+                                 'paired': {m: paired(rows, rn, sn, m) for m in
+                                            ('precision', 'recall', 'frame_precision')}}
+    default = default_condition()
     per_bag = {}
     for r in rows:
-        if r['condition'].startswith('recursive-mean_field-p0.1'):
+        if r['condition'] == default:
             per_bag[r['bag']] = {'states': r['states'], 'labels': r['labels'],
                                  'within_twice': bool(r['states'] <= 2 * r['labels'])}
     criteria['states_within_twice_the_labels'] = {
+        'condition': default,
         'per_bag': per_bag, 'met': bool(per_bag) and all(v['within_twice']
                                                         for v in per_bag.values())}
-    summary = {'conditions': means, 'criteria': criteria,
+    summary = {'conditions': means, 'criteria': criteria, 'default_condition': default,
                'per_label_recall': {r['bag']: r['per_label_recall'] for r in rows
-                                    if r['condition'] == 'recursive-mean_field-p0.1'}}
+                                    if r['condition'] == default}}
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2)
     try:
@@ -402,17 +455,20 @@ def plot_results(rows, means, out_dir):
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'precision_recall.png'), dpi=110)
     plt.close(fig)
+    curves = [(b + loc, style, colour)
+              for loc, colour in (('', 'tab:blue'), ('+loc', 'tab:green'))
+              for b, style in (('standard', 'o--'), ('recursive', 's-'))]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
-    for belief, style in (('standard', 'o--'), ('recursive', 's-')):
+    for curve, style, colour in curves:
         ps, keys = [], []
         for n in means:
-            if n.startswith(f'{belief}-mean_field-p'):
+            if n.startswith(f'{curve}-mean_field-p'):
                 ps.append(float(n.rsplit('-p', 1)[1]))
                 keys.append(n)
         order = np.argsort(ps)
         for ax, metric in zip(axes, ('precision', 'recall', 'states')):
             ax.plot(np.array(ps)[order], [means[keys[i]][metric] for i in order], style,
-                    label=belief)
+                    color=colour, label=curve)
             ax.set_xscale('log')
             ax.set_xlabel('p_new')
             ax.set_title(metric)
@@ -427,12 +483,12 @@ def plot_results(rows, means, out_dir):
     plt.close(fig)
     # the trade-off p_new sets, one curve per prior: a curve above and right of another
     # is better at every setting, whatever the number of states
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    for belief, style in (('standard', 'o--'), ('recursive', 's-')):
+    fig, ax = plt.subplots(figsize=(6, 4.8))
+    for curve, style, colour in curves:
         pts = sorted((float(n.rsplit('-p', 1)[1]), means[n]) for n in means
-                     if n.startswith(f'{belief}-mean_field-p'))
+                     if n.startswith(f'{curve}-mean_field-p'))
         ax.plot([m['recall'] for _, m in pts], [m['precision'] for _, m in pts], style,
-                label=belief)
+                color=colour, label=curve)
         for p_new, m in pts:
             ax.annotate(f'{p_new:g} ({m["states"]:.0f})', (m['recall'], m['precision']),
                         fontsize=7, xytext=(3, 3), textcoords='offset points')

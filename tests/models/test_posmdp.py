@@ -14,12 +14,21 @@ from smc_ros.studies.posmdp_eval import scores
 
 V = 120
 OBJECTS = {k: np.arange(20 * k, 20 * k + 20) for k in range(5)}     # disjoint word sets
+# where in the image each word shows (a view puts its features in the same places, as the
+# location term expects); clutter words land anywhere
+WHERE = np.random.default_rng(42).random((V, 2))
 
 
 def sample(rng, obj, keep=0.7, noise=1):
     """A view of ``obj``: most of its words, plus a word or two of clutter."""
     w = OBJECTS[obj][rng.random(20) < keep]
     return np.r_[w, rng.integers(100, V, noise)]
+
+
+def where(rng, w, jitter=0.02):
+    """(u, v) of the words ``w`` in one frame: each word's place, a little jittered."""
+    xy = WHERE[np.asarray(w)] + rng.normal(0.0, jitter, (len(w), 2))
+    return xy[:, 0], xy[:, 1]
 
 
 @pytest.fixture(scope='module')
@@ -35,7 +44,7 @@ def run(est, seq, rng, action=0):
     out = []
     for obj in seq:
         w = sample(rng, obj)
-        out.append(est.update(w, rng.random(len(w)), rng.random(len(w)), 0, action).state)
+        out.append(est.update(w, *where(rng, w), 0, action).state)
     return np.array(out)
 
 
@@ -73,12 +82,13 @@ def test_recursive_bayes_keeps_an_ambiguous_view_where_the_motion_says_it_is(tre
     """Views mixing object 0's words and object 1's, right after the robot has been
     seeing object 0 and, under this action, staying there: the learned transitions put
     more belief on object 0's state than the fixed prior does, at every mix, and at the
-    most ambiguous one enough to matter."""
+    most ambiguous one enough to matter. (The prior alone: the location term, which makes
+    the likelihood sharper, is off.)"""
     import copy
     belief_in_0 = {}
     for belief in ('standard', 'recursive'):
         rng = np.random.default_rng(3)
-        est = PosmdpEstimator(tree, PosmdpConfig(belief=belief, p_new=0.05))
+        est = PosmdpEstimator(tree, PosmdpConfig(belief=belief, p_new=0.05, location=False))
         run(est, [1] * 10, rng, action=1)
         run(est, [0] * 40, rng, action=0)          # under action 0, object 0 stays object 0
         s0 = est.map_state
@@ -86,7 +96,7 @@ def test_recursive_bayes_keeps_an_ambiguous_view_where_the_motion_says_it_is(tre
         for k in range(21):                        # k of object 0's words, 20 - k of 1's
             probe = copy.deepcopy(est)
             mixed = np.r_[OBJECTS[0][:k], OBJECTS[1][:20 - k]]
-            out.append(probe.update(mixed, np.full(20, 0.5), np.full(20, 0.5), 0, 0)
+            out.append(probe.update(mixed, *where(rng, mixed, 0.0), 0, 0)
                        .belief[s0])
         belief_in_0[belief] = np.array(out)
     std, rec = belief_in_0['standard'], belief_in_0['recursive']
@@ -147,6 +157,27 @@ def test_scores_count_what_the_definitions_say():
     assert s['pairwise_recall'] == pytest.approx(5 / 13)
 
 
+def test_the_transitions_count_what_the_evidence_shows_not_what_the_prior_held(tree):
+    """A view mostly of object 1 right after object 0's: recursive Bayes holds the MAP on
+    object 0's state (the prior), but its evidence alone favours object 1's. T counts the
+    move to object 1 (``transitions: evidence``), not a stay that would make the filter
+    stickier next time (``map``)."""
+    moved = {}
+    for rule in ('map', 'evidence'):
+        rng = np.random.default_rng(3)
+        est = PosmdpEstimator(tree, PosmdpConfig(p_new=0.05, location=False,
+                                                 transitions=rule))
+        run(est, [1] * 10, rng, action=1)
+        run(est, [0] * 40, rng, action=0)
+        s0 = est.map_state
+        s1 = 1 - s0
+        mixed = np.r_[OBJECTS[0][:4], OBJECTS[1][:14]]
+        assert est.update(mixed, *where(rng, mixed, 0.0), 0, 0).state == s0
+        keys, p = est.transition(s0, 0)
+        moved[rule] = float(p[keys == s1].sum())
+    assert moved['map'] == 0.0 and moved['evidence'] > 0.0
+
+
 @pytest.mark.parametrize('choice', ['map', 'qmdp'])
 def test_the_learner_on_the_posmdp_goes_for_what_broke_the_beam(tree, choice):
     """Object 0 in view: forward breaks the beam (object 4 comes into the gripper);
@@ -158,8 +189,8 @@ def test_the_learner_on_the_posmdp_goes_for_what_broke_the_beam(tree, choice):
 
     def view(obj):
         w = sample(rng, obj)
-        return AppearanceObservation(0.0, w.astype(np.int32), rng.random(len(w)),
-                                     rng.random(len(w)), np.full(len(w), 0.05))
+        return AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                     np.full(len(w), 0.05))
     t = 0.0
     for _ in range(40):
         agent.reset_episode()

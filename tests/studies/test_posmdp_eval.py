@@ -55,13 +55,19 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     names = {r['condition'] for r in rows}
     assert {'standard-mean_field-p0.1', 'recursive-mean_field-p0.1',
             'standard+loc-sampled-p0.1', 'recursive+loc-mean_field-p0.1',
-            'recursive-mean_field-p0.9'} <= names
+            'recursive-mean_field-p0.9', 'recursive+loc-mean_field-p0.9',
+            'recursive-mapT-mean_field-p0.1'} <= names
     assert len(rows) == 2 * len(names)
     for r in rows:
         assert 0.0 < float(r['precision']) <= 1.0 and 0.0 < float(r['recall']) <= 1.0
         assert int(r['frames']) == 80 and int(r['states']) >= 1
+        assert 0.0 < float(r['frame_precision']) <= 1.0
     summary = json.loads((out / 'summary.json').read_text())
-    assert 'recursive_ge_standard_mean_field' in summary['criteria']
+    crit = summary['criteria']['recursive_ge_standard_mean_field']
+    # the difference bag by bag, with its interval, beside the means
+    paired = crit['paired']['precision']
+    assert paired['bags'] == 2 and paired['ci95'][0] <= paired['mean'] <= paired['ci95'][1]
+    assert summary['default_condition'] == 'recursive+loc-mean_field-p0.1'
     assert 'states_within_twice_the_labels' in summary['criteria']
     assert (out / 'precision_recall.png').stat().st_size > 10_000
     assert (out / 'p_new.png').stat().st_size > 10_000
