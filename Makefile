@@ -83,18 +83,20 @@ experiments-baselines: $(VENV)/.installed
 experiments-appearance: $(VENV)/.installed
 	mkdir -p results
 	test -f results/vocabulary.npz || $(VENV)/bin/smc-ros train-vocabulary \
-	    --out results/vocabulary.npz --images 60 --words 500
+	    --out results/vocabulary.npz --images 150 --words 500
 	$(VENV)/bin/smc-ros experiment ch6-sweep --seeds 1 --runs 10 --out results/ch6-sweep \
 	    --vocabulary results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch6-appearance --seeds 10 --out results/ch6-appearance \
 	    --vocabulary results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --out results/ch7-posmdp \
 	    --vocabulary results/vocabulary.npz
-	for s in 101 102 103 104 105; do test -d results/ch7-bags/bag$$s || \
+	for s in 101 102 103 104 105 $$(seq 201 220); do test -d results/ch7-bags/bag$$s || \
 	    $(VENV)/bin/smc-ros posmdp record --out results/ch7-bags/bag$$s --seed $$s \
 	    --duration 300 --vocabulary results/vocabulary.npz; done
 	$(VENV)/bin/smc-ros posmdp evaluate results/ch7-bags/bag10[1-5] \
 	    --vocabulary results/vocabulary.npz --out results/ch7-eval
+	$(VENV)/bin/smc-ros posmdp evaluate results/ch7-bags/bag2[0-2][0-9] \
+	    --vocabulary results/vocabulary.npz --out results/ch7-eval-20
 
 clean:
 	rm -rf $(VENV) build *.egg-info
