@@ -76,7 +76,7 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
         # the task (issue 13, thesis Ch.6): the goal is the beam, which only the marker can
         # break; the crate's corner or the panel's edge fits between the paddles, so here
         # the beam sees the marker alone (the others are scenery: across it, the beam
-        # stays clear). Before this, 33 of 71 goals in the Ch.6/7 studies were the
+        # stays clear). Before this, 44 of 74 goals in the Ch.6/7 studies were the
         # panel's or the crate's, so "the goal" was four different things.
         return ArenaLayout(name, half, ((1, 1, 1, 1),) * 4, (0.5, 0.5, 0.5, 1.0), objects,
                            textured_walls=True, beam_objects=('marker',))
