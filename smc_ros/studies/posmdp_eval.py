@@ -237,6 +237,9 @@ def estimate(frames: Frames, tree, config, training_bows=None) -> np.ndarray:
 # --- the conditions ----------------------------------------------------------------------
 
 P_NEW_SWEEP = (0.05, 0.1, 0.5, 0.9)
+# recursive Bayes makes far fewer states at one p_new (48 at 0.9 where standard makes
+# 468, 20 bags), so its sweep goes on until its curve spans standard's recalls
+RECURSIVE_SWEEP_EXTRA = (0.99, 0.999)
 
 
 def condition_name(belief, location, new_place='mean_field', p_new=None, tag='') -> str:
@@ -249,7 +252,8 @@ def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     """(name, PosmdpConfig overrides): standard vs recursive, each with and without the
     location term and with either new-place term, at the default p_new; recursive with T
     counted between MAP states (``-mapT``, the rule before ``transitions: evidence``); then
-    p_new swept for standard and recursive, with and without the location term."""
+    p_new swept for standard and recursive (recursive further, to 0.999), with and without
+    the location term."""
     from ..models.posmdp import PosmdpConfig
     base = PosmdpConfig()
     out = []
@@ -264,7 +268,8 @@ def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
                     {'belief': 'recursive', 'location': location, 'transitions': 'map'}))
     for location in (False, True):
         for belief in ('standard', 'recursive'):
-            for p in p_new_sweep:
+            extra = RECURSIVE_SWEEP_EXTRA if belief == 'recursive' and p_new_sweep else ()
+            for p in tuple(p_new_sweep) + extra:
                 if p != base.p_new:
                     out.append((condition_name(belief, location, p_new=p),
                                 {'belief': belief, 'location': location, 'p_new': p}))
@@ -379,6 +384,37 @@ FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall
           'frame_precision', 'pairwise_precision', 'pairwise_recall')
 
 
+def sweep_curve(means, belief, location) -> list:
+    """[(p_new, mean recall, mean precision, states)] of the mean-field p_new sweep of one
+    prior, in order of recall."""
+    head = f'{belief}{"+loc" if location else ""}-mean_field-p'
+    return sorted((m['recall'], float(n[len(head):]), m['precision'], m['states'])
+                  for n, m in means.items() if n.startswith(head) and
+                  n[len(head):].replace('.', '', 1).isdigit())
+
+
+def precision_at_equal_recall(means, location) -> list:
+    """For each point of standard Bayes's p_new sweep, recursive Bayes's precision at the
+    same recall, read off its own sweep (linear between its two nearest settings; None
+    outside its range), and the gain. p_new sets how many states either prior makes, and
+    recursive makes fewer at the same p_new (its prior puts the predicted state far above
+    (1 - p_new) / |S|), so at one p_new the two sit at different points of the
+    precision-recall trade-off; at one recall they do not."""
+    rec = sweep_curve(means, 'recursive', location)
+    out = []
+    for r, p_new, precision, states in sweep_curve(means, 'standard', location):
+        at = None
+        for (r0, _, p0, _), (r1, _, p1, _) in zip(rec, rec[1:]):
+            if r0 <= r <= r1:
+                at = p0 if r1 == r0 else p0 + (p1 - p0) * (r - r0) / (r1 - r0)
+                break
+        out.append({'standard_p_new': p_new, 'recall': round(r, 4),
+                    'standard_precision': round(precision, 4),
+                    'recursive_precision': None if at is None else round(at, 4),
+                    'gain': None if at is None else round(at - precision, 4)})
+    return out
+
+
 def write_results(rows, out_dir, log=print) -> dict:
     with open(os.path.join(out_dir, 'conditions.csv'), 'w', newline='') as f:
         w = csv.DictWriter(f, FIELDS, extrasaction='ignore')
@@ -409,6 +445,11 @@ def write_results(rows, out_dir, log=print) -> dict:
                                  # recursive minus standard, bag by bag
                                  'paired': {m: paired(rows, rn, sn, m) for m in
                                             ('precision', 'recall', 'frame_precision')}}
+    for loc in (False, True):
+        points = precision_at_equal_recall(means, loc)
+        gains = [q['gain'] for q in points if q['gain'] is not None]
+        criteria[f'recursive_precision_at_equal_recall{"_loc" if loc else ""}'] = {
+            'points': points, 'met': bool(gains) and min(gains) >= 0.0}
     default = default_condition()
     per_bag = {}
     for r in rows:

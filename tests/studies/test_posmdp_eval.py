@@ -68,9 +68,26 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     paired = crit['paired']['precision']
     assert paired['bags'] == 2 and paired['ci95'][0] <= paired['mean'] <= paired['ci95'][1]
     assert summary['default_condition'] == 'recursive+loc-mean_field-p0.1'
+    assert 'recursive_precision_at_equal_recall_loc' in summary['criteria']
     assert 'states_within_twice_the_labels' in summary['criteria']
     assert (out / 'precision_recall.png').stat().st_size > 10_000
     assert (out / 'p_new.png').stat().st_size > 10_000
+
+
+def test_precision_is_compared_at_equal_recall_along_each_priors_sweep():
+    """Recursive Bayes's precision read off its own p_new sweep at each recall standard
+    Bayes reached: between its two nearest settings, and not at all outside its range."""
+    from smc_ros.studies.posmdp_eval import precision_at_equal_recall
+    means = {'standard-mean_field-p0.1': {'recall': 0.55, 'precision': 0.70, 'states': 30},
+             'standard-mean_field-p0.9': {'recall': 0.40, 'precision': 0.95, 'states': 400},
+             'recursive-mean_field-p0.1': {'recall': 0.60, 'precision': 0.70, 'states': 25},
+             'recursive-mean_field-p0.5': {'recall': 0.50, 'precision': 0.80, 'states': 40},
+             'recursive+loc-mean_field-p0.5': {'recall': 0.55, 'precision': 0.1,
+                                               'states': 9}}
+    points = {p['standard_p_new']: p for p in precision_at_equal_recall(means, False)}
+    assert points[0.1]['recursive_precision'] == pytest.approx(0.75)
+    assert points[0.1]['gain'] == pytest.approx(0.05)
+    assert points[0.9]['recursive_precision'] is None and points[0.9]['gain'] is None
 
 
 def test_a_bag_without_labels_is_refused_with_the_reason(tmp_path, vocabulary):
