@@ -22,8 +22,9 @@ Per frame (:meth:`PosmdpEstimator.update`):
 4. the MAP state; if it is the new hypothesis a state is made from the frame (open set:
    OpenFABMAP's "new maximum only" rule), else the frame is assigned to it when its belief is
    at least ``assign_threshold`` and its generator and positions learn from the frame;
-5. the frame-rate transition count n(s, a, s') between successive MAP states under the
-   executed action a is incremented (these counts are T; they include staying).
+5. the frame-rate transition count n(s, a, s') from the last MAP state s under the executed
+   action a is incremented, s' the state the frame's evidence favours (below; these counts
+   are T; they include staying).
 
 T(s' | s, a) = (n(s, a, s') + kappa [s' = s]) / (n(s, a) + kappa): an (s, a) never tried
 predicts staying where one is. The prediction is exact for the states holding belief above
@@ -56,7 +57,9 @@ fixed prior, when that is a known state and beats the new hypothesis; else the M
 section 11's reading) feeds the filter its own inertia: a frame the prior held on s
 counts as s -> s, which makes T hold on s harder next time. On five tuning bags (seeds
 11-15) the evidence rule raised mean precision per state by 0.003 without the location term
-and 0.009 with it, recall unchanged (docs/studies.md, Ch.7).
+and 0.009 with it, recall unchanged; on twenty bags scored afterwards the two rules were
+level (0.736 against 0.732 with the location term, 0.768 against 0.769 without;
+docs/studies.md, Ch.7). It is kept as the rule without the loop.
 
 **Duration-aware prior** (``belief: duration``): recursive, but while the robot stays in
 the MAP state s under action a for d seconds the mass kept on s is exp(-d / y(s, a)), y the
