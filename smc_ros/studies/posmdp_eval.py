@@ -510,7 +510,7 @@ def plot_results(rows, means, out_dir):
         for ax, metric in zip(axes, ('precision', 'recall', 'states')):
             ax.plot(np.array(ps)[order], [means[keys[i]][metric] for i in order], style,
                     color=colour, label=curve)
-            ax.set_xscale('log')
+            ax.set_xscale('logit')          # spreads 0.05 ... 0.999 evenly
             ax.set_xlabel('p_new')
             ax.set_title(metric)
     axes[2].axhline(np.mean([r['labels'] for r in rows]), color='grey', lw=0.8,
