@@ -77,7 +77,7 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
         # break; the crate's corner or the panel's edge fits between the paddles, so here
         # the beam sees the marker alone (the others are scenery: across it, the beam
         # stays clear). Before this, 44 of 74 goals in the Ch.6/7 studies were the
-        # panel's or the crate's, so "the goal" was four different things.
+        # panel's or the crate's, so "the goal" was three different things.
         return ArenaLayout(name, half, ((1, 1, 1, 1),) * 4, (0.5, 0.5, 0.5, 1.0), objects,
                            textured_walls=True, beam_objects=('marker',))
     raise ValueError(f'arena must be one of {ARENAS}, got {name!r}')

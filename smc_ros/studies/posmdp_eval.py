@@ -385,7 +385,7 @@ FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall
 
 
 def sweep_curve(means, belief, location) -> list:
-    """[(p_new, mean recall, mean precision, states)] of the mean-field p_new sweep of one
+    """[(mean recall, p_new, mean precision, states)] of the mean-field p_new sweep of one
     prior, in order of recall."""
     head = f'{belief}{"+loc" if location else ""}-mean_field-p'
     return sorted((m['recall'], float(n[len(head):]), m['precision'], m['states'])
@@ -526,12 +526,10 @@ def plot_results(rows, means, out_dir):
     # is better at every setting, whatever the number of states
     fig, ax = plt.subplots(figsize=(6, 4.8))
     for curve, style, colour in curves:
-        pts = sorted((float(n.rsplit('-p', 1)[1]), means[n]) for n in means
-                     if n.startswith(f'{curve}-mean_field-p'))
-        ax.plot([m['recall'] for _, m in pts], [m['precision'] for _, m in pts], style,
-                color=colour, label=curve)
-        for p_new, m in pts:
-            ax.annotate(f'{p_new:g} ({m["states"]:.0f})', (m['recall'], m['precision']),
+        pts = sweep_curve(means, curve.split('+')[0], '+loc' in curve)
+        ax.plot([q[0] for q in pts], [q[2] for q in pts], style, color=colour, label=curve)
+        for recall, p_new, precision, states in pts:
+            ax.annotate(f'{p_new:g} ({states:.0f})', (recall, precision),
                         fontsize=7, xytext=(3, 3), textcoords='offset points')
     ax.set_xlabel('mean recall per label')
     ax.set_ylabel('mean precision per state')
