@@ -9,6 +9,11 @@
 * ``natural`` (Ch.6/7): procedurally textured walls and several textured objects, so feature
   detectors (MSER, ORB) find structure; the textures are fixed (seeded by the arena, not by
   ``reset``), so the scene looks the same in every run. Only the marker breaks the beam.
+* ``natural_checker`` (Ch.6/7): ``natural`` with the marker in a black-and-white checker
+  pattern no other body has. In ``natural`` every textured body is drawn by the same
+  generator, so the marker's ORB words are shared with the scenery (docs/studies.md: at most
+  5 of its words mostly its own); here the goal object has an appearance of its own, as a
+  real object among others does.
 
 An arena is described by an :class:`ArenaLayout` (plain data, used for placement and plots)
 and built by :func:`build`.
@@ -19,7 +24,7 @@ import os
 
 import numpy as np
 
-ARENAS = ('single_object', 'multi_object', 'multi_object_cyan', 'natural')
+ARENAS = ('single_object', 'multi_object', 'multi_object_cyan', 'natural', 'natural_checker')
 
 WALL_HEIGHT = 0.5
 WALL_THICKNESS = 0.05
@@ -36,6 +41,7 @@ class ObjectSpec:
     rgba: tuple
     texture: bool = False
     movable: bool = True
+    pattern: str = 'shapes'        # the texture: 'shapes' (make_texture) or 'checker'
 
 
 @dataclass(frozen=True)
@@ -65,9 +71,10 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
         marker = MARKER if name == 'multi_object' else \
             ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (0.08, 0.85, 0.85, 1.0))
         return ArenaLayout(name, half, walls, (0.55, 0.4, 0.25, 1.0), (marker,))
-    if name == 'natural':
+    if name in ('natural', 'natural_checker'):
         objects = (
-            ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (1, 1, 1, 1), texture=True),
+            ObjectSpec('marker', 'cylinder', (0.06, 0.25), 0.3, (1, 1, 1, 1), texture=True,
+                       pattern='checker' if name == 'natural_checker' else 'shapes'),
             ObjectSpec('crate', 'box', (0.15, 0.15, 0.15), 3.0, (1, 1, 1, 1), texture=True),
             ObjectSpec('drum', 'cylinder', (0.12, 0.35), 2.0, (1, 1, 1, 1), texture=True),
             ObjectSpec('panel', 'box', (0.05, 0.25, 0.3), 5.0, (1, 1, 1, 1), texture=True,
@@ -81,6 +88,15 @@ def layout(name: str, arena_size: float) -> ArenaLayout:
         return ArenaLayout(name, half, ((1, 1, 1, 1),) * 4, (0.5, 0.5, 0.5, 1.0), objects,
                            textured_walls=True, beam_objects=('marker',))
     raise ValueError(f'arena must be one of {ARENAS}, got {name!r}')
+
+
+def checker_texture(size: int = 256, squares: int = 8) -> np.ndarray:
+    """A black-and-white checkerboard of ``squares`` x ``squares`` cells (RGB)."""
+    k = max(1, size // squares)
+    yy, xx = np.mgrid[:size, :size]
+    img = np.full((size, size, 3), 20, np.uint8)
+    img[((yy // k + xx // k) % 2).astype(bool)] = 235
+    return img
 
 
 def make_texture(seed: int, size: int = 256) -> np.ndarray:
@@ -128,10 +144,11 @@ def build(client, spec: ArenaLayout, texture_dir: str) -> dict:
     bodies['floor'] = p.createMultiBody(0, floor_col, floor_vis, [0, 0, -0.05])
     p.changeDynamics(bodies['floor'], -1, lateralFriction=1.0)
 
-    def texture(seed):
-        path = os.path.join(texture_dir, f'{spec.name}_{seed}.png')
+    def texture(seed, pattern='shapes'):
+        path = os.path.join(texture_dir, f'{spec.name}_{pattern}_{seed}.png')
         if not os.path.exists(path):
-            cv2.imwrite(path, make_texture(seed)[:, :, ::-1])
+            img = checker_texture() if pattern == 'checker' else make_texture(seed)
+            cv2.imwrite(path, img[:, :, ::-1])
         return p.loadTexture(path)
 
     t = WALL_THICKNESS / 2.0
@@ -176,7 +193,7 @@ def build(client, spec: ArenaLayout, texture_dir: str) -> dict:
         p.changeDynamics(body, -1, lateralFriction=0.4, rollingFriction=0.001,
                          spinningFriction=0.001)
         if obj.texture:
-            p.changeVisualShape(body, -1, textureUniqueId=texture(200 + k))
+            p.changeVisualShape(body, -1, textureUniqueId=texture(200 + k, obj.pattern))
         bodies[obj.name] = body
     return bodies
 

@@ -30,6 +30,8 @@
 import os
 import sys
 
+# the arenas whose views an appearance vocabulary is made from (sim/arenas.py)
+NATURAL_ARENAS = ('natural', 'natural_checker')
 COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary',
             'word-purity')
 
@@ -273,7 +275,8 @@ def posmdp(argv) -> int:
     rec.add_argument('--duration', type=float, default=300.0, help='simulated seconds (300)')
     rec.add_argument('--policy', choices=('random', 'smdp'), default='random',
                      help='random (exploring) or smdp (acting toward the beam) on the POSMDP')
-    rec.add_argument('--arena', default='natural', help='arena (natural)')
+    rec.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+                     help='arena (natural)')
     rec.add_argument('--camera-rate', type=float, default=10.0, help='frames per second (10)')
     ev = sub.add_parser('evaluate', help='standard vs recursive Bayes and the other '
                         'conditions on the bags; conditions.csv, summary.json and plots')
@@ -321,6 +324,8 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--width', type=int, default=None,
                     help="view width (default: the simulated camera's, 160)")
     ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
+    ap.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+                    help='the arena whose views it learns from (natural)')
     args = ap.parse_args(argv)
     if args.images < 1 or args.words < 2:
         ap.error('need --images >= 1 and --words >= 2')
@@ -330,7 +335,7 @@ def train_vocabulary(argv) -> int:
     with tqdm(total=2 * args.images, desc='views', unit='img', file=sys.stderr) as bar:
         try:
             summary = train(args.out, args.images, args.words, progress=bar.update,
-                            width=args.width, height=args.height)
+                            width=args.width, height=args.height, arena=args.arena)
         except ValueError as exc:
             ap.error(str(exc))
     print(json.dumps(summary, indent=2))
@@ -353,6 +358,8 @@ def word_purity(argv) -> int:
     ap.add_argument('--height', type=int, default=120, help='image height (120)')
     ap.add_argument('--min-count', type=int, default=5,
                     help='sightings on an object for a word to count as one of its (5)')
+    ap.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+                    help='the arena to render (natural)')
     args = ap.parse_args(argv)
     if args.poses < 1 or args.min_count < 1:
         ap.error('need --poses >= 1 and --min-count >= 1')
@@ -361,7 +368,7 @@ def word_purity(argv) -> int:
     with tqdm(total=args.poses, desc='poses', unit='pose', file=sys.stderr) as bar:
         try:
             out = purity(args.vocabulary, args.poses, args.width, args.height,
-                         args.min_count, progress=bar.update)
+                         args.min_count, progress=bar.update, arena=args.arena)
         except ValueError as exc:
             ap.error(str(exc))
     print(json.dumps(out, indent=2))

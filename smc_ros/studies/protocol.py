@@ -77,7 +77,7 @@ class StudyConfig:
     camera_rate: float = spec(10.0, 'observations per simulated second', 1.0, 100.0)
     arena: str = spec('single_object', 'arena (the Ch.5 studies choose theirs)',
                       choices=('single_object', 'multi_object', 'multi_object_cyan',
-                               'natural'))
+                               'natural', 'natural_checker'))
 
     def __post_init__(self):
         validate_fields(self)

@@ -180,7 +180,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             print(f'training a vocabulary into {vocabulary} (smc-ros train-vocabulary)',
                   file=sys.stderr)
             # 300 views at the camera's size: ~5,000 descriptors for 500 words
-            train_from_arena(vocabulary, n_images=150, n_words=500)
+            train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena)
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
                 os.path.abspath(pretrained) if pretrained else '',
                 os.path.abspath(vocabulary) if vocabulary else '')

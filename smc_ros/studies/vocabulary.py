@@ -19,13 +19,13 @@ def camera_size() -> tuple:
     return WorldConfig.image_width, WorldConfig.image_height
 
 
-def training_views(n_images, width=None, height=None):
-    """Views of the natural arena: each of ``n_images`` poses, and the same pose turned,
-    at the camera's image size unless ``width`` and ``height`` say otherwise."""
+def training_views(n_images, width=None, height=None, arena='natural'):
+    """Views of ``arena`` (a natural one): each of ``n_images`` poses, and the same pose
+    turned, at the camera's image size unless ``width`` and ``height`` say otherwise."""
     if width is None or height is None:
         width, height = camera_size()
     from smc_sim import PioneerWorld, WorldConfig
-    world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
+    world = PioneerWorld(WorldConfig(arena=arena, image_width=width, image_height=height))
     try:
         for k in range(n_images):
             obs, _ = world.reset(seed=TRAINING_SEED_OFFSET + k)
@@ -38,18 +38,18 @@ def training_views(n_images, width=None, height=None):
 
 
 def train_from_arena(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
-                     progress=None, width=None, height=None) -> dict:
-    """Train and write a vocabulary file from ``2 * n_images`` arena views (see above)."""
-    return train_vocabulary(out_path, training_views(n_images, width, height), n_words,
-                            config, progress)
+                     progress=None, width=None, height=None, arena='natural') -> dict:
+    """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``."""
+    return train_vocabulary(out_path, training_views(n_images, width, height, arena),
+                            n_words, config, progress)
 
 
 DIAGNOSTIC_SEED_OFFSET = 20_000_000   # views neither the studies nor training use
 
 
 def word_purity(vocabulary_path, n_poses=300, width=160, height=120, min_count=5,
-                progress=None) -> dict:
-    """How distinctive each object's words are in the natural arena: render ``n_poses``
+                progress=None, arena='natural') -> dict:
+    """How distinctive each object's words are in a natural arena: render ``n_poses``
     random poses (two views each, as for training), quantise the appearance features with
     the vocabulary, and label every feature with the body under it (simulator truth, for
     this diagnosis only). Per object: its share of all features, and over the words seen on
@@ -64,7 +64,7 @@ def word_purity(vocabulary_path, n_poses=300, width=160, height=120, min_count=5
     from smc_ros.perception.appearance import AppearancePerception
     from smc_sim import PioneerWorld, WorldConfig
     perception = AppearancePerception(vocabulary_path)
-    world = PioneerWorld(WorldConfig(arena='natural', image_width=width, image_height=height))
+    world = PioneerWorld(WorldConfig(arena=arena, image_width=width, image_height=height))
     per_word = defaultdict(Counter)
     frames = 0
     try:
@@ -99,5 +99,6 @@ def word_purity(vocabulary_path, n_poses=300, width=160, height=120, min_count=5
                         'words_purity_at_least_0.8': int(sum(p >= 0.8 for p in purity)),
                         'median_purity': round(float(np.median(purity)), 3) if purity
                         else 0.0}
-    return {'frames': frames, 'features_per_frame': round(n_all / max(frames, 1), 2),
+    return {'arena': arena, 'frames': frames,
+            'features_per_frame': round(n_all / max(frames, 1), 2),
             'image': f'{width}x{height}', 'min_count': min_count, 'objects': objects}

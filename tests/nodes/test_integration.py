@@ -180,7 +180,7 @@ def test_bad_parameter_is_refused_by_name(start_node):
     code = sim.proc.wait(60)
     assert code == 2
     assert ("arena must be one of ['single_object', 'multi_object', 'multi_object_cyan', "
-            "'natural'], got 'moon'") in sim.log()
+            "'natural', 'natural_checker'], got 'moon'") in sim.log()
 
 
 def test_a_namespaced_node_takes_its_values_from_the_shipped_parameter_file_form(

@@ -158,7 +158,38 @@ def test_the_view_label_names_what_is_in_front_of_the_camera():
         w.close()
 
 
-@pytest.mark.parametrize('arena', ['single_object', 'multi_object', 'natural'])
+def test_the_checker_arena_paints_the_marker_alone_black_and_white():
+    """``natural_checker``: the marker in a pattern no other body has; everything else as
+    in ``natural``, so the same pose shows the same scenery."""
+    far = {'marker': (1.0, 0.0), 'crate': (-1.5, 1.5), 'drum': (1.5, -1.5),
+           'panel': (-1.0, 0.0)}
+    views = {}
+    for arena in ('natural', 'natural_checker'):
+        w = PioneerWorld(WorldConfig(arena=arena))
+        try:
+            obs, _ = w.reset(seed=0, options={'robot_pose': (0.0, 0.0, 0.0), 'objects': far})
+            img = obs['image']
+            vv, uu = np.mgrid[:img.shape[0], :img.shape[1]]
+            labels = np.asarray(w.labels_at((uu.ravel() + 0.5) / img.shape[1],
+                                            (vv.ravel() + 0.5) / img.shape[0]))
+            labels = labels.reshape(img.shape[:2])
+            views[arena] = img.astype(int), labels
+        finally:
+            w.close()
+    (a, la), (b, lb) = views['natural'], views['natural_checker']
+    assert (la == lb).all() and (la == 'marker').sum() > 50
+
+    def grey(img, mask):                   # share of the pixels without colour
+        px = img[mask]
+        return float((px.max(axis=1) - px.min(axis=1) < 30).mean())
+    marker = la == 'marker'
+    assert grey(b, marker) > 0.9 > 0.5 > grey(a, marker)
+    assert b[marker].mean(axis=1).std() > 40         # dark and light squares, not one grey
+    assert np.array_equal(a[~marker], b[~marker])
+
+
+@pytest.mark.parametrize('arena', ['single_object', 'multi_object', 'natural',
+                                   'natural_checker'])
 def test_every_arena_builds_and_renders(arena):
     w = PioneerWorld(WorldConfig(arena=arena))
     try:
