@@ -17,6 +17,18 @@ COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
            'bootstrapped': 'tab:blue', 'fresh': 'tab:orange', 'categories': 'tab:green'}
 
 
+def _colours(policies) -> dict:
+    """{policy: colour}: the fixed colour of a known policy, and for any other (a sweep's
+    setting, say) a tab10 colour no policy in the same figure has."""
+    out = {p: COLOURS[p] for p in policies if p in COLOURS}
+    free = [c for c in (f'tab:{n}' for n in ('blue', 'orange', 'green', 'red', 'purple',
+                                             'brown', 'pink', 'gray', 'olive', 'cyan'))
+            if c not in out.values()]
+    for i, p in enumerate(q for q in policies if q not in out):
+        out[p] = free[i % len(free)] if free else None
+    return out
+
+
 def _by_run(rows, policy, key, runs):
     return [[getattr(r, key) for r in rows if r.policy == policy and r.run == k]
             for k in range(1, runs + 1)]
@@ -24,6 +36,7 @@ def _by_run(rows, policy, key, runs):
 
 def plot_study(study_name, rows, snapshots, out_dir, study):
     policies = list(dict.fromkeys(r.policy for r in rows))
+    colours = _colours(policies)
     key = 'time_in_view_s' if study_name == 'ch4-study3' else 'time_to_goal_s'
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for p in policies:
@@ -34,7 +47,7 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
         med = [np.median(v) for v in vals]
         lo = [np.percentile(v, 25) for v in vals]
         hi = [np.percentile(v, 75) for v in vals]
-        c = COLOURS.get(p)
+        c = colours[p]
         ms = 3 if n <= 50 else 0
         axes[0].plot(x, med, '-o', ms=ms, color=c, label=p)
         axes[0].fill_between(x, lo, hi, color=c, alpha=0.15)
@@ -89,12 +102,14 @@ def efficiency_figure(rows, path, reference='smdp', window=5):
     from .efficiency import rolling_medians, sample_efficiency
     eff = sample_efficiency(rows, reference, window)
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    for p in dict.fromkeys(r.policy for r in rows):
+    policies = list(dict.fromkeys(r.policy for r in rows))
+    colours = _colours(policies)
+    for p in policies:
         curve = rolling_medians(rows, p, window)
         if curve:
             k = len({r.seed for r in rows if r.policy == p})
             ax.plot([m for _, _, m in curve], [med for _, med, _ in curve], '-',
-                    color=COLOURS.get(p), label=f'{p} ({k} seed{"" if k == 1 else "s"})')
+                    color=colours[p], label=f'{p} ({k} seed{"" if k == 1 else "s"})')
     if eff:
         ax.axhline(eff['target_median_s'], color='k', ls=':', lw=1,
                    label=f'{reference} runs 16-20 median')

@@ -395,3 +395,13 @@ def test_the_ros_path_gives_the_learner_node_the_stages_q_lambda_setting():
     assert got['learner.policy'] == 'qlearning'
     assert (got['learner.alpha'], got['learner.trace_lambda'], got['learner.epsilon']) == \
         (QLAMBDA['alpha'], QLAMBDA['trace_lambda'], QLAMBDA['epsilon'])
+
+
+def test_every_learner_in_a_figure_has_a_colour_of_its_own():
+    # a sweep's setting beside study 1's learners (the sample-efficiency figure) once drew
+    # in the SMDP's blue
+    from smc_ros.studies.plots import _colours
+    policies = ['smdp', 'random', 'dqn', 'a0.9-l0.9-e0.2', 'qlambda', 'a0.5-l0.9-e0.2']
+    c = _colours(policies)
+    assert set(c) == set(policies) and len(set(c.values())) == len(policies)
+    assert c['smdp'] == 'tab:blue' and c['dqn'] == 'tab:red'
