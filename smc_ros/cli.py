@@ -30,8 +30,6 @@
 import os
 import sys
 
-# the arenas whose views an appearance vocabulary is made from (sim/arenas.py)
-NATURAL_ARENAS = ('natural', 'natural_checker')
 COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary',
             'word-purity')
 
@@ -275,7 +273,7 @@ def posmdp(argv) -> int:
     rec.add_argument('--duration', type=float, default=300.0, help='simulated seconds (300)')
     rec.add_argument('--policy', choices=('random', 'smdp'), default='random',
                      help='random (exploring) or smdp (acting toward the beam) on the POSMDP')
-    rec.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+    rec.add_argument('--arena', default='natural', choices=natural_arenas(),
                      help='arena (natural)')
     rec.add_argument('--camera-rate', type=float, default=10.0, help='frames per second (10)')
     ev = sub.add_parser('evaluate', help='standard vs recursive Bayes and the other '
@@ -309,6 +307,12 @@ def posmdp(argv) -> int:
     return 0
 
 
+def natural_arenas() -> tuple:
+    """The simulator's arenas whose views an appearance vocabulary is made from."""
+    from smc_sim.arenas import ARENAS
+    return tuple(a for a in ARENAS if a.startswith('natural'))
+
+
 def train_vocabulary(argv) -> int:
     import argparse
     import json
@@ -324,7 +328,7 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--width', type=int, default=None,
                     help="view width (default: the simulated camera's, 160)")
     ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
-    ap.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+    ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
     args = ap.parse_args(argv)
     if args.images < 1 or args.words < 2:
@@ -358,7 +362,7 @@ def word_purity(argv) -> int:
     ap.add_argument('--height', type=int, default=120, help='image height (120)')
     ap.add_argument('--min-count', type=int, default=5,
                     help='sightings on an object for a word to count as one of its (5)')
-    ap.add_argument('--arena', default='natural', choices=NATURAL_ARENAS,
+    ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena to render (natural)')
     args = ap.parse_args(argv)
     if args.poses < 1 or args.min_count < 1:

@@ -405,3 +405,12 @@ def test_every_learner_in_a_figure_has_a_colour_of_its_own():
     c = _colours(policies)
     assert set(c) == set(policies) and len(set(c.values())) == len(policies)
     assert c['smdp'] == 'tab:blue' and c['dqn'] == 'tab:red'
+
+
+def test_a_study_accepts_exactly_the_simulators_arenas():
+    # StudyConfig keeps its own list (the studies' protocol imports no simulator): held equal
+    from dataclasses import fields
+
+    from smc_sim.arenas import ARENAS
+    choices = {f.name: f.metadata['choices'] for f in fields(StudyConfig)}['arena']
+    assert tuple(choices) == ARENAS
