@@ -113,6 +113,9 @@ def experiment(argv) -> int:
                     help="only these of the study's policies (default: all of them); "
                     "ch4-study1 also has dqn and dqn_image, the deep baseline (pip install "
                     "'.[baselines]')")
+    ap.add_argument('--resume', action='store_true',
+                    help='continue a study that stopped part-way: the jobs already finished '
+                    'in OUT/jobs/ with the same settings are taken from there, the rest run')
     args = ap.parse_args(argv)
     try:
         policies = select_policies(args.study, args.policies)
@@ -137,13 +140,14 @@ def experiment(argv) -> int:
         if args.path == 'ros':
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                                 args.first_seed, ros_real_time_factor=args.real_time_factor,
-                                policies=policies)
+                                policies=policies, resume=args.resume)
         else:
             summary = run_study(args.study, args.seeds, args.out, study, args.workers,
                                 args.first_seed, learner=learner, scheduler=args.scheduler,
                                 policies=policies,
                                 scheduler_timeout=args.scheduler_timeout,
-                                pretrained=args.pretrained, vocabulary=args.vocabulary)
+                                pretrained=args.pretrained, vocabulary=args.vocabulary,
+                                resume=args.resume)
     except SchedulerError as exc:
         print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
         return 2

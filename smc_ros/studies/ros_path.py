@@ -132,7 +132,13 @@ class RosPath:
         rclpy.try_shutdown()
 
 
-def run_jobs_ros(jobs, study, real_time_factor=4.0, progress=None) -> list:
-    """Every job through the nodes, one after another; their :class:`JobResult` in order."""
+def run_jobs_ros(jobs, study, real_time_factor=4.0, progress=None, on_done=None) -> list:
+    """Every job through the nodes, one after another; their :class:`JobResult` in order;
+    ``on_done(job, result)`` as each one ends."""
+    results = []
     with RosPath(study, real_time_factor) as path:
-        return [run_job(job, path, prefix=PREFIX, progress=progress) for job in jobs]
+        for job in jobs:
+            results.append(run_job(job, path, prefix=PREFIX, progress=progress))
+            if on_done is not None:
+                on_done(job, results[-1])
+    return results

@@ -23,9 +23,17 @@ they run changes nothing in what they compute: the rows are sorted the same way 
 by :func:`.summary.write_study` whichever scheduler ran them. ``scheduler`` is the address of
 a ``dask.distributed`` scheduler (``tcp://host:8786``) whose workers have smc_ros installed;
 their model files go to ``out_dir/models`` on the worker's file system (share it to keep them).
+
+**Finished jobs are kept.** Each job's result is written to ``out_dir/jobs/`` as soon as it
+is back (:func:`save_job`), whichever scheduler ran it, so a study stopped part-way (killed,
+a power cut, a job that failed) loses only its unfinished jobs: ``resume=True``
+(``smc-ros experiment ... --resume``) takes every job already there whose study, seed,
+policy and settings are those asked for, and runs the rest. A file that does not load, or
+holds a job with other settings, is reported and its job run again.
 """
 
 import os
+import pickle
 import sys
 import time
 
@@ -41,6 +49,7 @@ from .protocol import (
 from .summary import write_study
 
 _QUEUE = None
+JOB_FORMAT = 1            # the layout of a file in out_dir/jobs/
 
 
 def _progress():
@@ -75,27 +84,72 @@ def _pool_job(job):
     return run_fast_job(job, progress=_progress)
 
 
-def run_local(jobs, workers, bar) -> list:
-    """The jobs on a pool of ``workers`` spawned processes; progress after every run."""
+def job_file(job) -> str:
+    """Where a finished job's result is kept: ``out_dir/jobs/<study>-seed<s>-<policy>.pkl``."""
+    return os.path.join(job.out_dir, 'jobs',
+                        f'{job.study_name}-seed{job.seed}-{job.policy}.pkl')
+
+
+def save_job(job, result):
+    """Keep ``result`` of ``job`` (written whole or not at all: a temporary file renamed)."""
+    path = job_file(job)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f'{path}.{os.getpid()}.tmp'
+    with open(tmp, 'wb') as f:
+        pickle.dump({'format': JOB_FORMAT, 'job': job, 'result': result}, f)
+    os.replace(tmp, path)
+
+
+def load_job(job):
+    """The kept result of ``job``, or None (with the reason on stderr) if there is none
+    usable: no file, one that does not load, or one written for other settings."""
+    path = job_file(job)
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path, 'rb') as f:
+            kept = pickle.load(f)
+        if kept.get('format') != JOB_FORMAT:
+            raise ValueError(f"format {kept.get('format')!r}, this version reads {JOB_FORMAT}")
+    except Exception as exc:        # a truncated or foreign file: run the job again
+        print(f'resume: {path} does not load ({exc}); running the job again', file=sys.stderr)
+        return None
+    if kept['job'] != job:
+        print(f'resume: {path} was run with other settings; running the job again',
+              file=sys.stderr)
+        return None
+    return kept['result']
+
+
+def run_local(jobs, workers, bar, on_done=None) -> list:
+    """The jobs on a pool of ``workers`` spawned processes; progress after every run;
+    ``on_done(job, result)`` in this process as each job comes back."""
     import multiprocessing as mp
     ctx = mp.get_context('spawn')
     queue = ctx.Queue()
     with ctx.Pool(workers, initializer=_init_worker, initargs=(queue,)) as pool:
-        pending = pool.map_async(_pool_job, jobs)
-        while not pending.ready() or not queue.empty():
+        pending = [pool.apply_async(_pool_job, (job,)) for job in jobs]
+        waiting = set(range(len(jobs)))
+        while waiting or not queue.empty():
             try:
                 bar.update(queue.get(timeout=0.5))
             except Exception:
                 pass
-        return pending.get()
+            for i in sorted(waiting):
+                if pending[i].ready():
+                    waiting.discard(i)
+                    if on_done is not None and pending[i].successful():
+                        on_done(jobs[i], pending[i].get())
+        return [p.get() for p in pending]
 
 
 class SchedulerError(RuntimeError):
     """The Dask scheduler cannot be used (not installed, unreachable, a job failed there)."""
 
 
-def run_dask(jobs, address, bar, timeout=30.0) -> list:
-    """The jobs on the Dask cluster at ``address``; progress after every job."""
+def run_dask(jobs, address, bar, timeout=30.0, on_done=None) -> list:
+    """The jobs on the Dask cluster at ``address``; progress after every job;
+    ``on_done(job, result)`` here as each job comes back."""
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
@@ -111,12 +165,14 @@ def run_dask(jobs, address, bar, timeout=30.0) -> list:
                                  key=f'smc-{job.study_name}-seed{job.seed}-{job.policy}-'
                                      f'{os.getpid()}-{time.monotonic_ns()}-{i}')
                    for i, job in enumerate(jobs)]
-        runs = {f.key: runs_per_job(job) for f, job in zip(futures, jobs)}
+        by_key = {f.key: job for f, job in zip(futures, jobs)}
         for done in as_completed(futures):
             if done.status == 'error':
                 raise SchedulerError(f'job {done.key} failed on the cluster: '
                                      f'{done.exception()!r}')
-            bar.update(runs[done.key])
+            if on_done is not None:
+                on_done(by_key[done.key], done.result())
+            bar.update(runs_per_job(by_key[done.key]))
         return client.gather(futures)
 
 
@@ -135,7 +191,8 @@ def check_pretrained(study_name, pretrained, seeds, first_seed):
 
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
               ros_real_time_factor=None, learner=None, scheduler=None,
-              scheduler_timeout=30.0, pretrained='', vocabulary='', policies=None) -> dict:
+              scheduler_timeout=30.0, pretrained='', vocabulary='', policies=None,
+              resume=False) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
@@ -146,7 +203,9 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     after another in this process; otherwise on the fast path, on ``workers`` local
     processes or, with ``scheduler``, on that Dask cluster (given up on, with
     :class:`SchedulerError`, if not reached in ``scheduler_timeout`` seconds).
-    ``policies`` runs only those of the study's policies (all by default).
+    ``policies`` runs only those of the study's policies (all by default). Every job's
+    result is kept in ``out_dir/jobs/`` as it finishes; with ``resume`` the jobs kept there
+    for the same settings are taken instead of run (module doc).
     """
     from tqdm import tqdm
     if study_name not in STUDIES:
@@ -187,16 +246,32 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             for s in range(first_seed, first_seed + seeds)
             for p in (policies or policies_of(study_name))]
     t0 = time.monotonic()
-    total = sum(runs_per_job(j) for j in jobs)
+    kept = {i: r for i, r in enumerate(load_job(j) for j in jobs) if r is not None} \
+        if resume else {}
+    todo = [j for i, j in enumerate(jobs) if i not in kept]
+    if resume:
+        print(f'resume: {len(kept)} of {len(jobs)} jobs already done in '
+              f'{os.path.join(out_dir, "jobs")}; running {len(todo)}', file=sys.stderr)
+    else:
+        print(f'each finished job is kept in {os.path.join(out_dir, "jobs")}; if the study '
+              'stops part-way, run the same command with --resume', file=sys.stderr)
+    total = sum(runs_per_job(j) for j in todo)
     desc = study_name + (' (ros)' if ros else '')
     with tqdm(total=total, desc=desc, unit='run', file=sys.stderr) as bar:
-        if ros:
+        if not todo:
+            ran = []
+        elif ros:
             from .ros_path import run_jobs_ros
-            results = run_jobs_ros(jobs, study, ros_real_time_factor,
-                                   progress=lambda: bar.update(1))
+            ran = run_jobs_ros(todo, study, ros_real_time_factor,
+                               progress=lambda: bar.update(1), on_done=save_job)
         elif scheduler:
-            results = run_dask(jobs, scheduler, bar, scheduler_timeout)
+            ran = run_dask(todo, scheduler, bar, scheduler_timeout, on_done=save_job)
         else:
-            results = run_local(jobs, workers or min(len(jobs), os.cpu_count() or 1), bar)
+            ran = run_local(todo, workers or min(len(todo), os.cpu_count() or 1), bar,
+                            on_done=save_job)
+    results = [kept.get(i) for i in range(len(jobs))]
+    fresh = iter(ran)
+    results = [r if r is not None else next(fresh) for r in results]
     return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,
-                       path='ros' if ros else 'fast', learner=None if ros else cfg)
+                       path='ros' if ros else 'fast', learner=None if ros else cfg,
+                       resumed=len(kept))

@@ -23,8 +23,10 @@ def write_csv(path, records):
 
 
 def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_seed, t0, path,
-                learner=None) -> dict:
-    """Write the study's files from its jobs' results (in any order); return the summary."""
+                learner=None, resumed=0) -> dict:
+    """Write the study's files from its jobs' results (in any order); return the summary.
+    ``resumed``: how many of the jobs were taken from an earlier, interrupted run (their
+    wall time is not in ``wall_s``)."""
     from . import plots
     policies = policies_of(study_name, extras=True)
     rows, pretrain, snapshots, components, stats = [], [], {}, [], []
@@ -57,6 +59,8 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
         summary['table_6_1'] = table_6_1(rows, stats, policies)
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
+    if resumed:
+        summary['resumed_jobs'] = resumed
     if learner is not None:
         summary['learner'] = {f.name: getattr(learner, f.name) for f in fields(learner)
                               if f.name not in ('policy', 'seed')}

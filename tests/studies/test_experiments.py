@@ -414,3 +414,63 @@ def test_a_study_accepts_exactly_the_simulators_arenas():
     from smc_sim.arenas import ARENAS
     choices = {f.name: f.metadata['choices'] for f in fields(StudyConfig)}['arena']
     assert tuple(choices) == ARENAS
+
+
+def test_a_study_stopped_part_way_resumes_without_running_its_finished_jobs_again(tmp_path):
+    """Kill `smc-ros experiment` once its first job is back; `--resume` keeps that job's runs,
+    runs only the other, and the study's rows are those of a run never stopped."""
+    import signal
+    import time
+    out = tmp_path / 'study'
+    args = ['ch4-study1', '--seeds', '2', '--runs', '4', '--time-limit', '15', '--policies',
+            'smdp', '--workers', '1', '--out', str(out)]
+    proc = subprocess.Popen([sys.executable, '-m', 'smc_ros.cli', 'experiment', *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not (
+                (out / 'jobs').is_dir() and any(p.suffix == '.pkl'
+                                                for p in (out / 'jobs').iterdir())):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / 'runs.csv').exists(), 'the study ended before it was stopped'
+    kept = sorted(p.name for p in (out / 'jobs').iterdir() if p.suffix == '.pkl')
+    assert kept == ['ch4-study1-seed0-smdp.pkl']
+    before = (out / 'jobs' / kept[0]).stat().st_mtime_ns
+    res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'experiment', *args,
+                          '--resume'], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert 'resume: 1 of 2 jobs already done' in res.stderr
+    assert (out / 'jobs' / kept[0]).stat().st_mtime_ns == before     # not run again
+    assert json.loads((out / 'summary.json').read_text())['resumed_jobs'] == 1
+    whole = tmp_path / 'whole'
+    run_study('ch4-study1', 2, str(whole), StudyConfig(runs=4, time_limit=15.0),
+              workers=1, policies=['smdp'])
+    assert (out / 'runs.csv').read_text() == (whole / 'runs.csv').read_text()
+
+
+def test_resume_runs_again_a_job_whose_file_is_damaged_or_from_other_settings(tmp_path,
+                                                                               capsys):
+    out = tmp_path / 'study'
+    study = StudyConfig(runs=2, time_limit=3.0)
+    run_study('ch4-study1', 2, str(out), study, workers=2, policies=['random'])
+    first = (out / 'runs.csv').read_text()
+    (out / 'jobs' / 'ch4-study1-seed1-random.pkl').write_bytes(b'not a pickle')
+    capsys.readouterr()
+    summary = run_study('ch4-study1', 2, str(out), study, workers=1, policies=['random'],
+                        resume=True)
+    err = capsys.readouterr().err
+    assert 'seed1-random.pkl does not load' in err and '1 of 2 jobs already done' in err
+    assert summary['resumed_jobs'] == 1 and (out / 'runs.csv').read_text() == first
+    longer = StudyConfig(runs=2, time_limit=4.0)
+    summary = run_study('ch4-study1', 2, str(out), longer, workers=1, policies=['random'],
+                        resume=True)
+    err = capsys.readouterr().err
+    assert 'run with other settings' in err and '0 of 2 jobs already done' in err
+    assert 'resumed_jobs' not in summary
+    assert {float(r['time_to_goal_s']) for r in csv.DictReader(open(out / 'runs.csv'))} \
+        != {float(r['time_to_goal_s']) for r in csv.DictReader(first.splitlines())}
