@@ -21,6 +21,11 @@ Learning runs for as many episodes as the study has runs (a callback stops it); 
 episode is a row of ``runs.csv`` scored from ground truth as the other policies' runs are
 (:class:`~.protocol.Scorer`). The DQN settings are SB3's with the sizes scaled to a budget
 of 200 runs (``DQN_SETTINGS``): a reasoned setting, not a tuned one.
+
+A job trains on one thread (``torch.set_num_threads(1)``) [choice]: the study runner
+already runs one job per core, and torch's default of one thread per core made each
+gradient step of the image variant's CNN 5x slower with two jobs on two cores (31 ms
+against 162 ms a step of 64 images, measured on this 2-core machine under load).
 """
 
 import math
@@ -154,6 +159,9 @@ def run_job(job: Job, progress=None) -> JobResult:
     _require()
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
+    import torch
+
+    torch.set_num_threads(1)          # one job per core (module doc)
 
     observation = 'image' if job.policy == 'dqn_image' else 'features'
     env = make_env(job.seed, job.study, observation)
