@@ -4,10 +4,12 @@
     smc-ros experiment STUDY --seeds N --out DIR [--runs R] [--time-limit S]
                        [--params-file YAML] [--set learner.NAME=VALUE ...]
                        [--workers N | --scheduler tcp://HOST:PORT] [--path fast|ros]
-                                                  a Ch.4 or Ch.5 study (local processes, a
+                       [--resume]                 a Ch.4-7 study (local processes, a
                                                   Dask cluster, or through the ROS nodes)
     smc-ros report DIR                            a study's summary and plots again, and
                                                   one self-contained DIR/report.html
+    smc-ros report --merge OUT DIR[:POLICY,...] DIR ...
+                                                  several studies' rows in one directory
     smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
     smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]
                                                   rosbag2 bags without ros2cli

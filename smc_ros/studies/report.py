@@ -7,6 +7,11 @@ is reported as its rows say, and older directories get today's plots. For a demo
 directory (``summary.json`` and ``samples.csv``) its summary and pictures are reported as
 they are. The report embeds every picture (base64 PNG) and has no external reference: one
 file to send to a colleague.
+
+``smc-ros report --merge OUT DIR[:POLICY,...] ...`` puts several study directories' rows in
+one (:func:`merge`): seeds run on different days or machines, or learners run at other
+budgets beside each other for one figure (``docs/results/study1-efficiency/`` is made so).
+The summary and plots of ``OUT`` are then computed from the merged rows as above.
 """
 
 import base64
@@ -48,7 +53,7 @@ def regenerate(run_dir) -> dict:
         raise ReportError(f'{run_dir}/runs.csv has no runs')
     study = StudyConfig(runs=int(old.get('runs', max(r.run for r in rows))),
                         time_limit=float(old.get('time_limit_s', 120.0)),
-                        arena=ARENAS.get(study_name, 'single_object'))
+                        arena=old.get('arena', ARENAS.get(study_name, 'single_object')))
     components = []
     cpath = os.path.join(run_dir, 'components.csv')
     if os.path.exists(cpath):
@@ -61,7 +66,8 @@ def regenerate(run_dir) -> dict:
                         c[k] = float(c[k])
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
-    for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'wall_s', 'learner'):
+    for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'wall_s',
+                'learner', 'merged_from'):
         if key in old:
             summary[key] = old[key]
     with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
@@ -76,6 +82,90 @@ def regenerate(run_dir) -> dict:
         plots.affordance_figure(components, os.path.join(run_dir, 'affordances.png'),
                                 study_name)
     return summary
+
+
+def _source(spec: str):
+    """'DIR' or 'DIR:POLICY,...' -> (DIR, set of policies or None)."""
+    head, sep, tail = spec.rpartition(':')
+    if sep and head and not os.path.isdir(spec) and os.path.isdir(head):
+        wanted = {p.strip() for p in tail.split(',') if p.strip()}
+        if not wanted:
+            raise ReportError(f'{spec}: no policy after the colon')
+        return head, wanted
+    return spec, None
+
+
+def merge(out_dir, sources) -> dict:
+    """The rows of several study directories in ``out_dir`` (each source ``DIR`` or
+    ``DIR:POLICY,...`` for only those policies), its summary and plots computed from them;
+    returns the summary. The first source's study names the merged one. Refused with a
+    :class:`ReportError`: fewer than two sources, ``out_dir`` among them, a source that is
+    not a study directory or lacks a policy asked for, sources of other time limits or
+    arenas (their times would not compare), and a (seed, policy, run) in two sources."""
+    from .summary import row_order, write_csv
+    if len(sources) < 2:
+        raise ReportError('--merge needs at least two study directories')
+    rows, components, snapshots, seen, used = [], [], {}, {}, []
+    first = None
+    for spec in sources:
+        d, wanted = _source(spec)
+        if os.path.abspath(d) == os.path.abspath(out_dir):
+            raise ReportError(f'{d} is the output directory; merge into a new one')
+        for name in ('summary.json', 'runs.csv'):
+            if not os.path.exists(os.path.join(d, name)):
+                raise ReportError(f'{d} has no {name}: not a study directory')
+        with open(os.path.join(d, 'summary.json')) as f:
+            old = json.load(f)
+        first = first or old
+        for key, default in (('time_limit_s', 120.0), ('arena', None)):
+            if old.get(key, default) != first.get(key, default) and \
+                    None not in (old.get(key), first.get(key)):
+                raise ReportError(f'{d} was run with {key} {old.get(key)}, {sources[0]} with '
+                                  f'{first.get(key)}: their times do not compare')
+        got = [r for r in _rows(os.path.join(d, 'runs.csv'))
+               if wanted is None or r.policy in wanted]
+        missing = sorted((wanted or set()) - {r.policy for r in got})
+        if missing:
+            raise ReportError(f'{d} has no runs of {missing}')
+        for r in got:
+            key = (r.seed, r.policy, r.run)
+            if key in seen:
+                raise ReportError(f'{d} and {seen[key]} both have seed {r.seed}, '
+                                  f'{r.policy}, run {r.run}')
+            seen[key] = d
+        rows.extend(got)
+        policies = {r.policy for r in got}
+        cpath = os.path.join(d, 'components.csv')
+        if os.path.exists(cpath):
+            with open(cpath, newline='') as f:
+                components.extend(c for c in csv.DictReader(f) if c['policy'] in policies)
+        gpath = os.path.join(d, 'graphs.json')
+        if os.path.exists(gpath):
+            with open(gpath) as f:
+                for k, v in json.load(f).items():
+                    if k.rsplit('_run', 1)[0] in policies:
+                        snapshots.setdefault(k, v)
+        used.append(spec)
+    study_name = first.get('study')
+    os.makedirs(out_dir, exist_ok=True)
+    write_csv(os.path.join(out_dir, 'runs.csv'), sorted(rows, key=row_order(study_name)))
+    if components:
+        with open(os.path.join(out_dir, 'components.csv'), 'w', newline='') as f:
+            w = csv.DictWriter(f, fieldnames=list(components[0]))
+            w.writeheader()
+            w.writerows(components)
+    with open(os.path.join(out_dir, 'graphs.json'), 'w') as f:
+        json.dump(dict(sorted(snapshots.items())), f)
+    seeds = sorted({r.seed for r in rows})
+    head = {'study': study_name, 'seeds': len(seeds), 'first_seed': seeds[0],
+            'runs': max(r.run for r in rows),
+            'time_limit_s': first.get('time_limit_s', 120.0), 'path': first.get('path'),
+            'merged_from': used}
+    if first.get('arena'):
+        head['arena'] = first['arena']
+    with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
+        json.dump(head, f, indent=2)
+    return regenerate(out_dir)
 
 
 def _table(d: dict) -> str:
@@ -137,11 +227,18 @@ def main(argv) -> int:
     import argparse
     ap = argparse.ArgumentParser(prog='smc-ros report', description='regenerate the summary '
                                  'and plots of a study directory and write report.html')
-    ap.add_argument('run_dir', help='a study directory (smc-ros experiment --out) or a demo '
-                    'run directory')
+    ap.add_argument('run_dir', nargs='+', help='a study directory (smc-ros experiment --out) '
+                    'or a demo run directory; with --merge, the study directories to merge, '
+                    'each DIR or DIR:POLICY,... for only those policies')
+    ap.add_argument('--merge', metavar='OUT', default=None,
+                    help="put the directories' rows in OUT (a new directory) and report on it")
     args = ap.parse_args(argv)
+    if args.merge is None and len(args.run_dir) > 1:
+        ap.error('one directory at a time; several are merged with --merge OUT')
     try:
-        path = write_report(args.run_dir)
+        if args.merge is not None:
+            merge(args.merge, args.run_dir)
+        path = write_report(args.merge or args.run_dir[0])
     except (ReportError, OSError, KeyError, ValueError) as exc:
         ap.error(str(exc))
     print(path)

@@ -22,6 +22,14 @@ def write_csv(path, records):
         w.writerows(asdict(r) for r in records)
 
 
+def row_order(study_name):
+    """The order of a study's rows in ``runs.csv``: seed, the study's policy order (a policy
+    it does not have, as a merged directory may hold, after its own, by name), run."""
+    policies = policies_of(study_name, extras=True)
+    return lambda r: (r.seed, policies.index(r.policy) if r.policy in policies
+                      else len(policies), r.policy, r.run)
+
+
 def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_seed, t0, path,
                 learner=None, resumed=0) -> dict:
     """Write the study's files from its jobs' results (in any order); return the summary.
@@ -38,7 +46,7 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
         stats.extend(res.graph_stats)
     stats.sort(key=lambda c: (c['seed'], policies.index(c['policy'])))
     components.sort(key=lambda c: (c['seed'], c['policy'], c['component']))
-    rows.sort(key=lambda r: (r.seed, policies.index(r.policy), r.run))
+    rows.sort(key=row_order(study_name))
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, 'runs.csv'), rows)
     if pretrain:
@@ -58,7 +66,8 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     if study_name == 'ch6-sweep':
         summary['table_6_1'] = table_6_1(rows, stats, policies)
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
-                   time_limit_s=study.time_limit, wall_s=round(time.monotonic() - t0, 1))
+                   time_limit_s=study.time_limit, arena=study.arena,
+                   wall_s=round(time.monotonic() - t0, 1))
     if resumed:
         summary['resumed_jobs'] = resumed
     if learner is not None:

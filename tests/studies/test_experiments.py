@@ -474,3 +474,42 @@ def test_resume_runs_again_a_job_whose_file_is_damaged_or_from_other_settings(tm
     assert 'resumed_jobs' not in summary
     assert {float(r['time_to_goal_s']) for r in csv.DictReader(open(out / 'runs.csv'))} \
         != {float(r['time_to_goal_s']) for r in csv.DictReader(first.splitlines())}
+
+
+def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
+    """Two seeds run on their own, merged by `smc-ros report --merge`, give the rows and the
+    criteria of the two-seed study; a policy can be taken alone from a directory; rows
+    in two sources, or sources of other time limits, are refused."""
+    from smc_ros.cli import main
+    study = StudyConfig(runs=3, time_limit=4.0)
+    for s in (0, 1):
+        run_study('ch4-study1', 1, str(tmp_path / f'seed{s}'), study, first_seed=s,
+                  policies=['smdp', 'random'])
+    run_study('ch4-study1', 2, str(tmp_path / 'both'), study, policies=['smdp', 'random'])
+    assert main(['report', '--merge', str(tmp_path / 'm'), str(tmp_path / 'seed0'),
+                 str(tmp_path / 'seed1')]) == 0
+    assert (tmp_path / 'm' / 'runs.csv').read_text() == \
+        (tmp_path / 'both' / 'runs.csv').read_text()
+    merged = json.loads((tmp_path / 'm' / 'summary.json').read_text())
+    both = json.loads((tmp_path / 'both' / 'summary.json').read_text())
+    assert merged['criteria'] == both['criteria'] and merged['seeds'] == 2
+    assert merged['merged_from'] == [str(tmp_path / 'seed0'), str(tmp_path / 'seed1')]
+    assert (tmp_path / 'm' / 'report.html').exists()
+    assert (tmp_path / 'm' / 'learning_curves.png').stat().st_size > 10_000
+
+    assert main(['report', '--merge', str(tmp_path / 'p'), f'{tmp_path / "seed0"}:smdp',
+                 str(tmp_path / 'seed1')]) == 0
+    rows = list(csv.DictReader(open(tmp_path / 'p' / 'runs.csv')))
+    assert {(r['seed'], r['policy']) for r in rows} == \
+        {('0', 'smdp'), ('1', 'smdp'), ('1', 'random')}
+
+    run_study('ch4-study1', 1, str(tmp_path / 'longer'), StudyConfig(runs=3, time_limit=5.0),
+              first_seed=2, policies=['random'])
+    for sources, says in (([tmp_path / 'seed0', tmp_path / 'both'], 'both have seed 0'),
+                          ([tmp_path / 'seed0', tmp_path / 'longer'], 'do not compare'),
+                          ([tmp_path / 'seed0'], 'at least two'),
+                          ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
+        res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
+                              str(tmp_path / 'x'), *map(str, sources)],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2 and says in res.stderr, res.stderr
