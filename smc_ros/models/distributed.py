@@ -18,7 +18,8 @@ action); then every component records a link from its state at the previous epoc
 state now (self-links included), with the same action and duration. A component made since the last
 epoch records no link until the next one. Arbitration: a* = argmax_a max_k Q_k(s^k, a)
 (``arbitration: max``), or argmax_a of the sum of Q_k over the visible components
-(``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a), is logged at every epoch.
+(``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a) (ties at random, not by
+name: hue class 0 is red), is logged at every epoch.
 Each component plans with the Ch.4 value iteration (warm-started), the goal on its own
 prototypes (the beam is in every component's state, so the goal is shared).
 
@@ -338,7 +339,7 @@ class DistributedAgent:
                      and self.epochs - self.components[k].last_seen <= UNSEEN_EPOCHS}
             best_t = max(trust.values(), default=0.0)
             if best_t > 0:
-                self.winner = min(k for k in names if trust.get(k, 0.0) == best_t)
+                self.winner = self._one_of([k for k in names if trust.get(k, 0.0) == best_t])
                 self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
                 self._led[self.winner] = self._led.get(self.winner, 0) + 1
                 if self.rng.random() < cfg.epsilon:
@@ -351,9 +352,10 @@ class DistributedAgent:
             known = np.asarray([self.components[k].replan(self.goal, cfg, False).Q[
                 self.components[k].current].max() for k in names])
             # nothing learned anywhere yet: explore on every component's optimism
-            best_k = int(np.argmax(known)) if known.max() > 0 else int(np.argmax(Q.max(axis=1)))
+            best_k = greedy(self.rng, known) if known.max() > 0 else \
+                greedy(self.rng, Q.max(axis=1))
         else:
-            best_k = int(np.argmax(Q.max(axis=1)))
+            best_k = greedy(self.rng, Q.max(axis=1))
         self.winner = names[best_k]
         self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
         if self.rng.random() < cfg.epsilon:
@@ -370,6 +372,13 @@ class DistributedAgent:
 
     def _random_action(self) -> int:
         return random_action(self.rng, len(self.primitives), self._exclude)
+
+    def _one_of(self, tied: list) -> str:
+        """One of equally ranked components, at random [choice]: by name (as before) the
+        first in sorted order won every tie, and since hue class 0 is red, a red marker
+        steered (and with ``epoch_trigger: steering`` timed the epochs of) every decision
+        before the first goal, when every component's untried actions look alike."""
+        return tied[0] if len(tied) == 1 else tied[int(self.rng.integers(len(tied)))]
 
     def _greedy(self, q) -> int:
         return greedy(self.rng, q, self._exclude)

@@ -95,19 +95,19 @@ def test_the_category_that_predicts_the_goal_steers_toward_it():
 def test_words_flickering_in_and_out_of_view_make_no_epoch():
     agent = CategoryAgent(PRIMS, cfg(), Goal('beam'))
     # every word seen once (a word first seen is an epoch, as a new hue class is); with
-    # nothing learned the first component in name order steers: word7
-    agent.step(0.0, words((7, 0.5, 0.5), (80, 0.2, 0.2), (81, 0.8, 0.1), (82, 0.4, 0.3)),
-               False)
-    agent.step(0.1, words((7, 0.5, 0.5), (80, 0.2, 0.2), (81, 0.8, 0.1), (82, 0.4, 0.3)),
-               False)
-    assert agent.winner == 'word7'
+    # nothing learned one of them, drawn at random, steers
+    where = {7: (0.5, 0.5), 80: (0.2, 0.2), 81: (0.8, 0.1), 82: (0.4, 0.3)}
+    agent.step(0.0, words(*((c, *p) for c, p in where.items())), False)
+    agent.step(0.1, words(*((c, *p) for c, p in where.items())), False)
+    steering = int(agent.winner.removeprefix('word'))
+    others = sorted(set(where) - {steering})
     held = agent.epochs
-    for k in range(20):                       # clutter comes and goes; word 7 holds still
-        extra = [(80 + k % 3, 0.9, 0.1)] if k % 2 else []
-        agent.step(0.2 + 0.1 * k, words((7, 0.5, 0.5), *extra), False)
+    for k in range(20):                  # clutter comes and goes; the steering word holds still
+        extra = [(others[k % 3], 0.9, 0.1)] if k % 2 else []
+        agent.step(0.2 + 0.1 * k, words((steering, *where[steering]), *extra), False)
     assert agent.epochs == held
     # the beam changing is an epoch
-    agent.step(2.5, words((7, 0.5, 0.5)), True)
+    agent.step(2.5, words((steering, *where[steering])), True)
     assert agent.epochs == held + 1
 
 

@@ -51,7 +51,9 @@ def test_each_hue_class_is_a_component_its_largest_region_the_observation():
 
 
 def test_global_epochs_every_component_records_the_same_action_and_duration():
-    agent = DistributedAgent(PRIMS, cfg(), Goal('beam'))
+    # any component's change is an epoch (with the default ``steering`` trigger, only the
+    # steering one's: test_with_the_steering_trigger_a_bystander_moving_in_view_is_no_epoch)
+    agent = DistributedAgent(PRIMS, cfg(epoch_trigger='any'), Goal('beam'))
     agent.step(0.0, obs(comp(0, 0.2, 0.5), comp(4, 0.5, 0.8)), False)
     a = agent.a_k
     # only hue0 moves: hue4 records a self-link at the same epoch, same action, same tau
@@ -462,3 +464,19 @@ def test_affordances_are_refreshed_one_component_per_epoch_never_all_at_once(mon
     refreshed = [c[0] for c in per_step if c]
     assert refreshed[:3] == ['hue0', 'hue4', 'hue9'] and len(refreshed) >= 6
     assert all(agent.epochs - at <= D.TRUST_EPOCHS for at in agent._trust_at.values())
+
+
+def test_before_any_goal_no_component_wins_the_ties_by_its_name():
+    """Untried actions look alike in every component before the first goal; the one that
+    steers (and times the epochs) is then drawn among them, so hue class 0 (red, the
+    marker's colour in the studies) is not favoured for its name."""
+    rng = np.random.default_rng(3)
+    agent = DistributedAgent(PRIMS, cfg(q_untried=1.0), Goal('beam'))
+    winners = []
+    for i in range(60):
+        u = rng.uniform(0.05, 0.95, 3)
+        agent.step(0.5 * i, obs(comp(0, u[0], 0.5), comp(4, u[1], 0.7), comp(8, u[2], 0.2)),
+                   False)
+        winners.append(agent.winner)
+    counts = {k: winners.count(k) for k in ('hue0', 'hue4', 'hue8')}
+    assert all(n >= 10 for n in counts.values()), counts
