@@ -18,8 +18,9 @@ action); then every component records a link from its state at the previous epoc
 state now (self-links included), with the same action and duration. A component made since the last
 epoch records no link until the next one. Arbitration: a* = argmax_a max_k Q_k(s^k, a)
 (``arbitration: max``), or argmax_a of the sum of Q_k over the visible components
-(``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a) (ties at random, not by
-name: hue class 0 is red), is logged at every epoch.
+(``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a), is logged at every epoch;
+among equals (before the first goal all are) the one whose current state it has left least
+often wins, then one at random, never by name (hue class 0 is red).
 Each component plans with the Ch.4 value iteration (warm-started), the goal on its own
 prototypes (the beam is in every component's state, so the goal is shared).
 
@@ -102,6 +103,13 @@ class Component:
         self.last_seen = None      # the epoch count when it was last in view
         self.s = None              # state at the last epoch (the link's source)
         self.current = None        # state of the latest observation
+
+    def visits(self) -> int:
+        """Departures recorded from the current state (all actions)."""
+        if self.current is None:
+            return 0
+        src, _, _, n, _ = self.graph.links()
+        return int(n[src == self.current].sum())
 
     def replan(self, goal, cfg, optimistic=True):
         """The component's plan, warm-started: with untried actions valued ``q_untried``
@@ -352,10 +360,9 @@ class DistributedAgent:
             known = np.asarray([self.components[k].replan(self.goal, cfg, False).Q[
                 self.components[k].current].max() for k in names])
             # nothing learned anywhere yet: explore on every component's optimism
-            best_k = greedy(self.rng, known) if known.max() > 0 else \
-                greedy(self.rng, Q.max(axis=1))
+            best_k = greedy(self.rng, known) if known.max() > 0 else self._novel(names, Q)
         else:
-            best_k = greedy(self.rng, Q.max(axis=1))
+            best_k = self._novel(names, Q)
         self.winner = names[best_k]
         self.steered[self.winner] = self.steered.get(self.winner, 0) + 1
         if self.rng.random() < cfg.epsilon:
@@ -372,6 +379,21 @@ class DistributedAgent:
 
     def _random_action(self) -> int:
         return random_action(self.rng, len(self.primitives), self._exclude)
+
+    def _novel(self, names, Q) -> int:
+        """The index of the winning component: the highest max_a Q_k, and among equals the
+        one least familiar with where it is now (fewest departures recorded from its current
+        state), then at random [choice]. Before the first goal every component's untried
+        actions look alike; the one that has seen its present view least steers (and times
+        the epochs), as count-based exploration would have it: a wall or the floor, always
+        in view and aliased, has been in its current state often, an object just come into
+        view has not."""
+        m = Q.max(axis=1)
+        tied = np.flatnonzero(m >= m.max() - 1e-12)
+        if len(tied) > 1:
+            visits = np.asarray([self.components[names[i]].visits() for i in tied])
+            tied = tied[visits == visits.min()]
+        return int(tied[0]) if len(tied) == 1 else int(self.rng.choice(tied))
 
     def _one_of(self, tied: list) -> str:
         """One of equally ranked components, at random [choice]: by name (as before) the

@@ -480,3 +480,16 @@ def test_before_any_goal_no_component_wins_the_ties_by_its_name():
         winners.append(agent.winner)
     counts = {k: winners.count(k) for k in ('hue0', 'hue4', 'hue8')}
     assert all(n >= 10 for n in counts.values()), counts
+
+
+def test_before_any_goal_the_component_least_familiar_with_its_view_steers():
+    """hue0 (red) sits still where it has been many times; hue4 is somewhere new at every
+    step: with nothing learned, hue4 steers."""
+    rng = np.random.default_rng(5)
+    agent = DistributedAgent(PRIMS, cfg(q_untried=1.0), Goal('beam'))
+    winners = []
+    for i in range(40):
+        u, v = rng.uniform(0.05, 0.95, 2)
+        agent.step(0.5 * i, obs(comp(0, 0.5, 0.8), comp(4, u, v)), False)
+        winners.append(agent.winner)
+    assert winners[10:].count('hue4') >= 27, winners
