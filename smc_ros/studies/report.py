@@ -105,7 +105,7 @@ def merge(out_dir, sources) -> dict:
     from .summary import row_order, write_csv
     if len(sources) < 2:
         raise ReportError('--merge needs at least two study directories')
-    rows, components, snapshots, seen, used = [], [], {}, {}, []
+    rows, components, stats, snapshots, seen, used = [], [], [], {}, {}, []
     first = None
     for spec in sources:
         d, wanted = _source(spec)
@@ -135,10 +135,10 @@ def merge(out_dir, sources) -> dict:
             seen[key] = d
         rows.extend(got)
         policies = {r.policy for r in got}
-        cpath = os.path.join(d, 'components.csv')
-        if os.path.exists(cpath):
-            with open(cpath, newline='') as f:
-                components.extend(c for c in csv.DictReader(f) if c['policy'] in policies)
+        for name, into in (('components.csv', components), ('graph_stats.csv', stats)):
+            if os.path.exists(os.path.join(d, name)):
+                with open(os.path.join(d, name), newline='') as f:
+                    into.extend(c for c in csv.DictReader(f) if c['policy'] in policies)
         gpath = os.path.join(d, 'graphs.json')
         if os.path.exists(gpath):
             with open(gpath) as f:
@@ -149,11 +149,12 @@ def merge(out_dir, sources) -> dict:
     study_name = first.get('study')
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, 'runs.csv'), sorted(rows, key=row_order(study_name)))
-    if components:
-        with open(os.path.join(out_dir, 'components.csv'), 'w', newline='') as f:
-            w = csv.DictWriter(f, fieldnames=list(components[0]))
-            w.writeheader()
-            w.writerows(components)
+    for name, table in (('components.csv', components), ('graph_stats.csv', stats)):
+        if table:
+            with open(os.path.join(out_dir, name), 'w', newline='') as f:
+                w = csv.DictWriter(f, fieldnames=list(table[0]))
+                w.writeheader()
+                w.writerows(table)
     with open(os.path.join(out_dir, 'graphs.json'), 'w') as f:
         json.dump(dict(sorted(snapshots.items())), f)
     seeds = sorted({r.seed for r in rows})
