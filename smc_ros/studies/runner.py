@@ -111,10 +111,11 @@ def load_job(job):
             kept = pickle.load(f)
         if kept.get('format') != JOB_FORMAT:
             raise ValueError(f"format {kept.get('format')!r}, this version reads {JOB_FORMAT}")
+        same = kept['job'] == job
     except Exception as exc:        # a truncated or foreign file: run the job again
         print(f'resume: {path} does not load ({exc}); running the job again', file=sys.stderr)
         return None
-    if kept['job'] != job:
+    if not same:
         print(f'resume: {path} was run with other settings; running the job again',
               file=sys.stderr)
         return None
