@@ -102,7 +102,7 @@ def merge(out_dir, sources) -> dict:
     :class:`ReportError`: fewer than two sources, ``out_dir`` among them, a source that is
     not a study directory or lacks a policy asked for, sources of other time limits or
     arenas (their times would not compare), and a (seed, policy, run) in two sources."""
-    from .summary import row_order, write_csv
+    from .summary import row_order, write_csv, write_tables
     if len(sources) < 2:
         raise ReportError('--merge needs at least two study directories')
     rows, components, stats, snapshots, seen, used = [], [], [], {}, {}, []
@@ -149,12 +149,7 @@ def merge(out_dir, sources) -> dict:
     study_name = first.get('study')
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, 'runs.csv'), sorted(rows, key=row_order(study_name)))
-    for name, table in (('components.csv', components), ('graph_stats.csv', stats)):
-        if table:
-            with open(os.path.join(out_dir, name), 'w', newline='') as f:
-                w = csv.DictWriter(f, fieldnames=list(table[0]))
-                w.writeheader()
-                w.writerows(table)
+    write_tables(out_dir, components, stats)
     with open(os.path.join(out_dir, 'graphs.json'), 'w') as f:
         json.dump(dict(sorted(snapshots.items())), f)
     seeds = sorted({r.seed for r in rows})

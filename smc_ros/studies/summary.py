@@ -22,6 +22,16 @@ def write_csv(path, records):
         w.writerows(asdict(r) for r in records)
 
 
+def write_tables(out_dir, components, stats):
+    """``components.csv`` and ``graph_stats.csv`` (rows as dicts), each only if it has rows."""
+    for name, table in (('components.csv', components), ('graph_stats.csv', stats)):
+        if table:
+            with open(os.path.join(out_dir, name), 'w', newline='') as f:
+                w = csv.DictWriter(f, fieldnames=list(table[0]))
+                w.writeheader()
+                w.writerows(table)
+
+
 def row_order(study_name):
     """The order of a study's rows in ``runs.csv``: seed, the study's policy order (a policy
     it does not have, as a merged directory may hold, after its own, by name), run."""
@@ -52,16 +62,7 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     if pretrain:
         write_csv(os.path.join(out_dir, 'pretrain_runs.csv'),
                   sorted(pretrain, key=lambda r: (r.seed, r.run)))
-    if components:
-        with open(os.path.join(out_dir, 'components.csv'), 'w', newline='') as f:
-            w = csv.DictWriter(f, fieldnames=list(components[0]))
-            w.writeheader()
-            w.writerows(components)
-    if stats:
-        with open(os.path.join(out_dir, 'graph_stats.csv'), 'w', newline='') as f:
-            w = csv.DictWriter(f, fieldnames=list(stats[0]))
-            w.writeheader()
-            w.writerows(stats)
+    write_tables(out_dir, components, stats)
     summary = summarise(study_name, rows, study, components)
     if study_name == 'ch6-sweep':
         summary['table_6_1'] = table_6_1(rows, stats, policies)
