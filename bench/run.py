@@ -571,6 +571,10 @@ def bench_states():
         t = min(update(est) for _ in range(3))
         row(f'posmdp update at {est.num_states} states, {label}', t * 1e3, 'ms',
             'perceiving the frame', t / t_perceive)
+        if label == 'recursive':
+            t_commit = _posmdp_commit(est, probe)
+            row('posmdp: commit an epoch of 10 frames to the model file', t_commit * 1e3,
+                'ms', 'updating those frames', t_commit / (10 * t))
     # baseline: the same likelihood computed densely over the M x V generators
     est = estimator(base)
     G = est.places.dense()
@@ -584,6 +588,38 @@ def bench_states():
                     3) / len(probe)
     row('posmdp likelihood of 500 states, inverted index', t_inv * 1e3, 'ms',
         'dense (FabMap1)', t_inv / t_dense)
+
+
+def _posmdp_commit(est, probe):
+    """Per epoch, what a POSMDP with a model file adds: the rows its last 10 frames changed
+    (generators, word positions, T) written in one SQLite transaction."""
+    import copy
+    import tempfile
+
+    from smc_ros.models.model_store import ModelStore
+    from smc_ros.models.posmdp import PosmdpGraph, PosmdpState
+    actions = ('a', 'b', 'c', 'd')
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        store, _ = ModelStore.open(f'{tmp}/posmdp.sqlite', actions, 0.05, model='posmdp')
+        e = copy.deepcopy(est)
+        g = PosmdpGraph(actions, e)
+        e._dirty['places'].update(range(e.num_states))
+        for q, entry in e.positions._rows.items():
+            e._dirty['positions'].update((q, s) for s in entry['state'])
+        for s in range(e.num_states):
+            g.add_state(PosmdpState(e.h[s]))
+        store.commit_epoch(g, None, 0, 0.0, 0)          # the model so far, untimed
+        for k in range(0, len(probe) - 9, 10):
+            for i, o in enumerate(probe[k:k + 10]):
+                e.update(o.words, o.u, o.v, 0, i % 4, 0.1 * (k + i))
+            while g.num_states < e.num_states:
+                g.add_state(PosmdpState(e.h[g.num_states]))
+            t0 = time.perf_counter()
+            store.commit_epoch(g, None, k + 1, 0.1 * k, 0)
+            times.append(time.perf_counter() - t0)
+        store.close()
+    return statistics.median(times)
 
 
 def _present(o):

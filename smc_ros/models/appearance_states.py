@@ -298,14 +298,15 @@ class AppearanceGraph(ExperienceGraph):
 
     # --- the model file ------------------------------------------------------------------
 
-    def store_rows(self) -> tuple:
-        """(feature rows, visit rows) changed since :meth:`stored` (the model store writes
-        them with each epoch)."""
+    def store_rows(self) -> dict:
+        """{table: rows}: the features and visit counts changed since :meth:`stored` (the
+        model store writes them with each epoch)."""
         ids = sorted(self._dirty_f)
         feats = [(f, int(self._fs[f]), int(self._fc[f]), float(self._mean[f, 0]),
                   float(self._mean[f, 1]), float(self._m2[f, 0]), float(self._m2[f, 1]),
                   int(self._n[f]), int(self._alive[f]), int(self._born[f])) for f in ids]
-        return feats, [(s, int(self._visits[s])) for s in sorted(self._dirty_s)]
+        return {'features': feats,
+                'state_visits': [(s, int(self._visits[s])) for s in sorted(self._dirty_s)]}
 
     def stored(self):
         self._dirty_f.clear()

@@ -678,7 +678,8 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         pcfg = PosmdpConfig(belief=config.belief, p_new=config.p_new,
                             location=config.location_term)
         return posmdp_agent(primitives, config, goal, vocabulary.tree,
-                            vocabulary.training_bows, pcfg, store=store)
+                            vocabulary.training_bows, pcfg, store=store, words=words,
+                            graph=graph)
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'categories':

@@ -13,8 +13,11 @@ Schema (version 2)::
                                               component that recorded a link at epoch k
     decisions(k INTEGER PRIMARY KEY, winner)  the distributed model: who steered at epoch k
 
-``meta.model`` says which learner wrote the file (``single`` or ``distributed``); a file is
-opened only by the same kind of learner. A version-1 file (today's single models before
+and a model's own tables beside its graph (MODEL_TABLES): an appearance model's features and
+state visits; a POSMDP's generators, word positions, frame-rate transitions and dwell times.
+
+``meta.model`` says which learner wrote the file (one of STORED_MODELS); a file is opened
+only by the same kind of learner. A version-1 file (today's single models before
 Ch.5) is migrated in place inside one transaction when it is first opened for writing: a
 process killed during the migration leaves the version-1 file as it was; a file that cannot
 be written is refused with the reason before anything changes.
@@ -40,15 +43,38 @@ import sqlite3
 from .experience_graph import ExperienceGraph, Prototype
 
 SCHEMA_VERSION = 2
-STORED_MODELS = ('single', 'distributed', 'appearance', 'categories')
-# appearance states (Ch.6) keep their features beside the graph
-FEATURE_TABLES = (
-    'CREATE TABLE IF NOT EXISTS features(id INTEGER PRIMARY KEY, state INTEGER NOT NULL, '
-    'category INTEGER NOT NULL, mx REAL NOT NULL, my REAL NOT NULL, m2x REAL NOT NULL, '
-    'm2y REAL NOT NULL, n INTEGER NOT NULL, alive INTEGER NOT NULL, born INTEGER NOT NULL)',
-    'CREATE TABLE IF NOT EXISTS state_visits(state INTEGER PRIMARY KEY, '
-    'visits INTEGER NOT NULL)',
-)
+STORED_MODELS = ('single', 'distributed', 'appearance', 'categories', 'posmdp')
+# what a model keeps beside its graph: appearance states (Ch.6) their features; the POSMDP
+# (Ch.7) each state's FAB-MAP generator, its words' image positions, the frame-rate
+# transition counts T and the time spent in a state under an action
+MODEL_TABLES = {
+    'appearance': {
+        'features': 'CREATE TABLE IF NOT EXISTS features(id INTEGER PRIMARY KEY, '
+                    'state INTEGER NOT NULL, category INTEGER NOT NULL, mx REAL NOT NULL, '
+                    'my REAL NOT NULL, m2x REAL NOT NULL, m2y REAL NOT NULL, '
+                    'n INTEGER NOT NULL, alive INTEGER NOT NULL, born INTEGER NOT NULL)',
+        'state_visits': 'CREATE TABLE IF NOT EXISTS state_visits(state INTEGER PRIMARY KEY, '
+                        'visits INTEGER NOT NULL)',
+    },
+    'posmdp': {
+        # words: int32 ids; gen: float64 generator values at them (NULL: seen once)
+        'posmdp_places': 'CREATE TABLE IF NOT EXISTS posmdp_places(state INTEGER PRIMARY '
+                         'KEY, h INTEGER NOT NULL, frames INTEGER NOT NULL, '
+                         'count INTEGER NOT NULL, words BLOB NOT NULL, gen BLOB)',
+        'posmdp_positions': 'CREATE TABLE IF NOT EXISTS posmdp_positions(word INTEGER NOT '
+                            'NULL, state INTEGER NOT NULL, n INTEGER NOT NULL, mx REAL NOT '
+                            'NULL, my REAL NOT NULL, m2x REAL NOT NULL, m2y REAL NOT NULL, '
+                            'PRIMARY KEY (word, state))',
+        'posmdp_transitions': 'CREATE TABLE IF NOT EXISTS posmdp_transitions(src INTEGER '
+                              'NOT NULL, action INTEGER NOT NULL, dst INTEGER NOT NULL, '
+                              'n INTEGER NOT NULL, PRIMARY KEY (src, action, dst))',
+        'posmdp_dwell': 'CREATE TABLE IF NOT EXISTS posmdp_dwell(src INTEGER NOT NULL, '
+                        'action INTEGER NOT NULL, total REAL NOT NULL, visits INTEGER NOT '
+                        'NULL, PRIMARY KEY (src, action))',
+    },
+}
+SINGLE_GRAPH = ('single', 'appearance', 'posmdp')   # one graph, component ''
+_OWN_TABLES = {t for tables in MODEL_TABLES.values() for t in tables}
 KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
 
@@ -198,11 +224,10 @@ class ModelStore:
         conn.executemany('INSERT INTO meta VALUES (?, ?)', [
             ('schema_version', str(SCHEMA_VERSION)), ('kind', KIND), ('model', model),
             ('actions', json.dumps(list(actions))), ('r_state', repr(float(r_state)))])
-        if model in ('single', 'appearance'):
+        if model in SINGLE_GRAPH:
             conn.execute("INSERT INTO components VALUES ('', ?)", (float(r_state),))
-        if model == 'appearance':
-            for sql in FEATURE_TABLES:
-                conn.execute(sql)
+        for sql in MODEL_TABLES.get(model, {}).values():
+            conn.execute(sql)
         conn.execute('COMMIT')
 
     @classmethod
@@ -277,7 +302,12 @@ class ModelStore:
                 raise ModelFileError(f'{path}: invalid link ({comp!r}, {src}, {a}, {dst}, '
                                      f'n={n})')
             g.set_link(src, a, dst, n, y)
-        if model in ('single', 'appearance'):
+        if model in SINGLE_GRAPH:
+            for table in MODEL_TABLES.get(model, {}):
+                if conn.execute('SELECT COUNT(*) FROM sqlite_master WHERE name = ?',
+                                (table,)).fetchone()[0] != 1:
+                    raise ModelFileError(f'{path}: a {model} model without its {table} '
+                                         f'table')
             if set(graphs) != {''}:
                 raise ModelFileError(f'{path}: a {model} model has exactly one component')
             return graphs['']
@@ -315,31 +345,39 @@ class ModelStore:
     def commit_epoch(self, graph: ExperienceGraph, link, k: int, t: float, episode: int,
                      tau: float = None):
         """The single model: write new states, link ``link`` (an index into the graph, or
-        None) and epoch k (which lasted ``tau`` seconds); for appearance states also the
-        features and visit counts changed since the last commit."""
+        None) and epoch k (which lasted ``tau`` seconds); for appearance states and the
+        POSMDP also what else changed since the last commit (``graph.store_rows()``:
+        {table: rows}, written over the rows they replace)."""
         rows = graph.store_rows() if hasattr(graph, 'store_rows') else None
 
         def write(c):
             done = self._new_states(c, '', graph)
             if link is not None:
                 self._link(c, '', graph, link, k, t, episode, tau)
-            if rows is not None:
-                c.executemany('INSERT OR REPLACE INTO features VALUES '
-                              '(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)', rows[0])
-                c.executemany('INSERT OR REPLACE INTO state_visits VALUES (?, ?)', rows[1])
+            for table, table_rows in (rows or {}).items():
+                if table not in _OWN_TABLES:
+                    raise ValueError(f'no model table {table!r}')
+                if table_rows:
+                    marks = ', '.join('?' * len(table_rows[0]))
+                    c.executemany(f'INSERT OR REPLACE INTO {table} VALUES ({marks})',
+                                  table_rows)
             return {'': done}
         self._transaction(write)
         if rows is not None:
             graph.stored()
 
+    def read_table(self, table: str, order: str) -> list:
+        """The rows of one of a model's own tables (MODEL_TABLES), ordered by ``order``."""
+        if table not in _OWN_TABLES:
+            raise ValueError(f'no model table {table!r}')
+        return self._conn.execute(f'SELECT * FROM {table} ORDER BY {order}').fetchall()
+
     def read_features(self) -> tuple:
         """(feature rows ordered by id, {state: visits}) of an appearance model."""
-        c = self._conn
-        rows = c.execute('SELECT id, state, category, mx, my, m2x, m2y, n, alive, born '
-                         'FROM features ORDER BY id').fetchall()
+        rows = self.read_table('features', 'id')
         if rows and [r[0] for r in rows] != list(range(len(rows))):
             raise ModelFileError(f'{self.path}: the appearance features are not contiguous')
-        return rows, dict(c.execute('SELECT state, visits FROM state_visits'))
+        return rows, dict(self.read_table('state_visits', 'state'))
 
     def bind(self, key: str, value: str, what: str):
         """Record ``value`` under ``key`` in a new file, or refuse a file that holds

@@ -154,6 +154,26 @@ class _Positions:
                 entry['m2'][r] = entry['m2'][r] + d * (x - entry['mean'][r])
             entry.pop('arrays', None)
 
+    def row(self, q, s) -> tuple:
+        """(n, mean x, mean y, M2 x, M2 y) of word q at state s."""
+        entry = self._rows[q]
+        r = entry['index'][s]
+        m, m2 = entry['mean'][r], entry['m2'][r]
+        return entry['n'][r], float(m[0]), float(m[1]), float(m2[0]), float(m2[1])
+
+    def restore(self, q, s, n, mean, m2):
+        """Word q at state s as :meth:`row` gave it (a model file)."""
+        entry = self._rows.setdefault(q, {'index': {}, 'state': [], 'n': [], 'mean': [],
+                                          'm2': []})
+        if s in entry['index'] or n < 1:
+            raise ValueError(f'word {q} at state {s}: a second or empty position record')
+        entry['index'][s] = len(entry['state'])
+        entry['state'].append(s)
+        entry['n'].append(int(n))
+        entry['mean'].append(np.array(mean, np.float64))
+        entry['m2'].append(np.array(m2, np.float64))
+        entry.pop('arrays', None)
+
     def arrays(self, q):
         entry = self._rows.get(q)
         if entry is None:
@@ -208,6 +228,8 @@ class PosmdpEstimator:
         self._totals = {}                     # (s, a) -> n
         self._dwell = {}                      # (s, a) -> (total seconds, visits)
         self._stay_t0 = None                  # when the current MAP stay began
+        # what changed since the model file last took it (store_rows)
+        self._dirty = {'places': set(), 'positions': set(), 'T': set(), 'dwell': set()}
 
     @property
     def num_states(self) -> int:
@@ -349,6 +371,7 @@ class PosmdpEstimator:
                 self.places.observe(s, present)
                 self.positions.update(s, present, self._nearest(s, present, xy))
                 self.frames[s] += 1
+                self._touched(s, present)
         if prev is not None and action is not None:
             key = (prev, int(action))
             row = self._counts.setdefault(key, {})
@@ -359,9 +382,11 @@ class PosmdpEstimator:
                     nxt = e
             row[nxt] = row.get(nxt, 0) + 1
             self._totals[key] = self._totals.get(key, 0) + 1
+            self._dirty['T'].add((*key, nxt))
             if t is not None and s != prev and self._stay_t0 is not None:
                 total, visits = self._dwell.get(key, (0.0, 0))
                 self._dwell[key] = (total + t - self._stay_t0, visits + 1)
+                self._dirty['dwell'].add(key)
         if s != prev or self._stay_t0 is None:
             self._stay_t0 = t
         self.map_state = s
@@ -374,7 +399,78 @@ class PosmdpEstimator:
         self.h.append(h)
         self.frames.append(1)
         self.positions.update(s, present, np.array([x[0] for x in xy]).reshape(-1, 2))
+        self._touched(s, present)
         return s
+
+    def _touched(self, s, present):
+        self._dirty['places'].add(s)
+        self._dirty['positions'].update((q, s) for q in present.tolist())
+
+    # --- the model file (smc_ros.models.model_store: the posmdp tables) ------------------
+
+    def store_rows(self) -> dict:
+        """{table: rows} of what changed since :meth:`stored`: each changed state's beam,
+        frame count and FAB-MAP generator (its listed words as int32 bytes, their values as
+        float64 bytes; none for a state seen once), its words' positions, the transition
+        counts and dwell times. With these the estimator is rebuilt exactly
+        (:meth:`restore`)."""
+        d = self._dirty
+        places = []
+        for s in sorted(d['places']):
+            count, words, values = self.places.place_model(s)
+            places.append((s, int(self.h[s]), int(self.frames[s]), count,
+                           np.asarray(words, '<i4').tobytes(),
+                           None if values is None else np.asarray(values, '<f8').tobytes()))
+        return {
+            'posmdp_places': places,
+            'posmdp_positions': [(q, s, *self.positions.row(q, s))
+                                 for q, s in sorted(d['positions'])],
+            'posmdp_transitions': [(s, a, s2, self._counts[(s, a)][s2])
+                                   for s, a, s2 in sorted(d['T'])],
+            'posmdp_dwell': [(s, a, *self._dwell[(s, a)]) for s, a in sorted(d['dwell'])],
+        }
+
+    def stored(self):
+        for v in self._dirty.values():
+            v.clear()
+
+    def restore(self, places, positions, transitions, dwell):
+        """Rebuild the learned model from a model file's rows (ordered by state; by word
+        and state; any order): the states, generators, positions, T and dwell times as
+        they were when last stored. The belief starts afresh (as after :meth:`reset`)."""
+        if self.num_states:
+            raise ValueError('restore into an estimator that has learned nothing yet')
+        for k, (s, h, frames, count, words, gen) in enumerate(places):
+            if s != k or frames < 1 or count < 1 or h not in (0, 1):
+                raise ValueError(f'stored POSMDP state {s} is out of order or invalid')
+            if len(words) % 4 or (gen is not None and len(gen) % 8):
+                raise ValueError(f'stored POSMDP state {s}: its words or generator values '
+                                 f'are cut short')
+            w = np.frombuffer(words, '<i4').astype(np.int64)
+            vals = None if gen is None else np.frombuffer(gen, '<f8')
+            if vals is not None and len(vals) != len(w):
+                raise ValueError(f'stored POSMDP state {s}: {len(w)} words, '
+                                 f'{len(vals)} generator values')
+            if self.places.add_model(count, w, vals) != s:
+                raise ValueError(f'stored POSMDP state {s} did not rebuild in order')
+            self.h.append(int(h))
+            self.frames.append(int(frames))
+        n = self.num_states
+        for q, s, count, mx, my, m2x, m2y in positions:
+            if not (0 <= s < n and 0 <= q < self.v):
+                raise ValueError(f'a stored word position ({q}, {s}) names no state or word')
+            self.positions.restore(q, s, count, (mx, my), (m2x, m2y))
+        for s, a, s2, count in transitions:
+            if not (0 <= s < n and 0 <= s2 < n and 0 <= a < self.num_actions and count > 0):
+                raise ValueError(f'an invalid stored transition ({s}, {a}, {s2}, n={count})')
+            self._counts.setdefault((s, a), {})[s2] = int(count)
+            self._totals[(s, a)] = self._totals.get((s, a), 0) + int(count)
+        for s, a, total, visits in dwell:
+            if not (0 <= s < n and 0 <= a < self.num_actions):
+                raise ValueError(f'an invalid stored dwell time ({s}, {a})')
+            self._dwell[(s, a)] = (float(total), int(visits))
+        self.stored()
+        self.reset()
 
     def _nearest(self, s, present, xy):
         """Per present word, the instance nearest to state s's mean position of it."""
@@ -429,19 +525,69 @@ class PosmdpGraph(ExperienceGraph):
         h = np.fromiter((p.h for p in self.prototypes), int, m)
         return np.ones(m, int), np.full(m, math.nan), np.full(m, math.nan), h
 
+    def store_rows(self) -> dict:
+        return self.estimator.store_rows()
+
+    def stored(self):
+        self.estimator.stored()
+
+    @classmethod
+    def from_store(cls, actions, estimator, graph, store):
+        """The graph and estimator a model file held: ``graph`` its states and links (an
+        ExperienceGraph from ModelStore.open), the estimator's rows from ``store``."""
+        estimator.restore(store.read_table('posmdp_places', 'state'),
+                          store.read_table('posmdp_positions', 'word, state'),
+                          store.read_table('posmdp_transitions', 'src, action, dst'),
+                          store.read_table('posmdp_dwell', 'src, action'))
+        if graph.num_states != estimator.num_states:
+            raise ValueError(f'the model file holds {graph.num_states} planner states and '
+                             f'{estimator.num_states} POSMDP states')
+        g = cls(actions, estimator)
+        for s, p in enumerate(graph.prototypes):
+            if int(p.h) != estimator.h[s]:
+                raise ValueError(f'state {s} has beam {p.h} in the graph and '
+                                 f'{estimator.h[s]} in the POSMDP')
+            g.add_state(PosmdpState(int(p.h)))
+        src, act, dst, n, y = graph.links()
+        for row in zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()):
+            g.set_link(*row)
+        return g
+
 
 def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_config=None,
-                 store=None):
+                 store=None, words=None, graph=None):
     """The Ch.4 learner (``config.policy``: smdp, random or qlearning) acting on the MAP
     state of the POSMDP; ``config.action_choice`` ``qmdp`` chooses
-    argmax_a sum_s b(s) Q(s, a) instead (smdp only)."""
+    argmax_a sum_s b(s) Q(s, a) instead (smdp only). With a ``store`` (and the ``graph``
+    it opened) the model continues from its file, bound to the vocabulary (``words``) and
+    the FAB-MAP detector model its generators were learned under."""
     from .agent import QLearningAgent, SMDPAgent
-    if store is not None:
-        raise ValueError('the POSMDP is kept in memory for now; leave model_path empty')
     pcfg = posmdp_config or PosmdpConfig()
     base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
+    actions = tuple(p.name for p in primitives)
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
-    graph = PosmdpGraph(tuple(p.name for p in primitives), estimator)
+    if store is not None:
+        from .appearance_states import vocabulary_fingerprint
+        if words is None:
+            raise ValueError('a POSMDP model file needs the vocabulary its states are '
+                             'words of (learner_node: vocabulary)')
+        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+        store.bind('posmdp_detector', f'pzge={pcfg.pzge!r} pzgne={pcfg.pzgne!r}',
+                   'FAB-MAP detector model (posmdp pzge, pzgne)')
+        if graph is not None and graph.actions != actions:
+            raise ValueError(f'the model was learned with actions {list(graph.actions)}, '
+                             f'this learner has {list(actions)}')
+        if graph is None:
+            graph = PosmdpGraph(actions, estimator)
+        else:
+            from .model_store import ModelFileError
+            try:
+                graph = PosmdpGraph.from_store(actions, estimator, graph, store)
+            except ValueError as exc:
+                raise ModelFileError(f'{store.path}: {exc}; the file is left as it '
+                                     f'was') from None
+    else:
+        graph = PosmdpGraph(actions, estimator)
 
     class PosmdpAgent(base):
         def step(self, t, observation, beam):
@@ -466,4 +612,4 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
             return self._greedy(b @ plan.Q)
 
     PosmdpAgent.__name__ = f'Posmdp{base.__name__}'
-    return PosmdpAgent(primitives, config, goal, graph=graph)
+    return PosmdpAgent(primitives, config, goal, graph=graph, store=store)

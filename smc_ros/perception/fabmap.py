@@ -695,12 +695,49 @@ class InvertedPlaces:
             raise ValueError(f'a state has at least one observation, got {count}')
         self._ensure_count(int(count))
         w = np.flatnonzero(np.abs(g - self._rows[int(count)]) > 1e-12)
+        return self._add_listed(w, g[w], int(count))
+
+    def _add_listed(self, words, values, count) -> int:
         L = self.num_places
-        for grow, val in ((self.count, int(count)), (self.S, 0.0), (self.binary, False)):
+        for grow, val in ((self.count, count), (self.S, 0.0), (self.binary, False)):
             grow.push(val, 1)
-        self._tally(int(count), +1)
-        self._relist(L, w, g[w], int(count))
+        self._tally(count, +1)
+        self._relist(L, words, values, count)
         return L
+
+    def place_model(self, place) -> tuple:
+        """(count, listed words, their generator values) of a place added one at a time:
+        what :meth:`add_model` rebuilds it from (a model file). A place seen once lists its
+        present words and has no values (None)."""
+        L = int(place)
+        if not 0 <= L < self.num_places:
+            raise IndexError(f'no place {place} (there are {self.num_places})')
+        k = int(self.count.buf[L])
+        if self.binary.buf[L]:
+            if L not in self._bin_words:
+                raise ValueError('a place built in bulk has no model of its own to save')
+            return k, self._bin_words[L].copy(), None
+        w, vals, _ = self._state[L]
+        return k, w.copy(), vals.copy()
+
+    def add_model(self, count, words, values=None) -> int:
+        """A new place as :meth:`place_model` gave it: seen once (``values`` None, ``words``
+        the present ones, as :meth:`add`) or ``count`` times with these generator values at
+        the listed words and the never-seen row for its count elsewhere."""
+        if values is None:
+            if int(count) != 1:
+                raise ValueError(f'a place seen {count} times needs its generator values')
+            return self.add(words)
+        w = np.asarray(words, np.int64)
+        vals = np.asarray(values, np.float64)
+        if int(count) < 2 or w.shape != vals.shape or w.ndim != 1:
+            raise ValueError('a place seen more than once needs as many values as words')
+        if len(w) and (w.min() < 0 or w.max() >= self.v or len(np.unique(w)) != len(w)):
+            raise ValueError('listed words must be distinct and in the vocabulary')
+        if not np.all((vals >= 0) & (vals <= 1)):
+            raise ValueError('generator values are probabilities in [0, 1]')
+        self._ensure_count(int(count))
+        return self._add_listed(w, vals, int(count))
 
     def observe(self, place, present):
         """Place ``place``'s generator gains an observation (its present word ids): the

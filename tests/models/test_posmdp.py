@@ -1,11 +1,16 @@
 """The POSMDP with FAB-MAP (thesis Ch.7, docs/algorithms.md section 11): states made in open
 set from appearance, the belief by standard and recursive Bayes, and the scores."""
 
+import sqlite3
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.distributed import open_learner
 from smc_ros.models.exploration import default_primitives
+from smc_ros.models.model_store import MODEL_TABLES, ModelFileError, ModelStore
 from smc_ros.models.planner import Goal
 from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator, posmdp_agent
 from smc_ros.perception import fabmap as fm
@@ -202,3 +207,109 @@ def test_the_learner_on_the_posmdp_goes_for_what_broke_the_beam(tree, choice):
     agent.reset_episode()
     assert agent.step(t, view(0), False).name == 'forward'
     assert agent.model_size()[0] >= 3
+
+
+def _frames(rng, n):
+    """n frames of a robot among the five objects: (words, u, v, action), the object
+    changing every few frames, the actions all four."""
+    seq = np.repeat(rng.integers(0, 5, n // 4 + 1), 4)[:n]
+    out = []
+    for obj in seq:
+        w = sample(rng, int(obj))
+        out.append((w, *where(rng, w), int(rng.integers(4))))
+    return out
+
+
+def test_the_posmdp_kept_in_rows_comes_back_as_the_same_estimator(tree):
+    """What the model file keeps (the rows of every epoch, later rows over earlier ones, as
+    SQLite's INSERT OR REPLACE has it) rebuilds the estimator exactly: fed the same frames
+    afterwards, the rebuilt one and the one that never stopped make the same states with the
+    same belief."""
+    rng = np.random.default_rng(11)
+    cfg = PosmdpConfig(belief='duration', p_new=0.05)
+    first = PosmdpEstimator(tree, cfg, num_actions=4)
+    kept = {table: {} for table in MODEL_TABLES['posmdp']}
+    key = {'posmdp_places': 1, 'posmdp_positions': 2, 'posmdp_transitions': 3,
+           'posmdp_dwell': 2}
+    for k, (w, u, v, a) in enumerate(_frames(rng, 300)):
+        first.update(w, u, v, int(k % 50 == 49), a if k else None, t=0.1 * k)
+        if k % 7 == 6:                                   # an epoch: the store takes them
+            for table, rows in first.store_rows().items():
+                kept[table].update({r[:key[table]]: r for r in rows})
+            first.stored()
+    for table, rows in first.store_rows().items():
+        kept[table].update({r[:key[table]]: r for r in rows})
+    again = PosmdpEstimator(tree, cfg, num_actions=4)
+    again.restore(*[[kept[t][k] for k in sorted(kept[t])] for t in
+                    ('posmdp_places', 'posmdp_positions', 'posmdp_transitions',
+                     'posmdp_dwell')])
+    assert again.num_states == first.num_states >= 5
+    assert again.frames == first.frames and again.h == first.h
+    assert np.array_equal(again.places.dense(), first.places.dense())
+    assert again._counts == first._counts and again._dwell == first._dwell
+    first.reset()                                        # a restart begins a new belief
+    for k, (w, u, v, a) in enumerate(_frames(rng, 200)):
+        t = 100.0 + 0.1 * k
+        e1 = first.update(w, u, v, 0, a if k else None, t=t)
+        e2 = again.update(w, u, v, 0, a if k else None, t=t)
+        assert e1.state == e2.state and e1.created == e2.created
+        assert np.allclose(e1.belief, e2.belief, rtol=1e-9, atol=1e-12)
+
+
+def test_a_posmdp_learner_goes_on_from_its_model_file(tmp_path, tree):
+    """The learner node's POSMDP with a model file: stopped and reopened, it has its
+    states, links and generators back and learns on; a file of another vocabulary or FAB-MAP
+    detector model is refused, and left as it was."""
+    rng = np.random.default_rng(12)
+    words = rng.integers(0, 256, (V, 32), dtype=np.uint8)
+    vocab = SimpleNamespace(tree=tree, training_bows=None, words=words)
+    cfg = LearnerConfig(model='posmdp', policy='smdp', seed=3)
+    path = str(tmp_path / 'posmdp.sqlite')
+    agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
+                                vocabulary=vocab)
+
+    def view(w, u, v):
+        return AppearanceObservation(0.0, w.astype(np.int32), u, v, np.full(len(w), 0.05))
+    t = 0.0
+    frames = _frames(rng, 121)
+    for w, u, v, _ in frames[:-1]:
+        agent.step(t, view(w, u, v), False)
+        t += 0.1
+    # a sojourn of d_max ends in an epoch, whose commit takes everything learned so far
+    t += cfg.d_max
+    epochs = agent.epochs
+    agent.step(t, view(*frames[-1][:3]), False)
+    assert agent.epochs == epochs + 1
+    before = agent.graph
+    store.close()
+    again, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
+                                vocabulary=vocab)
+    g = again.graph
+    assert g.num_states == g.estimator.num_states == before.num_states >= 3
+    assert g.num_links == before.num_links and again.epochs == agent.epochs
+    assert np.array_equal(g.estimator.places.dense(), before.estimator.places.dense())
+    assert g.estimator.frames == before.estimator.frames
+    assert g.estimator._counts == before.estimator._counts
+    again.step(t + 0.1, view(*frames[0][:3]), False)        # and it learns on
+    store.close()
+    def learned():
+        with sqlite3.connect(path) as db:
+            return [db.execute(f'SELECT * FROM {t} ORDER BY 1, 2').fetchall() for t in
+                    ('states', 'links', 'posmdp_places', 'posmdp_transitions')]
+    kept = learned()
+    other = SimpleNamespace(tree=tree, training_bows=None,
+                            words=rng.integers(0, 256, (V, 32), dtype=np.uint8))
+    with pytest.raises(ModelFileError, match='vocabulary'):
+        open_learner(default_primitives(), cfg, Goal('beam'), path, vocabulary=other)
+    store, graph = ModelStore.open(path, [p.name for p in default_primitives()], 0.05,
+                                   model='posmdp')
+    with pytest.raises(ModelFileError, match='detector'):
+        posmdp_agent(default_primitives(), cfg, Goal('beam'), tree,
+                     posmdp_config=PosmdpConfig(pzgne=0.01), store=store, words=words,
+                     graph=graph)
+    store.close()
+    assert learned() == kept
+    with sqlite3.connect(path) as db:          # a generator cut short: refused, not guessed
+        db.execute("UPDATE posmdp_places SET gen = x'00' WHERE gen IS NOT NULL")
+    with pytest.raises(ModelFileError, match='generator values'):
+        open_learner(default_primitives(), cfg, Goal('beam'), path, vocabulary=vocab)

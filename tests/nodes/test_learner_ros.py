@@ -2,6 +2,7 @@
 fast path for the same observation stream."""
 
 import signal
+import sqlite3
 
 import pytest
 
@@ -208,8 +209,10 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
                'sim_node:camera_rate:=15.0', '-p', 'sim_node:real_time_factor:=1.0')
     start_node('smc_ros.nodes.perception_node', '-p', 'perception_node:mode:=appearance',
                '-p', f'perception_node:vocabulary:={vocabulary}')
+    model_path = str(tmp_path / f'{model}.sqlite')
     start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:learner.model:={model}',
-               '-p', f'learner_node:vocabulary:={vocabulary}')
+               '-p', f'learner_node:vocabulary:={vocabulary}',
+               '-p', f'learner_node:model_path:={model_path}')
     probe.spin_until(lambda: len(statuses) >= 15, 60, 'the learner deciding')
     # images that came before the first beam reading are 'unpaired' at start-up; from
     # here on none may be
@@ -229,6 +232,14 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     if model == 'posmdp':              # the MAP state and the belief, legible in the status
         top = f['belief_top'].split()
         assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
+    # while committing every epoch to its model file (read here as any reader would)
+    with sqlite3.connect(model_path) as db:
+        assert db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
+        assert db.execute('SELECT COUNT(DISTINCT k) FROM epochs').fetchone()[0] >= \
+            min(int(f['epochs']), 1)
+        if model == 'posmdp':
+            assert db.execute('SELECT COUNT(*) FROM posmdp_places').fetchone()[0] == \
+                db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
     p = _fields(perception[-1])
     # a frame can be lost between the sim and perception when the two cores are busy with
     # all three nodes and the test (a fresh-clone CI run lost 1 of ~120): held to the same
