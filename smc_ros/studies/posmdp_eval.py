@@ -251,7 +251,8 @@ def condition_name(belief, location, new_place='mean_field', p_new=None, tag='')
 def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     """(name, PosmdpConfig overrides): standard vs recursive, each with and without the
     location term and with either new-place term, at the default p_new; recursive with T
-    counted between MAP states (``-mapT``, the rule before ``transitions: evidence``); then
+    counted between MAP states (``-mapT``, the rule before ``transitions: evidence``) and the
+    duration-aware recursive prior (``belief: duration``); then
     p_new swept for standard and recursive (recursive further, to 0.999), with and without
     the location term."""
     from ..models.posmdp import PosmdpConfig
@@ -266,6 +267,8 @@ def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     for location in (False, True):
         out.append((condition_name('recursive', location, tag='-mapT'),
                     {'belief': 'recursive', 'location': location, 'transitions': 'map'}))
+        out.append((condition_name('duration', location),
+                    {'belief': 'duration', 'location': location}))
     for location in (False, True):
         for belief in ('standard', 'recursive'):
             extra = RECURSIVE_SWEEP_EXTRA if belief == 'recursive' and p_new_sweep else ()
@@ -445,6 +448,12 @@ def write_results(rows, out_dir, log=print) -> dict:
                                  # recursive minus standard, bag by bag
                                  'paired': {m: paired(rows, rn, sn, m) for m in
                                             ('precision', 'recall', 'frame_precision')}}
+    for loc in (False, True):
+        dn, rn = condition_name('duration', loc), condition_name('recursive', loc)
+        if dn in means and rn in means:
+            # the duration-aware prior against the plain recursive one, bag by bag
+            criteria[f'duration_minus_recursive{"_loc" if loc else ""}'] = {
+                m: paired(rows, dn, rn, m) for m in ('precision', 'recall')}
     for loc in (False, True):
         points = precision_at_equal_recall(means, loc)
         gains = [q['gain'] for q in points if q['gain'] is not None]

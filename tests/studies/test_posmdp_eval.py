@@ -56,7 +56,8 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     assert {'standard-mean_field-p0.1', 'recursive-mean_field-p0.1',
             'standard+loc-sampled-p0.1', 'recursive+loc-mean_field-p0.1',
             'recursive-mean_field-p0.9', 'recursive+loc-mean_field-p0.9',
-            'recursive-mapT-mean_field-p0.1'} <= names
+            'recursive-mapT-mean_field-p0.1', 'duration-mean_field-p0.1',
+            'duration+loc-mean_field-p0.1'} <= names
     assert len(rows) == 2 * len(names)
     for r in rows:
         assert 0.0 < float(r['precision']) <= 1.0 and 0.0 < float(r['recall']) <= 1.0
@@ -69,6 +70,7 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     assert paired['bags'] == 2 and paired['ci95'][0] <= paired['mean'] <= paired['ci95'][1]
     assert summary['default_condition'] == 'recursive+loc-mean_field-p0.1'
     assert 'recursive_precision_at_equal_recall_loc' in summary['criteria']
+    assert summary['criteria']['duration_minus_recursive_loc']['recall']['bags'] == 2
     assert 'states_within_twice_the_labels' in summary['criteria']
     assert (out / 'precision_recall.png').stat().st_size > 10_000
     assert (out / 'p_new.png').stat().st_size > 10_000
