@@ -357,6 +357,15 @@ def vocabulary_fingerprint(words) -> str:
     return f'{w.shape[0]}x{w.shape[1]}:{hashlib.sha256(w.tobytes()).hexdigest()[:16]}'
 
 
+def bind_vocabulary(store, words, model: str):
+    """Tie a model file of ``model`` (states made of words) to the vocabulary ``words``, or
+    refuse one learned with another."""
+    if words is None:
+        raise ValueError(f'a {model} model file needs the vocabulary its states are words '
+                         f'of (learner_node: vocabulary)')
+    store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+
+
 def appearance_agent(primitives, config, goal, state_config=None, similarity=None,
                      store=None, words=None, graph=None):
     """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states;
@@ -373,10 +382,7 @@ def appearance_agent(primitives, config, goal, state_config=None, similarity=Non
         similarity = CategorySimilarity.from_words(words, state_config.t_i)
     actions = tuple(p.name for p in primitives)
     if store is not None:
-        if words is None:
-            raise ValueError('an appearance model file needs the vocabulary its categories '
-                             'are words of (learner_node: vocabulary)')
-        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+        bind_vocabulary(store, words, 'appearance')
         if graph is not None and graph.actions != actions:
             raise ValueError(f'the model was learned with actions {list(graph.actions)}, '
                              f'this learner has {list(actions)}')

@@ -83,6 +83,7 @@ from ..perception.fabmap import (
     query_terms,
 )
 from .experience_graph import ExperienceGraph
+from .model_store import ModelFileError
 
 
 @dataclass(frozen=True)
@@ -439,7 +440,7 @@ class PosmdpEstimator:
         and state; any order): the states, generators, positions, T and dwell times as
         they were when last stored. The belief starts afresh (as after :meth:`reset`)."""
         if self.num_states:
-            raise ValueError('restore into an estimator that has learned nothing yet')
+            raise ValueError('restore needs an estimator that has learned nothing yet')
         for k, (s, h, frames, count, words, gen) in enumerate(places):
             if s != k or frames < 1 or count < 1 or h not in (0, 1):
                 raise ValueError(f'stored POSMDP state {s} is out of order or invalid')
@@ -567,25 +568,15 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
     actions = tuple(p.name for p in primitives)
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
     if store is not None:
-        from .appearance_states import vocabulary_fingerprint
-        if words is None:
-            raise ValueError('a POSMDP model file needs the vocabulary its states are '
-                             'words of (learner_node: vocabulary)')
-        store.bind('vocabulary', vocabulary_fingerprint(words), 'vocabulary')
+        from .appearance_states import bind_vocabulary
+        bind_vocabulary(store, words, 'posmdp')
         store.bind('posmdp_detector', f'pzge={pcfg.pzge!r} pzgne={pcfg.pzgne!r}',
                    'FAB-MAP detector model (posmdp pzge, pzgne)')
-        if graph is not None and graph.actions != actions:
-            raise ValueError(f'the model was learned with actions {list(graph.actions)}, '
-                             f'this learner has {list(actions)}')
-        if graph is None:
-            graph = PosmdpGraph(actions, estimator)
-        else:
-            from .model_store import ModelFileError
-            try:
-                graph = PosmdpGraph.from_store(actions, estimator, graph, store)
-            except ValueError as exc:
-                raise ModelFileError(f'{store.path}: {exc}; the file is left as it '
-                                     f'was') from None
+        try:
+            graph = PosmdpGraph.from_store(actions, estimator,
+                                           graph or ExperienceGraph(actions), store)
+        except ValueError as exc:
+            raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
         graph = PosmdpGraph(actions, estimator)
 
