@@ -292,10 +292,11 @@ def test_a_posmdp_learner_goes_on_from_its_model_file(tmp_path, tree):
     assert g.estimator._counts == before.estimator._counts
     again.step(t + 0.1, view(*frames[0][:3]), False)        # and it learns on
     store.close()
+
     def learned():
         with sqlite3.connect(path) as db:
-            return [db.execute(f'SELECT * FROM {t} ORDER BY 1, 2').fetchall() for t in
-                    ('states', 'links', 'posmdp_places', 'posmdp_transitions')]
+            return [db.execute(f'SELECT * FROM {table} ORDER BY 1, 2').fetchall() for table
+                    in ('states', 'links', 'posmdp_places', 'posmdp_transitions')]
     kept = learned()
     other = SimpleNamespace(tree=tree, training_bows=None,
                             words=rng.integers(0, 256, (V, 32), dtype=np.uint8))

@@ -235,8 +235,9 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     # while committing every epoch to its model file (read here as any reader would)
     with sqlite3.connect(model_path) as db:
         assert db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
+        # every epoch the status has counted is on disk (later ones may be too)
         assert db.execute('SELECT COUNT(DISTINCT k) FROM epochs').fetchone()[0] >= \
-            min(int(f['epochs']), 1)
+            int(f['epochs'])
         if model == 'posmdp':
             assert db.execute('SELECT COUNT(*) FROM posmdp_places').fetchone()[0] == \
                 db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
