@@ -35,6 +35,7 @@
     learner:
       policy: smdp              # smdp | random | qlearning | explore
       r_state: 0.05
+      r_size: 0.4               # distributed: radius max(r_state, r_size*sqrt(area))
       d_max: 6.0
       gamma: 0.96
       epoch_cost: 0.5           # s charged per decision in the discount (stops dithering)

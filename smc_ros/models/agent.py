@@ -48,6 +48,9 @@ class LearnerConfig:
     exploration: str = spec('optimistic', 'optimistic (+ epsilon-greedy) or '
                             'random_until_success', choices=EXPLORATION)
     r_state: float = spec(0.05, 'state radius in normalised image units', 0.001, 1.0)
+    r_size: float = spec(0.4, 'distributed, combinatorial: a state made at a region of '
+                         'area A (fraction of the image) has radius max(r_state, r_size * '
+                         'sqrt(A)); 0 = r_state for every state', 0.0, 10.0)
     d_max: float = spec(6.0, 'longest sojourn before a forced epoch (s)', 0.1, 600.0)
     gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
     epoch_cost: float = spec(0.5, 'seconds charged per decision epoch in the discount '

@@ -81,16 +81,29 @@ def component_name(label: int) -> str:
 
 
 def sense_components(observation) -> dict:
-    """{component name: (x, y)} of the visible components (the largest region of each hue
-    class; components arrive largest first)."""
+    """{component name: (x, y, area)} of the visible components (the largest region of
+    each hue class; components arrive largest first)."""
     seen = {}
     if observation is None:
         return seen
     for c in observation.components:
         name = component_name(c.label)
         if name not in seen:
-            seen[name] = (float(c.u), float(c.v))
+            seen[name] = (float(c.u), float(c.v), float(c.area))
     return seen
+
+
+def state_radius(cfg, seen_as) -> float:
+    """The radius of a state made where a component is seen as ``seen_as`` ((x, y,
+    area), or (x, y) without an area): max(r_state, r_size * sqrt(area)) [choice,
+    docs/algorithms.md section 9]. A large region's centroid is a coarse cue of where the
+    robot is (a wall's or the floor's moves across a 0.05 cell within a few tenths of a
+    second of turning), so at ``r_state`` its states are many, each seen a few times, and
+    the epochs they time too short to carry the robot anywhere; the marker, a few per
+    cent of the image, keeps ``r_state``."""
+    if cfg.r_size <= 0.0 or len(seen_as) < 3 or not math.isfinite(seen_as[2]):
+        return cfg.r_state
+    return max(cfg.r_state, cfg.r_size * math.sqrt(max(0.0, seen_as[2])))
 
 
 class Component:
@@ -272,8 +285,11 @@ class DistributedAgent:
         changed = False
         steering_only = self.cfg.epoch_trigger == 'steering' and self.winner is not None
         for name, c in self.components.items():
-            x, y = seen.get(name, (math.nan, math.nan))
-            s, _ = c.graph.state_for(int(name in seen), x, y, h)
+            o = seen.get(name)
+            if o is None:
+                s, _ = c.graph.state_for(0, math.nan, math.nan, h)
+            else:
+                s, _ = c.graph.state_for(1, o[0], o[1], h, state_radius(self.cfg, o))
             c.current = s
             if name in seen:
                 c.last_seen = self.epochs
@@ -506,6 +522,7 @@ class JointPrototype:
     visible: tuple            # component names, sorted
     xy: tuple                 # their (x, y), in the same order
     h: int
+    r: tuple = ()             # their radii (:func:`state_radius`), in the same order
 
     @property
     def v(self) -> int:
@@ -518,36 +535,45 @@ class JointPrototype:
 class JointGraph(ExperienceGraph):
     """States over the joint observation (module doc); links as in Ch.4."""
 
-    def __init__(self, actions, r_state: float = 0.05):
+    def __init__(self, actions, r_state: float = 0.05, config=None):
         super().__init__(actions, r_state)
-        self._by_key = {}          # (visible, h) -> (state ids, positions [n, k, 2])
+        self.config = config       # its r_state and r_size set each component's radius
+        self._by_key = {}          # (visible, h) -> (state ids, [n, k, 3]: x, y, radius)
 
     def add_state(self, proto) -> int:
         s = len(self.prototypes)
         self.prototypes.append(proto)
         ids, pos = self._by_key.get((proto.visible, proto.h), ([], None))
-        xy = np.asarray(proto.xy, np.float64).reshape(1, len(proto.visible), 2)
+        k = len(proto.visible)
+        r = proto.r if len(proto.r) == k else (self.r_state,) * k
+        row = np.concatenate([np.asarray(proto.xy, np.float64).reshape(k, 2),
+                              np.asarray(r, np.float64).reshape(k, 1)], axis=1)[None]
         self._by_key[(proto.visible, proto.h)] = (
-            ids + [s], xy if pos is None else np.concatenate([pos, xy]))
+            ids + [s], row if pos is None else np.concatenate([pos, row]))
         self.version += 1
         return s
 
     def state_for(self, seen: dict, h: int) -> tuple:
-        """(state, created) for the visible components ``seen`` ({name: (x, y)})."""
+        """(state, created) for the visible components ``seen`` ({name: (x, y[, area])}):
+        a joint state matches when every visible component is within its own radius of
+        the prototype's; the nearest by the largest of those distances."""
         h = int(bool(h))
         visible = tuple(sorted(seen))
-        xy = tuple(seen[k] for k in visible)
+        xy = tuple(tuple(seen[k][:2]) for k in visible)
         if not all(math.isfinite(c) for p in xy for c in p):
             raise ValueError('a visible component needs a finite position')
         ids, pos = self._by_key.get((visible, h), ([], None))
         if ids:
             if not visible:
                 return ids[0], False
-            d = np.sqrt(((pos - np.asarray(xy)[None]) ** 2).sum(axis=2)).max(axis=1)
-            k = int(np.argmin(d))
-            if d[k] <= self.r_state:
+            d = np.sqrt(((pos[:, :, :2] - np.asarray(xy)[None]) ** 2).sum(axis=2))
+            worst = np.where((d <= pos[:, :, 2]).all(axis=1), d.max(axis=1), np.inf)
+            k = int(np.argmin(worst))
+            if worst[k] < np.inf:
                 return ids[k], False
-        return self.add_state(JointPrototype(visible, xy, h)), True
+        r = tuple(self.r_state if self.config is None else state_radius(self.config, seen[k])
+                  for k in visible)
+        return self.add_state(JointPrototype(visible, xy, h, r)), True
 
     def prototype_arrays(self):
         m = self.num_states
@@ -563,7 +589,7 @@ class CombinatorialAgent(SMDPAgent):
         if store is not None:
             raise ValueError('the combinatorial baseline keeps its model in memory; '
                              'leave model_path empty')
-        graph = JointGraph(tuple(p.name for p in primitives), config.r_state)
+        graph = JointGraph(tuple(p.name for p in primitives), config.r_state, config)
         super().__init__(primitives, config, goal, graph=graph)
 
     def _sense(self, observation, beam) -> tuple:

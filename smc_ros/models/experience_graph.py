@@ -4,8 +4,10 @@ States are generated online from the observation o = (v, x, y, h): v whether a c
 component is in view, (x, y) the largest component's normalised image centroid, h the IR
 beam. Each state keeps the prototype it was created with (fixed, as RatSLAM experiences
 are). A new observation is matched only against states with the same (v, h): with v = 0
-there is one state per h; otherwise the nearest prototype within ``r_state`` is the
-current state, and a farther observation creates a new one.
+there is one state per h; otherwise the nearest prototype within its radius is the
+current state, and a farther observation creates a new one. A prototype's radius is
+``r_state`` unless it was made with its own (:meth:`ExperienceGraph.state_for`'s ``r``:
+the Ch.5 components' radius grows with the region's size, docs/algorithms.md section 9).
 
 Links l(s, a, s') carry the traversal count n and the mean transition time y (running mean
 of the sojourn durations tau). N(s, a) = sum over s' of n(s, a, s'), and the transition
@@ -23,12 +25,14 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Prototype:
-    """A state's prototype observation: (v, x, y, h); x, y are NaN when v = 0."""
+    """A state's prototype observation: (v, x, y, h); x, y are NaN when v = 0. ``r`` is
+    its matching radius, NaN for the graph's ``r_state``."""
 
     v: int
     x: float
     y: float
     h: int
+    r: float = math.nan
 
 
 class ExperienceGraph:
@@ -42,6 +46,7 @@ class ExperienceGraph:
         self.prototypes = []
         self._xy = np.zeros((16, 2))
         self._vh = np.zeros((16, 2), dtype=np.int8)
+        self._r2 = np.zeros(16)       # squared matching radius of each prototype
         self._link_index = {}
         self._cap = 64
         self.src = np.zeros(self._cap, np.int64)
@@ -63,9 +68,11 @@ class ExperienceGraph:
         if s == len(self._xy):
             self._xy = np.concatenate([self._xy, np.zeros_like(self._xy)])
             self._vh = np.concatenate([self._vh, np.zeros_like(self._vh)])
+            self._r2 = np.concatenate([self._r2, np.zeros_like(self._r2)])
         self.prototypes.append(proto)
         self._xy[s] = (proto.x, proto.y)
         self._vh[s] = (proto.v, proto.h)
+        self._r2[s] = (self.r_state if math.isnan(proto.r) else proto.r) ** 2
         self.version += 1
         return s
 
@@ -81,19 +88,24 @@ class ExperienceGraph:
         if not v:
             return int(idx[0])
         d2 = (self._xy[idx, 0] - x) ** 2 + (self._xy[idx, 1] - y) ** 2
+        d2[d2 > self._r2[idx]] = np.inf       # outside that prototype's own radius
         k = int(np.argmin(d2))
-        return int(idx[k]) if d2[k] <= self.r_state ** 2 else None
+        return int(idx[k]) if d2[k] < np.inf else None
 
-    def state_for(self, v: int, x: float, y: float, h: int) -> tuple:
-        """(state, created): the matching state, or a new one with this prototype."""
+    def state_for(self, v: int, x: float, y: float, h: int, r=None) -> tuple:
+        """(state, created): the matching state, or a new one with this prototype (whose
+        radius is ``r``, or the graph's ``r_state`` when None)."""
         v, h = int(bool(v)), int(bool(h))
         if v and not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f'a visible component needs a finite position, got ({x}, {y})')
         s = self.match(v, x, y, h)
         if s is not None:
             return s, False
+        if r is not None and not (v and math.isfinite(r) and r > 0.0):
+            r = None                              # only a visible state has a position
         return self.add_state(Prototype(v, float(x) if v else math.nan,
-                                        float(y) if v else math.nan, h)), True
+                                        float(y) if v else math.nan, h,
+                                        math.nan if r is None else float(r))), True
 
     # --- links -----------------------------------------------------------------------------
 

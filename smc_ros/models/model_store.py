@@ -1,13 +1,14 @@
 """The learned model in SQLite: one small transaction per decision epoch.
 
-Schema (version 2)::
+Schema (version 3)::
 
     meta(key TEXT PRIMARY KEY, value TEXT)    schema_version, kind, model, actions (JSON),
                                               r_state, last_opened
     components(name TEXT PRIMARY KEY, r_state REAL)   '' is the single (Ch.4) model; the
                                               distributed model's are hue<k> (Ch.5)
-    states(component, id, v, x, y, h)         prototypes; x, y NULL when v = 0;
-                                              PRIMARY KEY (component, id)
+    states(component, id, v, x, y, h, r)      prototypes; x, y NULL when v = 0; r the
+                                              state's own radius, NULL for the component's
+                                              r_state; PRIMARY KEY (component, id)
     links(component, src, action, dst, n, y)  PRIMARY KEY (component, src, action, dst)
     epochs(k, component, t, episode, src, action, dst, tau)   the experience log, one row per
                                               component that recorded a link at epoch k
@@ -17,10 +18,12 @@ and a model's own tables beside its graph (MODEL_TABLES): an appearance model's 
 state visits; a POSMDP's generators, word positions, frame-rate transitions and dwell times.
 
 ``meta.model`` says which learner wrote the file (one of STORED_MODELS); a file is opened
-only by the same kind of learner. A version-1 file (today's single models before
-Ch.5) is migrated in place inside one transaction when it is first opened for writing: a
-process killed during the migration leaves the version-1 file as it was; a file that cannot
-be written is refused with the reason before anything changes.
+only by the same kind of learner. An older file is migrated in place inside one
+transaction when it is first opened for writing: version 1 (single models before Ch.5)
+gains the components, version 2 (before states had radii of their own) the states' ``r``,
+NULL (every state then had its component's r_state). A process killed during the
+migration leaves the old file as it was; a file that cannot be written is refused with the
+reason before anything changes.
 
 Every epoch writes the states created since the last commit, the updated links and the
 epoch rows in one transaction (WAL journal, synchronous=NORMAL: durable when the process
@@ -42,7 +45,7 @@ import sqlite3
 
 from .experience_graph import ExperienceGraph, Prototype
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 STORED_MODELS = ('single', 'distributed', 'appearance', 'categories', 'posmdp')
 # what a model keeps beside its graph: appearance states (Ch.6) their features; the POSMDP
 # (Ch.7) each state's FAB-MAP generator, its words' image positions, the frame-rate
@@ -206,7 +209,7 @@ class ModelStore:
         'CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)',
         'CREATE TABLE components(name TEXT PRIMARY KEY, r_state REAL NOT NULL)',
         'CREATE TABLE states(component TEXT NOT NULL, id INTEGER NOT NULL, v INTEGER NOT NULL, '
-        'x REAL, y REAL, h INTEGER NOT NULL, PRIMARY KEY (component, id))',
+        'x REAL, y REAL, h INTEGER NOT NULL, r REAL, PRIMARY KEY (component, id))',
         'CREATE TABLE links(component TEXT NOT NULL, src INTEGER NOT NULL, '
         'action INTEGER NOT NULL, dst INTEGER NOT NULL, n INTEGER NOT NULL, y REAL NOT NULL, '
         'PRIMARY KEY (component, src, action, dst))',
@@ -232,38 +235,47 @@ class ModelStore:
 
     @classmethod
     def _migrate(cls, path, conn):
-        """Version 1 (one model, no components) to 2, in one transaction."""
+        """Version 1 (one model, no components) or 2 (no state radii) to 3, in one
+        transaction."""
         try:
             version = conn.execute("SELECT value FROM meta WHERE key = 'schema_version'") \
                 .fetchone()
         except sqlite3.DatabaseError:
             return                        # _load says what is wrong with the file
-        if version is None or version[0] != '1':
+        if version is None or version[0] not in ('1', '2'):
             return
         try:
             conn.execute('BEGIN IMMEDIATE')
-            for old in ('states', 'links', 'epochs'):
-                conn.execute(f'ALTER TABLE {old} RENAME TO {old}_v1')
-            for sql in cls.TABLES[1:]:
-                conn.execute(sql)
-            conn.execute("INSERT INTO components SELECT '', CAST(value AS REAL) FROM meta "
-                         "WHERE key = 'r_state'")
-            conn.execute("INSERT INTO states SELECT '', id, v, x, y, h FROM states_v1")
-            conn.execute("INSERT INTO links SELECT '', src, action, dst, n, y FROM links_v1")
-            conn.execute("INSERT INTO epochs SELECT k, '', t, episode, src, action, dst, tau "
-                         "FROM epochs_v1")
-            for old in ('states', 'links', 'epochs'):
-                conn.execute(f'DROP TABLE {old}_v1')
+            if version[0] == '2':
+                conn.execute('ALTER TABLE states ADD COLUMN r REAL')
+            else:
+                cls._from_v1(conn)
             conn.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'",
                          (str(SCHEMA_VERSION),))
-            conn.execute("INSERT OR REPLACE INTO meta VALUES ('model', 'single')")
             conn.execute('COMMIT')
         except sqlite3.OperationalError as exc:
             if conn.in_transaction:
                 conn.execute('ROLLBACK')
-            raise ModelFileError(f'{path} is a version-1 model and must be migrated to '
-                                 f'version {SCHEMA_VERSION}, which failed ({exc}); the file '
-                                 f'is unchanged') from None
+            raise ModelFileError(f'{path} is a version-{version[0]} model and must be '
+                                 f'migrated to version {SCHEMA_VERSION}, which failed '
+                                 f'({exc}); the file is unchanged') from None
+
+    @classmethod
+    def _from_v1(cls, conn):
+        """Version 1's tables as version 3's, inside the caller's transaction."""
+        for old in ('states', 'links', 'epochs'):
+            conn.execute(f'ALTER TABLE {old} RENAME TO {old}_v1')
+        for sql in cls.TABLES[1:]:
+            conn.execute(sql)
+        conn.execute("INSERT INTO components SELECT '', CAST(value AS REAL) FROM meta "
+                     "WHERE key = 'r_state'")
+        conn.execute("INSERT INTO states SELECT '', id, v, x, y, h, NULL FROM states_v1")
+        conn.execute("INSERT INTO links SELECT '', src, action, dst, n, y FROM links_v1")
+        conn.execute("INSERT INTO epochs SELECT k, '', t, episode, src, action, dst, tau "
+                     "FROM epochs_v1")
+        for old in ('states', 'links', 'epochs'):
+            conn.execute(f'DROP TABLE {old}_v1')
+        conn.execute("INSERT OR REPLACE INTO meta VALUES ('model', 'single')")
 
     @staticmethod
     def _load(path, conn, actions, model):
@@ -286,14 +298,18 @@ class ModelStore:
                                  f'learner is configured with {list(actions)}')
         graphs = {name: ExperienceGraph(stored, float(r)) for name, r in
                   conn.execute('SELECT name, r_state FROM components ORDER BY name')}
-        for comp, sid, v, x, y, h in conn.execute(
-                'SELECT component, id, v, x, y, h FROM states ORDER BY component, id'):
+        for comp, sid, v, x, y, h, r in conn.execute(
+                'SELECT component, id, v, x, y, h, r FROM states ORDER BY component, id'):
             g = graphs.get(comp)
             if g is None or sid != g.num_states:
                 raise ModelFileError(f'{path}: states of component {comp!r} are not '
                                      f'contiguous or the component is not listed')
+            if r is not None and not (math.isfinite(r) and r > 0.0):
+                raise ModelFileError(f'{path}: state {sid} of component {comp!r} has '
+                                     f'radius {r}')
             g.add_state(Prototype(int(v), math.nan if x is None else x,
-                                  math.nan if y is None else y, int(h)))
+                                  math.nan if y is None else y, int(h),
+                                  math.nan if r is None else float(r)))
         for comp, src, a, dst, n, y in conn.execute(
                 'SELECT component, src, action, dst, n, y FROM links'):
             g = graphs.get(comp)
@@ -317,8 +333,9 @@ class ModelStore:
 
     def _new_states(self, c, name, graph):
         done = self._saved.get(name, 0)
-        c.executemany('INSERT INTO states VALUES (?, ?, ?, ?, ?, ?)', [
-            (name, done + i, p.v, None if not p.v else p.x, None if not p.v else p.y, p.h)
+        c.executemany('INSERT INTO states VALUES (?, ?, ?, ?, ?, ?, ?)', [
+            (name, done + i, p.v, None if not p.v else p.x, None if not p.v else p.y, p.h,
+             None if math.isnan(getattr(p, 'r', math.nan)) else p.r)
             for i, p in enumerate(graph.prototypes[done:])])
         return graph.num_states
 

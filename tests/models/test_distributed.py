@@ -1,6 +1,7 @@
 """The distributed SMDP over colour components, its combinatorial baseline, bootstrapping,
-affordances and the version-2 model file (thesis Ch.5, docs/algorithms.md section 9)."""
+affordances and the model file (thesis Ch.5, docs/algorithms.md section 9)."""
 
+import math
 import os
 import sqlite3
 import stat
@@ -45,9 +46,67 @@ def cfg(**kw):
 
 def test_each_hue_class_is_a_component_its_largest_region_the_observation():
     o = obs(comp(3, 0.2, 0.3, 0.2), comp(0, 0.5, 0.5, 0.1), comp(3, 0.9, 0.9, 0.05))
-    assert sense_components(o) == {'hue3': (pytest.approx(0.2), pytest.approx(0.3)),
-                                   'hue0': (0.5, 0.5)}
+    assert sense_components(o) == {
+        'hue3': (pytest.approx(0.2), pytest.approx(0.3), pytest.approx(0.2)),
+        'hue0': (0.5, 0.5, pytest.approx(0.1))}
     assert sense_components(None) == {} and sense_components(obs()) == {}
+
+
+def walk(agent, wall_xs, marker_xs):
+    """A quarter-image region (hue2) and a 1% one (hue0) moving along x, one per second."""
+    for k, (xw, xm) in enumerate(zip(wall_xs, marker_xs)):
+        agent.step(float(k), obs(comp(2, xw, 0.5, 0.25), comp(0, xm, 0.5, 0.01)), False)
+
+
+def test_a_large_region_makes_coarse_states_and_a_small_one_keeps_r_state():
+    # r_size 0.4 (the default): a quarter of the image gives states of radius 0.2; 1% of
+    # it would give 0.04, so r_state (0.05) is kept
+    wall_xs, marker_xs = (0.3, 0.42, 0.48), (0.3, 0.37, 0.44)
+    agent = DistributedAgent(PRIMS, cfg(epoch_trigger='any'), Goal('beam'))
+    walk(agent, wall_xs, marker_xs)
+    wall, marker = agent.components['hue2'].graph, agent.components['hue0'].graph
+    assert wall.num_states == 1 and wall.prototypes[0].r == pytest.approx(0.2)
+    assert marker.num_states == 3 and marker.prototypes[0].r == pytest.approx(0.05)
+    fine = DistributedAgent(PRIMS, cfg(epoch_trigger='any', r_size=0.0), Goal('beam'))
+    walk(fine, wall_xs, marker_xs)
+    assert fine.components['hue2'].graph.num_states == 3
+    assert fine.components['hue0'].graph.num_states == 3
+    # the combinatorial baseline: every component within its own radius
+    joint = CombinatorialAgent(PRIMS, cfg(model='combinatorial'), Goal('beam'))
+    g = joint.graph
+    s, _ = g.state_for({'hue2': (0.3, 0.5, 0.25), 'hue0': (0.3, 0.5, 0.01)}, 0)
+    assert g.state_for({'hue2': (0.48, 0.5, 0.25), 'hue0': (0.33, 0.5, 0.01)}, 0) == (s, False)
+    assert g.state_for({'hue2': (0.3, 0.5, 0.25), 'hue0': (0.37, 0.5, 0.01)}, 0)[1]
+
+
+def test_each_state_keeps_its_radius_in_the_model_file_and_a_version_2_file_is_migrated(
+        tmp_path):
+    path = str(tmp_path / 'd.sqlite')
+    agent, store = open_learner(PRIMS, cfg(epoch_trigger='any'), Goal('beam'), path)
+    walk(agent, (0.3, 0.42), (0.3, 0.37))
+    store.close()
+    again, store2 = open_learner(PRIMS, cfg(epoch_trigger='any'), Goal('beam'), path)
+    walk(again, (0.48,), (0.44,))            # the wall's one state still reaches 0.48
+    assert again.components['hue2'].graph.num_states == 1
+    assert again.components['hue0'].graph.num_states == 3
+    store2.close()
+    # the same file as version 2 wrote it: no radii, every state at r_state
+    c = sqlite3.connect(path)
+    c.executescript("""CREATE TABLE s2 AS SELECT component, id, v, x, y, h FROM states;
+                       DROP TABLE states; ALTER TABLE s2 RENAME TO states;""")
+    c.execute("UPDATE meta SET value = '2' WHERE key = 'schema_version'")
+    c.commit()
+    c.close()
+    old, store3 = open_learner(PRIMS, cfg(epoch_trigger='any'), Goal('beam'), path)
+    assert [math.isnan(p.r) for p in old.components['hue2'].graph.prototypes] == [True]
+    walk(old, (0.3, 0.42), (0.3, 0.3))       # at r_state 0.42 is another of its states
+    assert old.components['hue2'].graph.num_states == 2
+    store3.close()
+    rows = sqlite3.connect(path).execute(
+        "SELECT id, r FROM states WHERE component = 'hue2' ORDER BY id").fetchall()
+    assert rows == [(0, None), (1, pytest.approx(0.2))]
+    assert sqlite3.connect(path).execute(
+        "SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ('3',)
 
 
 def test_global_epochs_every_component_records_the_same_action_and_duration():
