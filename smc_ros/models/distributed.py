@@ -9,9 +9,11 @@ first seen mid-run becomes a component then (open set).
 
 **Distributed SMDP** (:class:`DistributedAgent`). One generative SMDP per component, an
 :class:`~smc_ros.models.experience_graph.ExperienceGraph` on that component's (v, x, y, h),
-exactly as Ch.4. Decision epochs are global [choice, docs/algorithms.md 9]: an epoch
-happens when the steering component's state changes, when any component comes into or
-goes out of view or the beam changes, when a component is first seen, or after ``d_max``
+exactly as Ch.4, except that a state's radius grows with the region it was made at
+(:func:`state_radius`, ``r_size`` [choice]). Decision epochs are global [choice,
+docs/algorithms.md 9]: an epoch happens when the steering component's state changes,
+when any component comes into or goes out of view or the beam changes, when a component
+is first seen, or after ``d_max``
 (``epoch_trigger: steering``; ``any``: whenever any component's state changes, which with
 six components in view means an epoch nearly every frame and a robot that never holds an
 action); then every component records a link from its state at the previous epoch to its
@@ -33,7 +35,8 @@ experience soon outweighs the copy.
 
 **Combinatorial SMDP** (:class:`CombinatorialAgent`, the baseline): one SMDP whose states
 are joint observations: a state matches when the set of visible components and h are equal
-and every visible component is within ``r_state`` of the prototype's position.
+and every visible component is within its own radius (:func:`state_radius`) of the
+prototype's position.
 
 **Affordances** (:func:`affordance`). A_k is how well component k's own states predict
 the goal (:func:`goal_predictability`): over the epochs that entered a goal state from one
