@@ -17,7 +17,7 @@ Link statistics live in growable numpy arrays (src, act, dst, n, y) so that valu
 reads them without a Python loop.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -26,13 +26,14 @@ import numpy as np
 @dataclass(frozen=True)
 class Prototype:
     """A state's prototype observation: (v, x, y, h); x, y are NaN when v = 0. ``r`` is
-    its matching radius, NaN for the graph's ``r_state``."""
+    its matching radius, NaN for the graph's ``r_state`` (not part of equality: two
+    prototypes of one observation are equal whatever their radii)."""
 
     v: int
     x: float
     y: float
     h: int
-    r: float = math.nan
+    r: float = field(default=math.nan, compare=False)
 
 
 class ExperienceGraph:
