@@ -525,7 +525,7 @@ class JointPrototype:
     visible: tuple            # component names, sorted
     xy: tuple                 # their (x, y), in the same order
     h: int
-    r: tuple = ()             # their radii (:func:`state_radius`), in the same order
+    r: tuple                  # their radii (:func:`state_radius`), in the same order
 
     @property
     def v(self) -> int:
@@ -548,9 +548,8 @@ class JointGraph(ExperienceGraph):
         self.prototypes.append(proto)
         ids, pos = self._by_key.get((proto.visible, proto.h), ([], None))
         k = len(proto.visible)
-        r = proto.r if len(proto.r) == k else (self.r_state,) * k
         row = np.concatenate([np.asarray(proto.xy, np.float64).reshape(k, 2),
-                              np.asarray(r, np.float64).reshape(k, 1)], axis=1)[None]
+                              np.asarray(proto.r, np.float64).reshape(k, 1)], axis=1)[None]
         self._by_key[(proto.visible, proto.h)] = (
             ids + [s], row if pos is None else np.concatenate([pos, row]))
         self.version += 1

@@ -102,8 +102,10 @@ class ExperienceGraph:
         s = self.match(v, x, y, h)
         if s is not None:
             return s, False
-        if r is not None and not (v and math.isfinite(r) and r > 0.0):
+        if not v:
             r = None                              # only a visible state has a position
+        elif r is not None and not (math.isfinite(r) and r > 0.0):
+            raise ValueError(f'a state radius must be finite and positive, got {r}')
         return self.add_state(Prototype(v, float(x) if v else math.nan,
                                         float(y) if v else math.nan, h,
                                         math.nan if r is None else float(r))), True

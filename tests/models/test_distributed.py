@@ -67,6 +67,8 @@ def test_a_large_region_makes_coarse_states_and_a_small_one_keeps_r_state():
     wall, marker = agent.components['hue2'].graph, agent.components['hue0'].graph
     assert wall.num_states == 1 and wall.prototypes[0].r == pytest.approx(0.2)
     assert marker.num_states == 3 and marker.prototypes[0].r == pytest.approx(0.05)
+    with pytest.raises(ValueError, match='radius'):
+        wall.state_for(1, 0.9, 0.9, 0, math.nan)
     fine = DistributedAgent(PRIMS, cfg(epoch_trigger='any', r_size=0.0), Goal('beam'))
     walk(fine, wall_xs, marker_xs)
     assert fine.components['hue2'].graph.num_states == 3

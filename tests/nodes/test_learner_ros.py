@@ -244,8 +244,8 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     p = _fields(perception[-1])
     # a frame can be lost between the sim and perception when the two cores are busy with
     # all three nodes and the test (fresh-clone CI runs lost 1 of ~120, and once 4 of 115
-    # with the categories learner, which writes a link for every word component at every
-    # epoch): held to 5%, so a perception node that falls behind (one that keeps 12 of 15
-    # frames a second loses 20%) still fails here
+    # with the categories learner, on a commit that passed this test 9 of 9 times alone and
+    # the whole suite on a second run): held to 5%, so a perception node that falls behind
+    # (one that keeps 12 of 15 frames a second loses 20%) still fails here
     lost = int(p['lost']) - lost_at_start
     assert p['dropped'] == '0' and lost <= len(window) // 20, f'{lost} frames lost'
