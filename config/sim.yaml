@@ -37,6 +37,7 @@
       r_state: 0.05
       r_size: 0.4               # distributed: radius max(r_state, r_size*sqrt(area))
       d_max: 6.0
+      persist: true             # distributed: keep the held action among equal ones
       gamma: 0.96
       epoch_cost: 0.5           # s charged per decision in the discount (stops dithering)
       q_untried: 0.5

@@ -52,6 +52,10 @@ class LearnerConfig:
                          'area A (fraction of the image) has radius max(r_state, r_size * '
                          'sqrt(A)); 0 = r_state for every state', 0.0, 10.0)
     d_max: float = spec(6.0, 'longest sojourn before a forced epoch (s)', 0.1, 600.0)
+    persist: bool = spec(True, 'distributed, combinatorial: among equally valued actions '
+                         '(before the first goal, every untried one) keep the one held, so '
+                         'exploration runs in straight lines and whole turns, not a dither '
+                         '(docs/algorithms.md section 9); false = ties at random')
     gamma: float = spec(0.96, 'discount per second', 0.01, 0.9999)
     epoch_cost: float = spec(0.5, 'seconds charged per decision epoch in the discount '
                              'gamma^(tau + epoch_cost); > 0 stops chains of short hops '
@@ -138,14 +142,18 @@ def random_action(rng, n: int, exclude=()) -> int:
     return int(rng.integers(n))
 
 
-def greedy(rng, q, exclude=()) -> int:
-    """The index of the largest of ``q`` (ties at random), none of ``exclude`` (unless that
-    is all)."""
+def greedy(rng, q, exclude=(), keep=None) -> int:
+    """The index of the largest of ``q``, none of ``exclude`` (unless that is all); among
+    equals ``keep`` (the action held) if it is one of them, else one at random."""
     if exclude and len(exclude) < len(q):
         q = np.array(q, dtype=float)
         q[list(exclude)] = -np.inf
     best = np.flatnonzero(q >= q.max() - 1e-12)
-    return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+    if len(best) == 1:
+        return int(best[0])
+    if keep is not None and keep in best:
+        return int(keep)
+    return int(rng.choice(best))
 
 
 class Stalls:

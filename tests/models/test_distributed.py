@@ -16,6 +16,8 @@ from smc_ros.models.distributed import (
     JointGraph,
     affordance,
     copy_graph,
+    held_action,
+    make_learner,
     open_learner,
     reach_probability,
     sense_components,
@@ -183,8 +185,11 @@ def test_the_component_that_predicts_the_goal_steers_toward_it():
 
 
 def test_a_new_component_bootstraps_from_the_best_one_with_scaled_counts():
+    # ties at random (persist off) as when this world's experience was drawn: held
+    # actions give seed 1 another history, in which the bystander hue9's A_k comes out
+    # above the copy's (0.29 against 0.17) and hue9 steers the last decision
     agent = DistributedAgent(PRIMS, cfg(epsilon=0.5, seed=1, bootstrap='best',
-                                        bootstrap_scale=0.1), Goal('beam'))
+                                        bootstrap_scale=0.1, persist=False), Goal('beam'))
     learned(agent, goal_label=0)
     src = copy_graph(agent.components['hue0'].graph, 1.0)      # as it was before
     agent.reset_episode()
@@ -198,7 +203,7 @@ def test_a_new_component_bootstraps_from_the_best_one_with_scaled_counts():
     # and the copy is acted on at once: forward, as the marker's model learned, once the
     # red marker has been gone long enough (UNSEEN_EPOCHS) that it can no longer steer
     from smc_ros.models.distributed import UNSEEN_EPOCHS
-    agent.cfg = cfg(bootstrap='best')
+    agent.cfg = cfg(bootstrap='best', persist=False)
     agent.reset_episode()
     agent.components['hue0'].last_seen = agent.epochs - UNSEEN_EPOCHS - 1
     assert agent.step(6000.0, obs(comp(6, 0.5, 0.8), comp(9, 0.3, 0.2)), False).name == \
@@ -554,3 +559,52 @@ def test_before_any_goal_the_component_least_familiar_with_its_view_steers():
         agent.step(0.5 * i, obs(comp(0, 0.5, 0.8), comp(4, u, v)), False)
         winners.append(agent.winner)
     assert winners[10:].count('hue4') >= 27, winners
+
+
+def actions_in_new_places(agent, steps=30, seed=7):
+    """The actions chosen when every observation puts the marker somewhere new (every
+    state new, every action untried: all tie): the points of a 6 x 5 grid 0.15 apart, in
+    a random order."""
+    grid = [(0.1 + 0.15 * (i % 6), 0.1 + 0.15 * (i // 6)) for i in range(steps)]
+    chosen = []
+    for i, k in enumerate(np.random.default_rng(seed).permutation(steps)):
+        chosen.append(agent.step(0.5 * i, obs(comp(0, *grid[k])), False).name)
+    return chosen
+
+
+@pytest.mark.parametrize('model', ['distributed', 'combinatorial'])
+def test_before_any_goal_the_held_action_is_kept_while_it_ties(model):
+    """persist: the robot keeps going (one action through 30 new views) where ties at
+    random dither among all four; the single (Ch.4) model keeps its ties at random."""
+    def learner(**kw):
+        return make_learner(PRIMS, cfg(q_untried=1.0, model=model, **kw), Goal('beam'))
+    held = actions_in_new_places(learner())
+    assert len(set(held)) == 1, held
+    dither = actions_in_new_places(learner(persist=False))
+    assert len(set(dither)) == 4 and max(map(dither.count, set(dither))) < 20, dither
+    single = actions_in_new_places(make_learner(
+        PRIMS, cfg(q_untried=1.0, model='single'), Goal('beam')))
+    assert len(set(single)) >= 3, single
+
+
+def test_the_held_action_gives_way_to_one_valued_higher_and_to_a_stall():
+    """A learned way to the goal outranks the held action; so does the stall rule."""
+    agent = DistributedAgent(PRIMS, cfg(q_untried=0.0), Goal('beam'))
+    start, near = obs(comp(0, 0.5, 0.5)), obs(comp(0, 0.5, 0.9))
+    forward = ACTIONS.index('forward')
+    for k in range(3):                   # forward from the start reaches the beam
+        agent.reset_episode()
+        agent.step(10.0 * k, start, False)
+        agent.a_k = forward
+        agent.step(10.0 * k + 1.0, near, True)
+        assert agent.at_goal
+    agent.reset_episode()
+    agent.step(100.0, obs(comp(0, 0.1, 0.1)), False)
+    agent.a_k = ACTIONS.index('rotate_left')       # held, and ties at 0 with the others
+    assert agent.step(101.0, start, False).name == 'forward'
+    assert held_action(agent) is None or held_action(agent) == ACTIONS.index('forward')
+    rotate = ACTIONS.index('rotate_left')
+    agent.a_k, agent._exclude = rotate, (rotate,)        # it stalled: left out, not kept
+    assert held_action(agent) is None
+    assert {agent._greedy(np.zeros(len(ACTIONS))) for _ in range(60)} == \
+        set(range(len(ACTIONS))) - {rotate}
