@@ -215,7 +215,7 @@ def ch5_criteria(rows, study, policies, components) -> dict:
         return float(np.mean([getattr(r, key) for r in rows if r.policy == policy
                               and r.run <= min(10, study.runs)]))
     size = c['final_states_median'] / max(d['final_states_median'], 1e-9)
-    seeds_ok, ratios, p_highest, v_ratios = 0, {}, 0, {}
+    seeds_ok, ratios, p_highest, v_ratios, a_highest = 0, {}, 0, {}, 0
     for seed in sorted({x['seed'] for x in components}):
         mine = [x for x in components if x['seed'] == seed and x['policy'] == 'distributed']
         marker = [x for x in mine if x['object'] == 'marker']
@@ -224,6 +224,7 @@ def ch5_criteria(rows, study, policies, components) -> dict:
             ratio = marker[0]['affordance'] / max(max(x['affordance'] for x in others), 1e-12)
             ratios[str(seed)] = round(ratio, 3)
             seeds_ok += ratio >= 3.0
+            a_highest += ratio > 1.0
             p_highest += marker[0]['reach_probability_30s'] > \
                 max(x['reach_probability_30s'] for x in others)
             if 'mean_value' in marker[0]:      # the design's first A_k, for comparison
@@ -248,6 +249,9 @@ def ch5_criteria(rows, study, policies, components) -> dict:
         'reached_runs_first10': {p: round(first10(p, 'reached'), 4)
                                  for p in ('distributed', 'combinatorial')},
         'seeds_marker_reach_probability_highest': p_highest,
+        # the figure proposed for the 3x one, which measures how much of the floor the
+        # marker hides as much as the marker's affordance (docs/studies.md, Ch.5)
+        'seeds_marker_affordance_highest': a_highest,
         'marker_mean_value_over_best_other_by_seed': v_ratios,
     }
 

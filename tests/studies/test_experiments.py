@@ -352,7 +352,7 @@ def test_sample_efficiency_counts_runs_and_robot_minutes_to_the_smdps_late_media
     assert r['minutes_over_reference'] is None and r['runs'] == 40
 
 
-def test_the_ch5_criteria_count_the_seeds_where_the_marker_is_likeliest_to_reach_the_goal():
+def test_the_ch5_criteria_count_the_seeds_where_the_marker_is_likeliest_and_highest():
     from smc_ros.studies.protocol import RunRecord
     from smc_ros.studies.summary import summarise
     study = StudyConfig(runs=10, arena='multi_object')
@@ -364,11 +364,14 @@ def test_the_ch5_criteria_count_the_seeds_where_the_marker_is_likeliest_to_reach
         return {'seed': seed, 'policy': 'distributed', 'component': obj, 'object': obj,
                 'affordance': a, 'reach_probability_30s': p}
     # seed 0: the marker's P is the highest, its A is not 3x a wall's; seed 1: a wall's P wins
+    # seed 2: the floor's A is above the marker's
     comps = [comp(0, 'marker', 0.9, 0.95), comp(0, 'wall_0', 0.8, 0.4),
-             comp(1, 'marker', 0.9, 0.5), comp(1, 'wall_0', 0.2, 0.6)]
+             comp(1, 'marker', 0.9, 0.5), comp(1, 'wall_0', 0.2, 0.6),
+             comp(2, 'marker', 0.3, 0.9), comp(2, 'floor', 0.4, 0.1)]
     c = summarise('ch5-distributed', rows, study, comps)['criteria']
-    assert c['seeds_marker_reach_probability_highest'] == 1
+    assert c['seeds_marker_reach_probability_highest'] == 2
     assert c['seeds_marker_at_least_3x_every_other'] == 1          # seed 1: 0.9 / 0.2
+    assert c['seeds_marker_affordance_highest'] == 2               # seeds 0 and 1
     assert c['reached_runs_first10'] == {'distributed': 1.0, 'combinatorial': 0.0}
     assert c['mean_time_runs_first10_s'] == {'distributed': 60.0, 'combinatorial': 120.0}
 
