@@ -602,7 +602,7 @@ def test_the_held_action_gives_way_to_one_valued_higher_and_to_a_stall():
     agent.step(100.0, obs(comp(0, 0.1, 0.1)), False)
     agent.a_k = ACTIONS.index('rotate_left')       # held, and ties at 0 with the others
     assert agent.step(101.0, start, False).name == 'forward'
-    assert held_action(agent) is None or held_action(agent) == ACTIONS.index('forward')
+    assert held_action(agent) == ACTIONS.index('forward')     # what it holds now
     rotate = ACTIONS.index('rotate_left')
     agent.a_k, agent._exclude = rotate, (rotate,)        # it stalled: left out, not kept
     assert held_action(agent) is None
