@@ -156,6 +156,27 @@ def greedy(rng, q, exclude=(), keep=None) -> int:
     return int(rng.choice(best))
 
 
+PERSIST_MODELS = ('distributed', 'combinatorial')   # LearnerConfig.persist applies to these
+
+
+def held_action(agent):
+    """The action ``agent`` holds, which its next choice keeps among equally valued ones
+    (``persist`` [choice], the Ch.5 models only; None: ties at random). Before the first
+    goal every untried action is worth the same ``q_untried``, and at random among them a
+    robot turns a little, backs a little, turns back: a dither about where it stands
+    (one of four directions is forward), so a marker in view is met by the run of forward
+    choices an approach needs only by chance. Keeping the held action while it ties
+    explores in whole runs, temporally extended exploration in the manner of Dabney et
+    al.'s ez-greedy (2021): forward until a state it has left before or a stall, a turn
+    through the whole view. Measured on docs/studies.md's Ch.5 runs; a stalled (left out)
+    action is not kept."""
+    cfg = agent.cfg
+    if not cfg.persist or cfg.model not in PERSIST_MODELS or agent.a_k is None or \
+            agent.a_k in agent._exclude:
+        return None
+    return agent.a_k
+
+
 class Stalls:
     """The actions that changed nothing from the current state for long enough to give up
     on (``LearnerConfig.stall_retry``, ``stall_time``).
@@ -311,7 +332,7 @@ class _EpochAgent(ABC):
         return random_action(self.rng, len(self.primitives), self._exclude)
 
     def _greedy(self, q) -> int:
-        return greedy(self.rng, q, self._exclude)
+        return greedy(self.rng, q, self._exclude, held_action(self))
 
     def _learn(self, s, a, s2, tau):
         pass

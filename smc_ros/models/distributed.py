@@ -23,7 +23,7 @@ epoch records no link until the next one. Arbitration: a* = argmax_a max_k Q_k(s
 (``sum``); the *winning* component, argmax_k max_a Q_k(s^k, a), is logged at every epoch;
 among equals (before the first goal all are) the one whose current state it has left least
 often wins, then one at random, never by name (hue class 0 is red). Among equally valued
-actions the one held is kept (``persist`` [choice], :func:`held_action`): exploration in
+actions the one held is kept (``persist`` [choice], :func:`agent.held_action`): exploration in
 straight runs and whole turns, not a dither.
 Each component plans with the Ch.4 value iteration (warm-started), the goal on its own
 prototypes (the beam is in every component's state, so the goal is shared).
@@ -70,7 +70,7 @@ import math
 import numpy as np
 
 from .actions import STOP
-from .agent import SMDPAgent, Stalls, greedy, random_action
+from .agent import SMDPAgent, Stalls, greedy, held_action, random_action
 from .categories import representatives, sense_categories
 from .experience_graph import ExperienceGraph
 from .planner import value_iteration
@@ -79,7 +79,6 @@ PRODUCT_FLOOR = 1e-3        # the product arbitration's floor on a learned Q (a 
 TRUST_EPOCHS = 50           # the affordance arbitration recomputes A_k this often
 UNSEEN_EPOCHS = 100         # ... and passes over a component out of view this many epochs
 PREDICTABILITY_PRIOR = 5.0  # A_k's phantom traversals behind every (state, action)
-PERSIST_MODELS = ('distributed', 'combinatorial')   # LearnerConfig.persist applies to these
 
 
 def component_name(label: int) -> str:
@@ -97,24 +96,6 @@ def sense_components(observation) -> dict:
         if name not in seen:
             seen[name] = (float(c.u), float(c.v), float(c.area))
     return seen
-
-
-def held_action(agent):
-    """The action ``agent`` holds, which its next choice keeps among equally valued ones
-    (``persist`` [choice], the Ch.5 models only; None: ties at random). Before the first
-    goal every untried action is worth the same ``q_untried``, and at random among them a
-    robot turns a little, backs a little, turns back: a dither about where it stands
-    (one of four directions is forward), so a marker in view is met by the run of forward
-    choices an approach needs only by chance. Keeping the held action while it ties
-    explores in whole runs, temporally extended exploration in the manner of Dabney et
-    al.'s ez-greedy (2021): forward until a state it has left before or a stall, a turn
-    through the whole view. Measured on docs/studies.md's Ch.5 runs; a stalled (left out)
-    action is not kept."""
-    cfg = agent.cfg
-    if not cfg.persist or cfg.model not in PERSIST_MODELS or agent.a_k is None or \
-            agent.a_k in agent._exclude:
-        return None
-    return agent.a_k
 
 
 def state_radius(cfg, seen_as) -> float:
@@ -617,9 +598,6 @@ class CombinatorialAgent(SMDPAgent):
 
     def _sense(self, observation, beam) -> tuple:
         return sense_components(observation), int(bool(beam))
-
-    def _greedy(self, q) -> int:
-        return greedy(self.rng, q, self._exclude, held_action(self))
 
 
 # --- affordances -------------------------------------------------------------------------
