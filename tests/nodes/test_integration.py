@@ -147,29 +147,39 @@ def test_loop_across_processes(start_node, probe):
 
 def test_learner_publishes_zero_on_shutdown_and_when_inputs_stale(start_node, probe):
     from geometry_msgs.msg import Twist
+    from rosgraph_msgs.msg import Clock
 
     from smc_msg_bridge import qos
 
-    cmds = []
-    probe.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m)),
-                              qos.COMMAND)
+    # The learner runs on the sim's /clock (config/sim.yaml: use_sim_time), so its
+    # input_timeout (1.0 s) is simulated time; under load the sim runs slower than the wall,
+    # and a wall-time margin then fails a learner that is right. Each command is kept with
+    # the /clock last heard when it arrived.
+    clock = [None]
+    probe.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
+        0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK_PUB)
+    cmds = []                 # (wall, sim, twist); sim -inf for one before any /clock
+    probe.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append(
+        (time.monotonic(), -math.inf if clock[0] is None else clock[0], m)), qos.COMMAND)
     sim = start_node('smc_sim.node')
     perception = start_node('smc_ros.nodes.perception_node')
     learner = start_node('smc_ros.nodes.learner_node')
-    probe.spin_until(lambda: any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, m in cmds), 30,
+    probe.spin_until(lambda: clock[0] is not None and
+                     any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, _, m in cmds), 30,
                      'the learner acting')
     # the perception node dies: observations go stale, the learner holds still
     perception.signal(signal.SIGKILL)
-    t_kill = time.monotonic()
-    probe.spin_until(lambda: cmds[-1][0] > t_kill + 1.5, 10, 'commands after the kill')
-    late = [m for t, m in cmds if t > t_kill + 1.3]      # input_timeout 1.0 s + margin
+    sim_kill = clock[0]
+    probe.spin_until(lambda: cmds[-1][1] > sim_kill + 1.5, 20, 'commands 1.5 s (sim) after '
+                     'the kill')
+    late = [m for _, t, m in cmds if t > sim_kill + 1.3]   # input_timeout 1.0 s + margin
     assert late and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in late)
     assert 'inputs stale (observation)' in learner.log()
     # SIGINT: the last word of the learner is a zero twist
     n = len(cmds)
     assert learner.stop() == 0
     probe.spin_for(0.5)
-    assert len(cmds) >= n and cmds[-1][1].linear.x == 0.0 and cmds[-1][1].angular.z == 0.0
+    assert len(cmds) >= n and cmds[-1][2].linear.x == 0.0 and cmds[-1][2].angular.z == 0.0
     assert sim.proc.poll() is None
 
 
