@@ -96,6 +96,14 @@ class WorldConfig:
     control_dt: float = spec(0.1, 'duration of one step(action) (s)', 0.001, 5.0)
     spawn_half_extent: float = spec(1.4, 'robot and objects start within +-this (m)', 0.0, 9.7)
     min_object_distance: float = spec(0.7, 'minimum start distance robot-object (m)', 0.0, 20.0)
+    start: str = spec('random', "where a reset puts the robot: 'random' (anywhere, any "
+                      "heading), or 'marker_ahead' (the marker start_distance ahead within "
+                      "start_bearing_deg of the heading, nothing else between them)",
+                      choices=('random', 'marker_ahead'))
+    start_distance: tuple = spec((0.8, 1.4), 'marker_ahead: the marker this far ahead, drawn '
+                                 'uniformly between the two (m)')
+    start_bearing_deg: float = spec(20.0, 'marker_ahead: the marker at most this far off the '
+                                    'heading (deg)', 0.0, 90.0)
     max_episode_time: float = spec(0.0, 'truncate episodes after this (s); 0 = never', 0.0, 1e6)
     view_min_pixels: int = spec(4, 'pixels an object must cover to count as in view', 1, 10 ** 6)
     label_min_fraction: float = spec(0.08, 'share of the image an object must cover to be '
@@ -107,6 +115,10 @@ class WorldConfig:
         if self.spawn_half_extent > self.arena_size / 2 - 0.3:
             raise ValueError(f'spawn_half_extent must be at most arena_size/2 - 0.3 = '
                              f'{self.arena_size / 2 - 0.3}, got {self.spawn_half_extent}')
+        lo, hi = (float(d) for d in self.start_distance)
+        if not 0.3 <= lo <= hi <= 2.0 * self.spawn_half_extent:
+            raise ValueError(f'start_distance must be (low, high) with 0.3 <= low <= high <= '
+                             f'2 * spawn_half_extent, got {self.start_distance}')
         if self.control_dt * self.physics_hz < 1.0:
             raise ValueError(f'control_dt must be at least one physics step (1/physics_hz = '
                              f'{1 / self.physics_hz:.4g} s), got {self.control_dt}')
@@ -187,12 +199,22 @@ class PioneerWorld:
         p.changeDynamics(self._robot, self._joints['left_paddle_joint'], lateralFriction=0.3)
         p.changeDynamics(self._robot, self._joints['right_paddle_joint'], lateralFriction=0.3)
 
-        x, y, yaw = options.get('robot_pose') or self._random_pose()
+        given = dict(options.get('objects') or {})
+        if options.get('robot_pose'):
+            x, y, yaw = options['robot_pose']
+        elif self.config.start == 'marker_ahead' and 'marker' in self._bodies:
+            x, y, yaw, given['marker'] = self._pose_with_marker_ahead()
+        else:
+            x, y, yaw = self._random_pose()
         self._place_robot(x, y, yaw)
         placed = [(x, y, 0.35)]
+        if 'marker' in given and self.config.start == 'marker_ahead':
+            # the way to the marker kept clear: a disc over the segment between them
+            mx, my = given['marker']
+            placed.append(((x + mx) / 2, (y + my) / 2, math.hypot(mx - x, my - y) / 2))
         for obj in self.layout.objects:
             r = arenas.footprint_radius(obj)
-            xy = (options.get('objects') or {}).get(obj.name)
+            xy = given.get(obj.name)
             if xy is None:
                 xy = self._random_free_xy(r, placed)
             z = obj.size[1] / 2.0 if obj.shape == 'cylinder' else obj.size[2]
@@ -398,6 +420,20 @@ class PioneerWorld:
         e = self.config.spawn_half_extent
         x, y = self._rng.uniform(-e, e, 2)
         return float(x), float(y), float(self._rng.uniform(-math.pi, math.pi))
+
+    def _pose_with_marker_ahead(self):
+        """(x, y, yaw, marker xy): a random pose with the marker start_distance ahead and
+        within start_bearing_deg of the heading, both inside spawn_half_extent."""
+        c, e = self.config, self.config.spawn_half_extent
+        for _ in range(1000):
+            x, y, yaw = self._random_pose()
+            d = self._rng.uniform(*c.start_distance)
+            b = yaw + math.radians(self._rng.uniform(-c.start_bearing_deg, c.start_bearing_deg))
+            mx, my = x + d * math.cos(b), y + d * math.sin(b)
+            if abs(mx) <= e and abs(my) <= e:
+                return x, y, yaw, (float(mx), float(my))
+        raise RuntimeError('could not put the marker ahead of the robot within '
+                           'spawn_half_extent; lower start_distance')
 
     def _random_free_xy(self, radius, placed):
         e = self.config.spawn_half_extent

@@ -91,6 +91,10 @@ def experiment(argv) -> int:
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
     ap.add_argument('--arena', default=None, help="the arena (default: the study's own: "
                     'single_object for Ch.4, multi_object for ch5-distributed)')
+    ap.add_argument('--start', choices=('random', 'marker_ahead'), default='random',
+                    help="where each run starts: 'random' pose (default), or "
+                    "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
+                    'alone)')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
     ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
                     help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
@@ -122,7 +126,8 @@ def experiment(argv) -> int:
     try:
         policies = select_policies(args.study, args.policies)
         arena = args.arena or ARENAS.get(args.study, 'single_object')
-        study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena)
+        study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena,
+                            start=args.start)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)

@@ -83,7 +83,7 @@ def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD
 
         def __init__(self):
             self.study = study
-            self.world = PioneerWorld(WorldConfig(arena=study.arena,
+            self.world = PioneerWorld(WorldConfig(arena=study.arena, start=study.start,
                                                   control_dt=1.0 / study.camera_rate))
             self.colour = ColourConfig()
             self.primitives = default_primitives()

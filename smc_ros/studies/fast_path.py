@@ -30,7 +30,8 @@ class FastPath:
 
     def _world(self, arena):
         from smc_sim import PioneerWorld, WorldConfig
-        return PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / self._study.camera_rate))
+        return PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / self._study.camera_rate,
+                                        start=self._study.start))
 
     def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None:
         arena = stage.arena or job.study.arena

@@ -78,6 +78,9 @@ class StudyConfig:
     arena: str = spec('single_object', 'arena (the Ch.5 studies choose theirs)',
                       choices=('single_object', 'multi_object', 'multi_object_cyan',
                                'natural', 'natural_checker'))
+    start: str = spec('random', "where each run starts the robot: 'random', or "
+                      "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
+                      "alone, docs/studies.md)", choices=('random', 'marker_ahead'))
 
     def __post_init__(self):
         validate_fields(self)

@@ -57,7 +57,8 @@ class RosPath:
             Parameter('use_sim_time', value=False),
             Parameter('real_time_factor', value=float(real_time_factor)),
             Parameter('camera_rate', value=float(study.camera_rate)),
-            Parameter('world.arena', value=study.arena)])
+            Parameter('world.arena', value=study.arena),
+            Parameter('world.start', value=study.start)])
         self.perception = PerceptionNode()
         self.executor = SingleThreadedExecutor()
         for n in (self.sim, self.perception):

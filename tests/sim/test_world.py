@@ -50,6 +50,42 @@ def test_same_seed_same_run_other_seed_other_start():
     assert not np.allclose(a[0][0], c[0][0])
 
 
+def test_marker_ahead_start_faces_the_marker_with_the_way_clear():
+    # start 'marker_ahead' (the approach alone, docs/studies.md): the marker start_distance
+    # ahead within start_bearing_deg, in the camera's view, and no other body nearer the
+    # segment between them than its own footprint
+    from smc_sim.arenas import footprint_radius
+    w = PioneerWorld(WorldConfig(arena='natural', start='marker_ahead'))
+    try:
+        radius = {o.name: footprint_radius(o) for o in w.layout.objects}
+        for seed in range(12):
+            _, info = w.reset(seed=seed)
+            x, y, yaw = info['robot_pose']
+            mx, my = info['objects']['marker']
+            d = math.hypot(mx - x, my - y)
+            bearing = math.atan2(my - y, mx - x) - yaw
+            bearing = math.degrees(math.atan2(math.sin(bearing), math.cos(bearing)))
+            assert 0.75 < d < 1.45 and abs(bearing) <= 21.0, (seed, d, bearing)
+            assert 'marker' in info['in_view']
+            for name, (ox, oy) in info['objects'].items():
+                if name == 'marker':
+                    continue
+                t = max(0.0, min(1.0, ((ox - x) * (mx - x) + (oy - y) * (my - y)) / d ** 2))
+                gap = math.hypot(ox - (x + t * (mx - x)), oy - (y + t * (my - y)))
+                assert gap > radius[name], (seed, name, gap)
+        # the default start is unchanged: anywhere, the marker seldom ahead
+        w2 = PioneerWorld(WorldConfig(arena='natural'))
+        try:
+            seen = sum('marker' in w2.reset(seed=s)[1]['in_view'] for s in range(12))
+        finally:
+            w2.close()
+        assert seen < 12
+    finally:
+        w.close()
+    with pytest.raises(ValueError, match='start_distance'):
+        WorldConfig(start='marker_ahead', start_distance=(1.0, 0.5))
+
+
 def test_truncated_after_max_episode_time():
     w = PioneerWorld(WorldConfig(max_episode_time=0.3))
     try:
