@@ -42,6 +42,25 @@ def test_same_seed_same_study(tmp_path):
     assert a['policies'] == b['policies']
 
 
+def test_a_study_started_with_the_marker_ahead_sees_it_from_the_first_frame(tmp_path):
+    # --start marker_ahead: every run begins with the marker in view (scored from the
+    # simulator's truth), where random starts mostly do not; the summary says which
+    smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
+    views = {}
+    for start in ('random', 'marker_ahead'):
+        out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '1', '--runs', '6',
+                              '--time-limit', '1', '--policies', 'random', '--start', start,
+                              '--workers', '1', '--out', str(tmp_path / start)],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / start / 'runs.csv') as f:
+            views[start] = [float(r['time_in_view_s']) for r in csv.DictReader(f)]
+        summary = json.loads((tmp_path / start / 'summary.json').read_text())
+        assert summary['start'] == start
+    assert all(v >= 0.1 for v in views['marker_ahead']), views
+    assert any(v == 0.0 for v in views['random']), views
+
+
 def test_cli_help_piped_into_head_ends_quietly():
     smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
     for args in ('--help', 'experiment --help'):
