@@ -78,7 +78,7 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.studies.protocol import ARENAS, STUDIES, StudyConfig, learner_config
+    from smc_ros.studies.protocol import ARENAS, STARTS, STUDIES, StudyConfig, learner_config
     from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 or Ch.5 study in simulation')
@@ -91,7 +91,7 @@ def experiment(argv) -> int:
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
     ap.add_argument('--arena', default=None, help="the arena (default: the study's own: "
                     'single_object for Ch.4, multi_object for ch5-distributed)')
-    ap.add_argument('--start', choices=('random', 'marker_ahead'), default='random',
+    ap.add_argument('--start', choices=STARTS, default='random',
                     help="where each run starts: 'random' pose (default), or "
                     "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
                     'alone)')

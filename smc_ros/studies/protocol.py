@@ -66,6 +66,7 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
+STARTS = ('random', 'marker_ahead')    # the simulator's world.start, per run
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 SNAPSHOT_COMPONENTS = 8    # ... of at most this many components, those with the highest A_k
 
@@ -80,7 +81,7 @@ class StudyConfig:
                                'natural', 'natural_checker'))
     start: str = spec('random', "where each run starts the robot: 'random', or "
                       "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
-                      "alone, docs/studies.md)", choices=('random', 'marker_ahead'))
+                      "alone, docs/studies.md)", choices=STARTS)
 
     def __post_init__(self):
         validate_fields(self)
