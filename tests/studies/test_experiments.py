@@ -501,7 +501,7 @@ def test_resume_runs_again_a_job_whose_file_is_damaged_or_from_other_settings(tm
 def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     """Two seeds run on their own, merged by `smc-ros report --merge`, give the rows and the
     criteria of the two-seed study; a policy can be taken alone from a directory; rows
-    in two sources, or sources of other time limits, are refused."""
+    in two sources, or sources of other time limits or starts, are refused."""
     from smc_ros.cli import main
     study = StudyConfig(runs=3, time_limit=4.0)
     for s in (0, 1):
@@ -515,6 +515,7 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     merged = json.loads((tmp_path / 'm' / 'summary.json').read_text())
     both = json.loads((tmp_path / 'both' / 'summary.json').read_text())
     assert merged['criteria'] == both['criteria'] and merged['seeds'] == 2
+    assert merged['start'] == 'random'
     assert merged['merged_from'] == [str(tmp_path / 'seed0'), str(tmp_path / 'seed1')]
     assert (tmp_path / 'm' / 'report.html').exists()
     assert (tmp_path / 'm' / 'learning_curves.png').stat().st_size > 10_000
@@ -527,8 +528,12 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
 
     run_study('ch4-study1', 1, str(tmp_path / 'longer'), StudyConfig(runs=3, time_limit=5.0),
               first_seed=2, policies=['random'])
+    run_study('ch4-study1', 1, str(tmp_path / 'ahead'),
+              StudyConfig(runs=3, time_limit=4.0, start='marker_ahead'), first_seed=3,
+              policies=['random'])
     for sources, says in (([tmp_path / 'seed0', tmp_path / 'both'], 'both have seed 0'),
                           ([tmp_path / 'seed0', tmp_path / 'longer'], 'do not compare'),
+                          ([tmp_path / 'seed0', tmp_path / 'ahead'], 'start marker_ahead'),
                           ([tmp_path / 'seed0'], 'at least two'),
                           ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
         res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
