@@ -158,28 +158,28 @@ def test_learner_publishes_zero_on_shutdown_and_when_inputs_stale(start_node, pr
     clock = [None]
     probe.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
         0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK_PUB)
-    cmds = []                 # (wall, sim, twist); sim -inf for one before any /clock
+    cmds = []                 # (sim time, twist); -inf for one before any /clock
     probe.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append(
-        (time.monotonic(), -math.inf if clock[0] is None else clock[0], m)), qos.COMMAND)
+        (-math.inf if clock[0] is None else clock[0], m)), qos.COMMAND)
     sim = start_node('smc_sim.node')
     perception = start_node('smc_ros.nodes.perception_node')
     learner = start_node('smc_ros.nodes.learner_node')
     probe.spin_until(lambda: clock[0] is not None and
-                     any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, _, m in cmds), 30,
+                     any(abs(m.linear.x) + abs(m.angular.z) > 0 for _, m in cmds), 30,
                      'the learner acting')
     # the perception node dies: observations go stale, the learner holds still
     perception.signal(signal.SIGKILL)
     sim_kill = clock[0]
-    probe.spin_until(lambda: cmds[-1][1] > sim_kill + 1.5, 20, 'commands 1.5 s (sim) after '
+    probe.spin_until(lambda: cmds[-1][0] > sim_kill + 1.5, 20, 'commands 1.5 s (sim) after '
                      'the kill')
-    late = [m for _, t, m in cmds if t > sim_kill + 1.3]   # input_timeout 1.0 s + margin
+    late = [m for t, m in cmds if t > sim_kill + 1.3]   # input_timeout 1.0 s + margin
     assert late and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in late)
     assert 'inputs stale (observation)' in learner.log()
     # SIGINT: the last word of the learner is a zero twist
     n = len(cmds)
     assert learner.stop() == 0
     probe.spin_for(0.5)
-    assert len(cmds) >= n and cmds[-1][2].linear.x == 0.0 and cmds[-1][2].angular.z == 0.0
+    assert len(cmds) >= n and cmds[-1][1].linear.x == 0.0 and cmds[-1][1].angular.z == 0.0
     assert sim.proc.poll() is None
 
 
