@@ -173,7 +173,8 @@ class PioneerWorld:
         """Rebuild the world and place robot and objects at random within the bounds.
 
         ``options`` may give ``robot_pose`` (x, y, yaw) and ``objects`` ({name: (x, y)}) to
-        place things exactly instead.
+        place things exactly instead. With ``start`` 'marker_ahead' the robot faces the
+        marker (:meth:`_pose_with_marker_ahead`) unless the options place either of them.
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -200,16 +201,16 @@ class PioneerWorld:
         p.changeDynamics(self._robot, self._joints['right_paddle_joint'], lateralFriction=0.3)
 
         given = dict(options.get('objects') or {})
-        if options.get('robot_pose'):
-            x, y, yaw = options['robot_pose']
-        elif self.config.start == 'marker_ahead' and 'marker' in self._bodies:
+        # start 'marker_ahead' unless the options place the robot or the marker themselves
+        ahead = self.config.start == 'marker_ahead' and 'marker' in self._bodies and \
+            not options.get('robot_pose') and 'marker' not in given
+        if ahead:
             x, y, yaw, given['marker'] = self._pose_with_marker_ahead()
         else:
-            x, y, yaw = self._random_pose()
+            x, y, yaw = options.get('robot_pose') or self._random_pose()
         self._place_robot(x, y, yaw)
         placed = [(x, y, 0.35)]
-        if 'marker' in given and self.config.start == 'marker_ahead':
-            # the way to the marker kept clear: a disc over the segment between them
+        if ahead:       # the way to the marker kept clear: a disc over the segment between
             mx, my = given['marker']
             placed.append(((x + mx) / 2, (y + my) / 2, math.hypot(mx - x, my - y) / 2))
         for obj in self.layout.objects:
