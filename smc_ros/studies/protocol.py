@@ -66,7 +66,7 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
-STARTS = ('random', 'marker_ahead')    # the simulator's world.start, per run
+STARTS = ('random', 'marker_ahead')    # the simulator's world.start (a test holds them equal)
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 SNAPSHOT_COMPONENTS = 8    # ... of at most this many components, those with the highest A_k
 

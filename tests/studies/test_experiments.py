@@ -429,13 +429,16 @@ def test_every_learner_in_a_figure_has_a_colour_of_its_own():
     assert c['smdp'] == 'tab:blue' and c['dqn'] == 'tab:red'
 
 
-def test_a_study_accepts_exactly_the_simulators_arenas():
-    # StudyConfig keeps its own list (the studies' protocol imports no simulator): held equal
+def test_a_study_accepts_exactly_the_simulators_arenas_and_starts():
+    # StudyConfig keeps its own lists (the studies' protocol imports no simulator): held equal
     from dataclasses import fields
 
+    from smc_sim import WorldConfig
     from smc_sim.arenas import ARENAS
-    choices = {f.name: f.metadata['choices'] for f in fields(StudyConfig)}['arena']
-    assert tuple(choices) == ARENAS
+    choices = {f.name: f.metadata['choices'] for f in fields(StudyConfig)}
+    assert tuple(choices['arena']) == ARENAS
+    world = {f.name: f.metadata['choices'] for f in fields(WorldConfig)}
+    assert tuple(choices['start']) == tuple(world['start'])
 
 
 def test_a_study_stopped_part_way_resumes_without_running_its_finished_jobs_again(tmp_path):
