@@ -101,6 +101,9 @@ class LearnerConfig:
                           'known state', 1, 1000)
     v_feature: float = spec(0.01, 'appearance: position variance above which a feature is '
                             'unstable (normalised units^2)', 1e-8, 1.0)
+    min_overlap: float = spec(0.0, 'appearance: overlap (matches over the larger feature '
+                              'count) a known state needs, else a new state (0: none)',
+                              0.0, 1.0)
     belief: str = spec('recursive', 'posmdp: prior of the state estimate, standard (fixed), '
                        'recursive (through the learned transitions) or duration',
                        choices=('standard', 'recursive', 'duration'))

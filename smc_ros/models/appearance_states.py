@@ -13,11 +13,12 @@ the beam h_s. Observation feature i matches state feature j when
 
 Matches are one-to-one, greedy by distance. Among the states with the beam's h and at least
 T_matches matches, the current state is the one with the largest *overlap*, matches over
-the larger of the observation's and the state's live feature counts; if there is none, the
-observation makes a new state. On assignment, matched features update their mean and
-variance, the observation's unmatched features join the state as candidates, features whose
-variance exceeds v after m_min sightings are pruned, and so are features matched in fewer
-than ``persistence`` of the state's visits since they joined (once there were m_min).
+the larger of the observation's and the state's live feature counts; if there is none (or
+its overlap is under ``min_overlap``, 0 by default), the observation makes a new state.
+On assignment, matched features update their mean and variance, the observation's
+unmatched features join the state as candidates, features whose variance exceeds v after
+m_min sightings are pruned, and so are features matched in fewer than ``persistence`` of
+the state's visits since they joined (once there were m_min).
 
 Two choices here are ours, not the reconstruction's (docs/algorithms.md section 10), made
 on a measurement (2,400 frames of random driving in the ``natural`` arena, ~15 features a
@@ -60,6 +61,9 @@ class AppearanceStateConfig:
     score: str = spec('overlap', 'how the best state is chosen among those with T_matches '
                       'matches: overlap (matches over the larger of the two feature counts) '
                       'or count (the most matches)', choices=('overlap', 'count'))
+    min_overlap: float = spec(0.0, 'overlap the best state must reach to be the current '
+                              'one, else the view is a new state (0: any state with '
+                              'T_matches matches)', 0.0, 1.0)
 
     def __post_init__(self):
         validate_fields(self)
@@ -239,11 +243,15 @@ class AppearanceGraph(ExperienceGraph):
             raise ValueError('appearance features need finite positions')
         matches = self._matches(cats, xy, h) if len(cats) else {}
         matches = {s: m for s, m in matches.items() if len(m) >= self.cfg.t_matches}
+
+        def overlap(s):
+            return len(matches[s]) / max(len(cats), self._live[s], 1)
         if self.cfg.score == 'overlap':
-            best = max(matches, key=lambda s: (len(matches[s]) / max(len(cats), self._live[s]),
-                                               -s), default=None)
+            best = max(matches, key=lambda s: (overlap(s), -s), default=None)
         else:
             best = max(matches, key=lambda s: (len(matches[s]), -s), default=None)
+        if best is not None and overlap(best) < self.cfg.min_overlap:
+            best = None
         if best is None:
             # an empty view (or one matching nothing) with this beam: one shared state
             if not len(cats):
@@ -375,7 +383,8 @@ def appearance_agent(primitives, config, goal, state_config=None, similarity=Non
     from .agent import QLearningAgent, SMDPAgent
     if state_config is None:
         state_config = AppearanceStateConfig(t_i=config.t_i, t_matches=config.t_matches,
-                                             v=config.v_feature)
+                                             v=config.v_feature,
+                                             min_overlap=config.min_overlap)
     if similarity is None and state_config.t_i < 1.0:
         if words is None:
             raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')

@@ -102,6 +102,8 @@ class RunRecord:
     links: int
     steered: str = ''          # distributed: the component that won most epochs of the run
     beam_by: str = ''          # what broke the beam at the goal (simulator truth, for scoring)
+    recurrent: float = float('nan')   # share of the run's frames in states made before the
+    #                                   run (one-graph learners; nan: not measured)
 
 
 COLUMNS = tuple(f.name for f in fields(RunRecord))
@@ -312,8 +314,15 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
     path.reset(world_seed)
     scorer = Scorer(1.0 / study.camera_rate)
     t, reached = 0.0, False
+    graph = getattr(path.agent, 'graph', None)
+    known = graph.num_states if graph is not None else None   # states made before this run
+    frames = old = 0
     while t < study.time_limit - 1e-9 and not path.expired():
         path.decide(t)
+        s = getattr(path.agent, 'current_state', None)
+        if known is not None and isinstance(s, (int, np.integer)):
+            frames += 1
+            old += int(s < known)
         if stop_at_goal and path.agent.at_goal:
             reached = True
             break
@@ -325,7 +334,8 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
             'collisions': scorer.collisions, 'time_in_view_s': round(scorer.in_view_s, 3),
             'states': states, 'links': links,
             'steered': max(sorted(steered), key=steered.get) if steered else '',
-            'beam_by': path.beam_broken_by() if reached else ''}
+            'beam_by': path.beam_broken_by() if reached else '',
+            'recurrent': round(old / frames, 4) if frames else float('nan')}
 
 
 def _snapshot(g, values) -> dict:

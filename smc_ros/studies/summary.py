@@ -114,6 +114,9 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         }
         p['late_over_early_median_ratio'] = p['median_time_runs_last5_s'] / \
             p['median_time_runs_first5_s']
+        recurrent = [r.recurrent for r in late if np.isfinite(r.recurrent)]
+        if recurrent:      # do the late runs revisit what earlier runs learned?
+            p['recurrent_runs_last5'] = round(float(np.mean(recurrent)), 4)
         out['policies'][policy] = p
     if study_name == 'ch4-study1' and 'smdp' in out['policies']:
         s = out['policies']['smdp']

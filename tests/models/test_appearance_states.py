@@ -120,6 +120,22 @@ def test_a_state_that_has_gathered_many_features_does_not_win_on_size():
         assert g.state_for(view(x_w, x_xy), 0) == (big if expect_big else small, False)
 
 
+
+def test_a_view_sharing_too_little_of_its_best_state_is_a_new_one():
+    """min_overlap: with T_matches met, a view whose matches are under that share of the
+    larger feature count is new; with 0 (the default) it is the state."""
+    rng = np.random.default_rng(8)
+    words, xy = scene(rng)                                   # 12 features
+    part = view(np.r_[words[:4], np.arange(900, 908)],      # 4 of them, and 8 new ones
+                np.r_[xy[:4], rng.uniform(0.05, 0.95, (8, 2))])
+    for min_overlap, expect_new in ((0.0, False), (0.3, False), (0.5, True)):
+        g = AppearanceGraph(ACTIONS, AppearanceStateConfig(t_matches=3,
+                                                           min_overlap=min_overlap))
+        a, _ = g.state_for(view(words, xy), 0)
+        s, created = g.state_for(part, 0)                    # overlap 4 / 12
+        assert created == expect_new and (s != a) == expect_new
+
+
 def test_similar_categories_match_when_t_i_allows():
     rng = np.random.default_rng(2)
     words = rng.integers(0, 256, (6, 32), dtype=np.uint8)

@@ -29,7 +29,14 @@ def test_each_study_writes_runs_plots_and_summary(tmp_path, study, policies):
     assert len(rows) == 5 * len(policies)
     for r in rows:
         assert 0 < float(r['time_to_goal_s']) <= 4.0 + 1e-6 and int(r['states']) >= 1
+        assert 0.0 <= float(r['recurrent']) <= 1.0       # every Ch.4 learner has one graph
+    if study == 'ch4-study1':
+        # a first run can only be in states it makes; the out-of-view state comes back
+        assert all(float(r['recurrent']) == 0.0 for r in rows if r['run'] == '1')
+        assert all(any(float(r['recurrent']) > 0 for r in rows
+                       if r['policy'] == p and r['run'] != '1') for p in policies)
     assert json.loads((out / 'summary.json').read_text())['study'] == study
+    assert all(0 <= summary['policies'][p]['recurrent_runs_last5'] <= 1 for p in policies)
     assert set(summary['policies']) == policies and 'criteria' in summary
     assert (out / 'learning_curves.png').stat().st_size > 10_000
     assert any(p.startswith('graph_') for p in os.listdir(out))
