@@ -31,6 +31,14 @@ from pybullet_utils import bullet_client
 
 from . import arenas, pioneer
 
+ROBOT_CLEARANCE = 0.35      # m: the footprint other bodies keep from the robot at a reset
+
+
+def _way_disc(x, y, mx, my):
+    """(cx, cy, r): the disc over the segment from (x, y) to the marker at (mx, my), kept
+    clear of other bodies under start 'marker_ahead'."""
+    return (x + mx) / 2, (y + my) / 2, math.hypot(mx - x, my - y) / 2
+
 
 def spec(default, description, lo=None, hi=None, choices=None):
     """A config field whose metadata documents and bounds it (read by the ROS parameter layer).
@@ -175,6 +183,11 @@ class PioneerWorld:
         ``options`` may give ``robot_pose`` (x, y, yaw) and ``objects`` ({name: (x, y)}) to
         place things exactly instead. With ``start`` 'marker_ahead' the robot faces the
         marker (:meth:`_pose_with_marker_ahead`) unless the options place either of them.
+
+        ``options['scene_seed']`` (an int) fixes the scene: the objects are placed from that
+        seed alone, apart from one another, and the robot is then placed among them from
+        ``seed`` (facing the marker with the way clear under 'marker_ahead'), so resets that
+        share a scene seed differ only in the robot's start.
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -201,27 +214,11 @@ class PioneerWorld:
         p.changeDynamics(self._robot, self._joints['right_paddle_joint'], lateralFriction=0.3)
 
         given = dict(options.get('objects') or {})
-        # start 'marker_ahead' unless the options place the robot or the marker themselves
-        ahead = self.config.start == 'marker_ahead' and 'marker' in self._bodies and \
-            not options.get('robot_pose') and 'marker' not in given
-        if ahead:
-            x, y, yaw, given['marker'] = self._pose_with_marker_ahead()
+        scene_seed = options.get('scene_seed')
+        if scene_seed is not None:
+            self._place_scene_then_robot(int(scene_seed), given, options.get('robot_pose'))
         else:
-            x, y, yaw = options.get('robot_pose') or self._random_pose()
-        self._place_robot(x, y, yaw)
-        placed = [(x, y, 0.35)]
-        if ahead:       # the way to the marker kept clear: a disc over the segment between
-            mx, my = given['marker']
-            placed.append(((x + mx) / 2, (y + my) / 2, math.hypot(mx - x, my - y) / 2))
-        for obj in self.layout.objects:
-            r = arenas.footprint_radius(obj)
-            xy = given.get(obj.name)
-            if xy is None:
-                xy = self._random_free_xy(r, placed)
-            z = obj.size[1] / 2.0 if obj.shape == 'cylinder' else obj.size[2]
-            p.resetBasePositionAndOrientation(self._bodies[obj.name], [xy[0], xy[1], z],
-                                              p.getQuaternionFromEuler([0, 0, 0]))
-            placed.append((xy[0], xy[1], r))
+            self._place_robot_then_scene(given, options.get('robot_pose'))
         self.sim_time = 0.0
         self._command = (0.0, 0.0)
         self.odometry = pioneer.Odometry()
@@ -417,6 +414,76 @@ class PioneerWorld:
         p.resetBasePositionAndOrientation(self._robot, [x, y, pioneer.WHEEL_RADIUS + 0.002],
                                           p.getQuaternionFromEuler([0, 0, yaw]))
 
+    def _place_robot_then_scene(self, given, robot_pose):
+        """The robot first, then each object clear of it (and, under 'marker_ahead', clear of
+        the way to the marker), all from this reset's seed."""
+        # start 'marker_ahead' unless the options place the robot or the marker themselves
+        ahead = self.config.start == 'marker_ahead' and 'marker' in self._bodies and \
+            not robot_pose and 'marker' not in given
+        if ahead:
+            x, y, yaw, given['marker'] = self._pose_with_marker_ahead()
+        else:
+            x, y, yaw = robot_pose or self._random_pose()
+        self._place_robot(x, y, yaw)
+        placed = [(x, y, ROBOT_CLEARANCE)]
+        if ahead:
+            placed.append(_way_disc(x, y, *given['marker']))
+        for obj in self.layout.objects:
+            r = arenas.footprint_radius(obj)
+            xy = given.get(obj.name) or self._random_free_xy(r, placed)
+            self._put_object(obj, xy)
+            placed.append((xy[0], xy[1], r))
+
+    def _place_scene_then_robot(self, scene_seed, given, robot_pose):
+        """The objects first, from ``scene_seed`` alone, then the robot among them from this
+        reset's seed: a scene that stays while the robot's start changes."""
+        rng, self._rng = self._rng, np.random.default_rng([scene_seed, 0x5CE4E])
+        try:
+            objects = []
+            for obj in self.layout.objects:
+                r = arenas.footprint_radius(obj)
+                xy = given.get(obj.name) or self._random_free_xy(r, objects)
+                objects.append((*(float(v) for v in xy), r))
+        finally:
+            self._rng = rng
+        for obj, (ox, oy, _) in zip(self.layout.objects, objects):
+            self._put_object(obj, (ox, oy))
+        if robot_pose:
+            self._place_robot(*robot_pose)
+            return
+        c = self.config
+        marker = next(((ox, oy) for o, (ox, oy, _) in zip(self.layout.objects, objects)
+                       if o.name == 'marker'), None)
+        ahead = c.start == 'marker_ahead' and marker is not None
+        others = [o for o, obj in zip(objects, self.layout.objects) if obj.name != 'marker'] \
+            if ahead else objects
+        for _ in range(1000):
+            if ahead:       # the marker start_distance ahead, within start_bearing_deg
+                d = self._rng.uniform(*c.start_distance)
+                b = self._rng.uniform(-math.pi, math.pi)
+                x, y = marker[0] - d * math.cos(b), marker[1] - d * math.sin(b)
+                yaw = b - math.radians(self._rng.uniform(-c.start_bearing_deg,
+                                                         c.start_bearing_deg))
+                yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+                clear = [(x, y, ROBOT_CLEARANCE), _way_disc(x, y, *marker)]
+            else:
+                x, y, yaw = self._random_pose()
+                clear = [(x, y, ROBOT_CLEARANCE)]
+            e = c.spawn_half_extent
+            if abs(x) <= e and abs(y) <= e and all(
+                    math.hypot(ox - px, oy - py) >= max(c.min_object_distance, r + pr + 0.05)
+                    for ox, oy, r in others for px, py, pr in clear):
+                self._place_robot(float(x), float(y), float(yaw))
+                return
+        raise RuntimeError(f'no start for the robot clear of the objects of scene '
+                           f'{scene_seed}; lower min_object_distance or start_distance')
+
+    def _put_object(self, obj, xy):
+        z = obj.size[1] / 2.0 if obj.shape == 'cylinder' else obj.size[2]
+        self._client.resetBasePositionAndOrientation(
+            self._bodies[obj.name], [float(xy[0]), float(xy[1]), z],
+            self._client.getQuaternionFromEuler([0, 0, 0]))
+
     def _random_pose(self):
         e = self.config.spawn_half_extent
         x, y = self._rng.uniform(-e, e, 2)
@@ -437,6 +504,8 @@ class PioneerWorld:
                            'spawn_half_extent; lower start_distance')
 
     def _random_free_xy(self, radius, placed):
+        """A place within spawn_half_extent at least min_object_distance, and the two
+        footprints with 5 cm between, from each of ``placed`` [(x, y, radius)]."""
         e = self.config.spawn_half_extent
         for _ in range(1000):
             x, y = self._rng.uniform(-e, e, 2)

@@ -78,7 +78,14 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.studies.protocol import ARENAS, STARTS, STUDIES, StudyConfig, learner_config
+    from smc_ros.studies.protocol import (
+        ARENAS,
+        SCENES,
+        STARTS,
+        STUDIES,
+        StudyConfig,
+        learner_config,
+    )
     from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
                                  description='run a thesis Ch.4 or Ch.5 study in simulation')
@@ -95,6 +102,10 @@ def experiment(argv) -> int:
                     help="where each run starts: 'random' pose (default), or "
                     "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
                     'alone)')
+    ap.add_argument('--scene', choices=SCENES, default='random',
+                    help="where each run puts the objects: anew every run (default), or "
+                    "'fixed': every run of a seed in that seed's scene, only the robot's start "
+                    'drawn anew')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
     ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
                     help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
@@ -127,7 +138,7 @@ def experiment(argv) -> int:
         policies = select_policies(args.study, args.policies)
         arena = args.arena or ARENAS.get(args.study, 'single_object')
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena,
-                            start=args.start)
+                            start=args.start, scene=args.scene)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)

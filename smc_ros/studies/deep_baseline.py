@@ -120,7 +120,9 @@ def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD
             if seed is not None:
                 self.base_seed, self.run = int(seed), 0
             self.run += 1
-            self._obs, self._info = self.world.reset(seed=1000 * self.base_seed + self.run - 1)
+            fixed = {'scene_seed': self.base_seed} if study.scene == 'fixed' else None
+            self._obs, self._info = self.world.reset(seed=1000 * self.base_seed + self.run - 1,
+                                                     options=fixed)
             self._scorer = Scorer(1.0 / study.camera_rate)
             self._t = 0.0
             return self._observe(), {}

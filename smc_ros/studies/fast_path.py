@@ -54,8 +54,9 @@ class FastPath:
             self._store.close()
             self._store = None
 
-    def reset(self, world_seed: int) -> None:
-        self._obs, self._info = self.world.reset(seed=world_seed)
+    def reset(self, world_seed: int, scene_seed: Optional[int] = None) -> None:
+        self._obs, self._info = self.world.reset(
+            seed=world_seed, options=None if scene_seed is None else {'scene_seed': scene_seed})
         self.agent.reset_episode()
 
     def decide(self, t: float) -> None:

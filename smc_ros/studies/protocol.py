@@ -3,8 +3,9 @@
 A study (thesis Ch.4; ``docs/studies.md``) is a set of independent jobs, one per (seed,
 policy). A job is one or more *stages*, each a learner with a goal (and perhaps a model
 file) that runs ``runs`` episodes. A run resets the world to seed ``1000 * seed + run - 1``
-(the same start poses for every policy), starts a new episode of the learner with its model
-kept, and steps the loop until the goal is reached or the time limit passes.
+(the same start poses for every policy; with ``scene`` 'fixed' the objects stay where the
+seed's scene puts them and only the robot's start changes), starts a new episode of the
+learner with its model kept, and steps the loop until the goal is reached or the time limit passes.
 
 How the loop is stepped is the *path*'s business (:class:`RunPath`): the fast path steps the
 world and the agent in lock-step in one process (``fast_path``); the ROS path spins the sim,
@@ -67,6 +68,7 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
 # arena, then the cyan one)
 STARTS = ('random', 'marker_ahead')    # the simulator's world.start (a test holds them equal)
+SCENES = ('random', 'fixed')
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 SNAPSHOT_COMPONENTS = 8    # ... of at most this many components, those with the highest A_k
 
@@ -82,6 +84,9 @@ class StudyConfig:
     start: str = spec('random', "where each run starts the robot: 'random', or "
                       "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
                       "alone, docs/studies.md)", choices=STARTS)
+    scene: str = spec('random', "where each run puts the objects: 'random' (anew every run), "
+                      "or 'fixed' (every run of a seed in that seed's scene, only the robot's "
+                      "start drawn anew; the fast path only)", choices=SCENES)
 
     def __post_init__(self):
         validate_fields(self)
@@ -258,8 +263,9 @@ class RunPath(Protocol):
 
     def end_stage(self) -> None: ...
 
-    def reset(self, world_seed: int) -> None:
-        """Place the world for this seed and start a new episode (the model is kept)."""
+    def reset(self, world_seed: int, scene_seed: Optional[int] = None) -> None:
+        """Place the world for this seed and start a new episode (the model is kept); with
+        ``scene_seed`` the objects are placed from it and only the robot from ``world_seed``."""
 
     def decide(self, t: float) -> None:
         """Let the learner act on what it senses at time ``t`` (a no-op where it runs by
@@ -308,10 +314,11 @@ class Scorer:
             self._touching = touching
 
 
-def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal: bool) -> dict:
+def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal: bool,
+                scene_seed: Optional[int] = None) -> dict:
     """One run: reset, decide and advance until the goal or the time limit; the scored
-    fields of a :class:`RunRecord`."""
-    path.reset(world_seed)
+    fields of a :class:`RunRecord`. ``scene_seed``: the objects' places (``scene`` 'fixed')."""
+    path.reset(world_seed, scene_seed)
     scorer = Scorer(1.0 / study.camera_rate)
     t, reached = 0.0, False
     graph = getattr(path.agent, 'graph', None)
@@ -413,7 +420,8 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
         path.begin_stage(job, stage, prepare_model_file(job, stage))
         try:
             for r in range(1, runs + 1):
-                m = run_episode(path, 1000 * job.seed + r - 1, job.study, stage.goal.terminal)
+                m = run_episode(path, 1000 * job.seed + r - 1, job.study, stage.goal.terminal,
+                                job.seed if job.study.scene == 'fixed' else None)
                 path.after_run()
                 rec = RunRecord(job.seed, stage.label, r, **m)
                 (result.rows if stage.scored else result.pretrain_rows).append(rec)

@@ -67,7 +67,7 @@ def regenerate(run_dir) -> dict:
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
-                'wall_s', 'learner', 'merged_from'):
+                'scene', 'wall_s', 'learner', 'merged_from'):
         if key in old:
             summary[key] = old[key]
     with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
@@ -101,7 +101,8 @@ def merge(out_dir, sources) -> dict:
     returns the summary. The first source's study names the merged one. Refused with a
     :class:`ReportError`: fewer than two sources, ``out_dir`` among them, a source that is
     not a study directory or lacks a policy asked for, sources of other time limits,
-    arenas or starts (their times would not compare), and a (seed, policy, run) in two sources."""
+    arenas, starts or scenes (their times would not compare), and a (seed, policy, run) in
+    two sources."""
     from .summary import row_order, write_csv, write_tables
     if len(sources) < 2:
         raise ReportError('--merge needs at least two study directories')
@@ -117,7 +118,8 @@ def merge(out_dir, sources) -> dict:
         with open(os.path.join(d, 'summary.json')) as f:
             old = json.load(f)
         first = first or old
-        for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random')):
+        for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random'),
+                             ('scene', 'random')):
             if old.get(key, default) != first.get(key, default) and \
                     None not in (old.get(key), first.get(key)):
                 raise ReportError(f'{d} was run with {key} {old.get(key)}, {sources[0]} with '
@@ -160,6 +162,7 @@ def merge(out_dir, sources) -> dict:
     if first.get('arena'):
         head['arena'] = first['arena']
     head['start'] = first.get('start', 'random')
+    head['scene'] = first.get('scene', 'random')
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(head, f, indent=2)
     return regenerate(out_dir)

@@ -88,7 +88,10 @@ class RosPath:
             self.learner.destroy_node()
             self.learner = None
 
-    def reset(self, world_seed: int) -> None:
+    def reset(self, world_seed: int, scene_seed: Optional[int] = None) -> None:
+        if scene_seed is not None:
+            raise ValueError("scene 'fixed' runs on the fast path only (the sim node's reset "
+                             "takes one seed)")
         self.sim.reset_world(world_seed)
         self.agent.reset_episode()
         self.learner.action = None

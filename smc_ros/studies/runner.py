@@ -228,6 +228,9 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     if ros and learner:
         raise ValueError('learner overrides are for the fast path; the ROS path reads the '
                          'learner node parameters')
+    if ros and study.scene != 'random':
+        raise ValueError(f"scene {study.scene!r} runs on the fast path only (the sim node's "
+                         "reset takes one seed)")
     if ros and scheduler:
         raise ValueError('the ROS path runs in this process; --scheduler is for the fast path')
     os.makedirs(out_dir, exist_ok=True)

@@ -86,6 +86,36 @@ def test_marker_ahead_start_faces_the_marker_with_the_way_clear():
         WorldConfig(start='marker_ahead', start_distance=(1.0, 0.5))
 
 
+def test_a_fixed_scene_keeps_the_objects_where_they_are_and_moves_only_the_robot():
+    # reset option scene_seed (study --scene fixed): every reset with one scene seed has
+    # its objects in the same places, the robot starts anew from the reset's seed, clear
+    # of them (under 'marker_ahead', facing the marker with the way clear)
+    for start in ('random', 'marker_ahead'):
+        w = PioneerWorld(WorldConfig(arena='natural', start=start))
+        try:
+            scenes, poses = set(), set()
+            for seed in range(6):
+                _, info = w.reset(seed=seed, options={'scene_seed': 3})
+                scenes.add(tuple(sorted((k, round(x, 6), round(y, 6))
+                                        for k, (x, y) in info['objects'].items())))
+                x, y, yaw = info['robot_pose']
+                poses.add((round(x, 3), round(y, 3)))
+                near = min(math.hypot(ox - x, oy - y) for ox, oy in info['objects'].values())
+                assert near >= 0.69, (start, seed, near)
+                if start == 'marker_ahead':
+                    mx, my = info['objects']['marker']
+                    bearing = math.atan2(my - y, mx - x) - yaw
+                    bearing = math.degrees(math.atan2(math.sin(bearing), math.cos(bearing)))
+                    assert 0.79 < math.hypot(mx - x, my - y) < 1.41 and abs(bearing) <= 20.5
+                    assert 'marker' in info['in_view'], (seed, info['in_view'])
+            assert len(scenes) == 1 and len(poses) == 6, (start, scenes, poses)
+            marker = {name: (x, y) for name, x, y in next(iter(scenes))}['marker']
+            other = w.reset(seed=0, options={'scene_seed': 4})[1]['objects']['marker']
+            assert math.dist(other, marker) > 0.01, (start, other, marker)
+        finally:
+            w.close()
+
+
 def test_truncated_after_max_episode_time():
     w = PioneerWorld(WorldConfig(max_episode_time=0.3))
     try:

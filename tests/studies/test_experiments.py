@@ -541,7 +541,15 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     run_study('ch4-study1', 1, str(tmp_path / 'ahead'),
               StudyConfig(runs=3, time_limit=4.0, start='marker_ahead'), first_seed=3,
               policies=['random'])
+    run_study('ch4-study1', 1, str(tmp_path / 'fixed'),
+              StudyConfig(runs=3, time_limit=4.0, scene='fixed'), first_seed=4,
+              policies=['random'])
+    assert json.loads((tmp_path / 'fixed' / 'summary.json').read_text())['scene'] == 'fixed'
+    with pytest.raises(ValueError, match='fast path only'):      # the sim node takes a seed
+        run_study('ch4-study1', 1, str(tmp_path / 'r'), StudyConfig(runs=1, scene='fixed'),
+                  ros_real_time_factor=4.0)
     for sources, says in (([tmp_path / 'seed0', tmp_path / 'both'], 'both have seed 0'),
+                          ([tmp_path / 'seed0', tmp_path / 'fixed'], 'scene fixed'),
                           ([tmp_path / 'seed0', tmp_path / 'longer'], 'do not compare'),
                           ([tmp_path / 'seed0', tmp_path / 'ahead'], 'start marker_ahead'),
                           ([tmp_path / 'seed0'], 'at least two'),
