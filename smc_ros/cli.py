@@ -358,6 +358,10 @@ def train_vocabulary(argv) -> int:
     if (args.width is None) != (args.height is None) or \
             (args.width is not None and min(args.width, args.height) < 16):
         ap.error('give --width and --height together, each at least 16')
+    try:                    # the output's folder made (or refused) before the views are drawn
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    except OSError as exc:
+        ap.error(f'--out {args.out}: {exc.strerror}')
     with tqdm(total=2 * args.images, desc='views', unit='img', file=sys.stderr) as bar:
         try:
             summary = train(args.out, args.images, args.words, progress=bar.update,

@@ -35,6 +35,17 @@ def test_word_purity_labels_every_feature_with_the_body_under_it(vocabulary, cap
     assert 'no vocabulary file' in capsys.readouterr().err
 
 
+def test_train_vocabulary_makes_the_folder_it_writes_into(tmp_path, capsys):
+    from smc_ros.cli import main
+    out = tmp_path / 'not' / 'yet' / 'vocabulary.npz'
+    assert main(['train-vocabulary', '--out', str(out), '--images', '3', '--words', '8']) == 0
+    assert out.stat().st_size > 1000
+    (tmp_path / 'file').write_text('')
+    with pytest.raises(SystemExit):          # refused before any view is drawn
+        main(['train-vocabulary', '--out', str(tmp_path / 'file' / 'v.npz')])
+    assert '--out' in capsys.readouterr().err
+
+
 def test_a_trained_vocabulary_quantises_views_and_recognises_a_revisited_place(vocabulary):
     from smc_sim import PioneerWorld, WorldConfig
     perc = AppearancePerception(vocabulary)
