@@ -470,9 +470,8 @@ class PioneerWorld:
                 x, y, yaw = self._random_pose()
                 clear = [(x, y, ROBOT_CLEARANCE)]
             e = c.spawn_half_extent
-            if abs(x) <= e and abs(y) <= e and all(
-                    math.hypot(ox - px, oy - py) >= max(c.min_object_distance, r + pr + 0.05)
-                    for ox, oy, r in others for px, py, pr in clear):
+            if abs(x) <= e and abs(y) <= e and all(self._apart(px, py, pr, others)
+                                                   for px, py, pr in clear):
                 self._place_robot(float(x), float(y), float(yaw))
                 return
         raise RuntimeError(f'no start for the robot clear of the objects of scene '
@@ -503,15 +502,20 @@ class PioneerWorld:
         raise RuntimeError('could not put the marker ahead of the robot within '
                            'spawn_half_extent; lower start_distance')
 
+    def _apart(self, x, y, radius, placed):
+        """True if a body of ``radius`` at (x, y) keeps min_object_distance, and the two
+        footprints with 5 cm between, from each of ``placed`` [(x, y, radius)]."""
+        return all(math.hypot(x - px, y - py) >= max(self.config.min_object_distance,
+                                                      radius + pr + 0.05)
+                   for px, py, pr in placed)
+
     def _random_free_xy(self, radius, placed):
         """A place within spawn_half_extent at least min_object_distance, and the two
         footprints with 5 cm between, from each of ``placed`` [(x, y, radius)]."""
         e = self.config.spawn_half_extent
         for _ in range(1000):
             x, y = self._rng.uniform(-e, e, 2)
-            if all(math.hypot(x - px, y - py) >= max(self.config.min_object_distance,
-                                                      radius + pr + 0.05)
-                   for px, py, pr in placed):
+            if self._apart(x, y, radius, placed):
                 return float(x), float(y)
         raise RuntimeError('could not place the objects apart within spawn_half_extent; '
                            'lower min_object_distance or enlarge the arena')
