@@ -69,6 +69,8 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
 # arena, then the cyan one)
 STARTS = ('random', 'marker_ahead')    # the simulator's world.start (a test holds them equal)
 SCENES = ('random', 'fixed')
+SCENE_FAST_ONLY = ("scene 'fixed' runs on the fast path only (the sim node's reset takes "
+                   'one seed)')
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
 SNAPSHOT_COMPONENTS = 8    # ... of at most this many components, those with the highest A_k
 

@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Optional
 
-from .protocol import Job, Stage, run_job
+from .protocol import SCENE_FAST_ONLY, Job, Stage, run_job
 
 PREFIX = 'ros-'            # model files of this path: models/ros-study1-seed0.sqlite, ...
 
@@ -90,8 +90,7 @@ class RosPath:
 
     def reset(self, world_seed: int, scene_seed: Optional[int] = None) -> None:
         if scene_seed is not None:
-            raise ValueError("scene 'fixed' runs on the fast path only (the sim node's reset "
-                             "takes one seed)")
+            raise ValueError(SCENE_FAST_ONLY)
         self.sim.reset_world(world_seed)
         self.agent.reset_episode()
         self.learner.action = None

@@ -39,6 +39,7 @@ import time
 
 from .protocol import (
     DEEP_POLICIES,
+    SCENE_FAST_ONLY,
     STUDIES,
     Job,
     StudyConfig,
@@ -229,8 +230,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
         raise ValueError('learner overrides are for the fast path; the ROS path reads the '
                          'learner node parameters')
     if ros and study.scene != 'random':
-        raise ValueError(f"scene {study.scene!r} runs on the fast path only (the sim node's "
-                         "reset takes one seed)")
+        raise ValueError(SCENE_FAST_ONLY)
     if ros and scheduler:
         raise ValueError('the ROS path runs in this process; --scheduler is for the fast path')
     os.makedirs(out_dir, exist_ok=True)

@@ -508,6 +508,33 @@ def test_resume_runs_again_a_job_whose_file_is_damaged_or_from_other_settings(tm
         != {float(r['time_to_goal_s']) for r in csv.DictReader(first.splitlines())}
 
 
+def test_a_fixed_scene_study_keeps_the_objects_over_a_seeds_runs(tmp_path):
+    # --scene fixed through the study's own loop (run_job on the fast path): the objects
+    # stand where run 1 found them in every run of the seed, the robot starts elsewhere
+    from smc_ros.studies.fast_path import FastPath
+    from smc_ros.studies.protocol import Job, run_job
+    seen = {}
+    for scene in ('fixed', 'random'):
+        study = StudyConfig(runs=3, time_limit=1.0, arena='natural', scene=scene)
+        path = FastPath(study)
+        reset, placed = path.reset, []
+
+        def recording_reset(world_seed, scene_seed=None, reset=reset, placed=placed):
+            reset(world_seed, scene_seed)
+            placed.append((dict(path._info['objects']), tuple(path._info['robot_pose'])))
+
+        path.reset = recording_reset
+        try:
+            run_job(Job('ch4-study1', 2, 'random', study, str(tmp_path / scene)), path)
+        finally:
+            path.world.close()
+        seen[scene] = placed
+    objects = [o for o, _ in seen['fixed']]
+    assert len(objects) == 3 and all(o == objects[0] for o in objects)
+    assert len({pose for _, pose in seen['fixed']}) == 3
+    assert len({tuple(sorted(o.items())) for o, _ in seen['random']}) == 3
+
+
 def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     """Two seeds run on their own, merged by `smc-ros report --merge`, give the rows and the
     criteria of the two-seed study; a policy can be taken alone from a directory; rows
