@@ -157,7 +157,6 @@ class PioneerWorld:
     def __init__(self, config: WorldConfig = WorldConfig()):
         self.config = config
         self.layout = arenas.layout(config.arena, config.arena_size)
-        self._texture_dir = tempfile.TemporaryDirectory(prefix='smc_sim_tex_')
         with _quiet_stdout():           # pybullet prints 'argv[0]=' to fd 1 on connect
             self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._dt = 1.0 / config.physics_hz
@@ -197,9 +196,13 @@ class PioneerWorld:
         p.setGravity(0, 0, -9.81)
         p.setTimeStep(self._dt)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
-        self._bodies = arenas.build(p, self.layout, self._texture_dir.name)
-        self._robot = p.loadURDF(self._urdf_path(), [0, 0, pioneer.WHEEL_RADIUS + 0.002],
-                                 flags=p.URDF_USE_INERTIA_FROM_FILE)
+        # pybullet reads a texture or a URDF when it is loaded, so their files live only
+        # while the scene is built: a process killed later leaves nothing in the temp dir
+        with tempfile.TemporaryDirectory(prefix='smc_sim_tex_') as files:
+            self._bodies = arenas.build(p, self.layout, files)
+            self._robot = p.loadURDF(self._urdf_file(files),
+                                     [0, 0, pioneer.WHEEL_RADIUS + 0.002],
+                                     flags=p.URDF_USE_INERTIA_FROM_FILE)
         self._bodies['robot'] = self._robot
         self._names = {v: k for k, v in self._bodies.items()}
         self._joints = {p.getJointInfo(self._robot, j)[1].decode(): j
@@ -242,7 +245,6 @@ class PioneerWorld:
         if self._client is not None:
             self._client.disconnect()
             self._client = None
-        self._texture_dir.cleanup()
 
     # --- lower-level interface, for the ROS node -------------------------------------------
 
@@ -520,8 +522,9 @@ class PioneerWorld:
         raise RuntimeError('could not place the objects apart within spawn_half_extent; '
                            'lower min_object_distance or enlarge the arena')
 
-    def _urdf_path(self):
-        path = f'{self._texture_dir.name}/pioneer3dx.urdf'
+    @staticmethod
+    def _urdf_file(folder):
+        path = os.path.join(folder, 'pioneer3dx.urdf')
         with open(path, 'w') as f:
             f.write(pioneer.urdf())
         return path

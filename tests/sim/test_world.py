@@ -1,6 +1,10 @@
 """The simulated world's contract: Gymnasium shape, determinism, kinematics, sensors."""
 
 import math
+import os
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -312,3 +316,27 @@ def test_two_worlds_coexist():
     finally:
         a.close()
         b.close()
+
+
+def test_a_simulator_killed_mid_run_leaves_no_files_in_the_temp_dir(tmp_path):
+    # the fault tests and a user's Ctrl-\ kill the sim without its close(); the textures
+    # and URDF it wrote to build the scene must not pile up in /tmp over many such runs
+    script = ('import sys\n'
+              'from smc_sim import PioneerWorld, WorldConfig\n'
+              'w = PioneerWorld(WorldConfig(arena="natural"))\n'
+              'w.reset(seed=2)\n'
+              'w.reset(seed=3)\n'
+              'obs, *_ = w.step((0.2, 0.3))\n'
+              'assert obs["image"].std() > 0\n'
+              'print("running", flush=True)\n'
+              'sys.stdin.read()\n')
+    proc = subprocess.Popen([sys.executable, '-c', script], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, env={**os.environ, 'TMPDIR': str(tmp_path)},
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'running'
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
