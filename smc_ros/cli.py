@@ -88,7 +88,7 @@ def experiment(argv) -> int:
     )
     from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
-                                 description='run a thesis Ch.4 or Ch.5 study in simulation')
+                                 description='run a thesis study (Ch.4-7) in simulation')
     ap.add_argument('study', choices=STUDIES, help='which study (docs/studies.md)')
     ap.add_argument('--seeds', type=int, default=10, help='whole studies, one per seed (10)')
     ap.add_argument('--first-seed', type=int, default=0,
@@ -97,7 +97,8 @@ def experiment(argv) -> int:
     ap.add_argument('--runs', type=int, default=20, help='runs per study (20)')
     ap.add_argument('--time-limit', type=float, default=120.0, help='seconds per run (120)')
     ap.add_argument('--arena', default=None, help="the arena (default: the study's own: "
-                    'single_object for Ch.4, multi_object for ch5-distributed)')
+                    'single_object for Ch.4, multi_object for ch5-distributed, '
+                    'multi_object_cyan for ch5-bootstrap, natural for Ch.6 and Ch.7)')
     ap.add_argument('--start', choices=STARTS, default='random',
                     help="where each run starts: 'random' pose (default), or "
                     "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
