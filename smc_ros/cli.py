@@ -78,6 +78,7 @@ def experiment(argv) -> int:
     import argparse
     import json
 
+    from smc_ros.studies.fast_path import world_config
     from smc_ros.studies.protocol import (
         ARENAS,
         SCENES,
@@ -101,8 +102,11 @@ def experiment(argv) -> int:
                     'multi_object_cyan for ch5-bootstrap, natural for Ch.6 and Ch.7)')
     ap.add_argument('--start', choices=STARTS, default='random',
                     help="where each run starts: 'random' pose (default), or "
-                    "'marker_ahead' (the marker 0.8-1.4 m ahead, in view: the approach "
-                    'alone)')
+                    "'marker_ahead' (the marker --start-distance ahead, in view: the "
+                    'approach alone)')
+    ap.add_argument('--start-distance', default='0.8,1.4', metavar='LOW,HIGH',
+                    help="--start marker_ahead: the marker's distance from the robot's axle, "
+                    'drawn between the two (m; 0.8,1.4)')
     ap.add_argument('--scene', choices=SCENES, default='random',
                     help="where each run puts the objects: anew every run (default), or "
                     "'fixed': every run of a seed in that seed's scene, only the robot's start "
@@ -139,7 +143,9 @@ def experiment(argv) -> int:
         policies = select_policies(args.study, args.policies)
         arena = args.arena or ARENAS.get(args.study, 'single_object')
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena,
-                            start=args.start, scene=args.scene)
+                            start=args.start, scene=args.scene,
+                            start_distance=_pair('--start-distance', args.start_distance))
+        world_config(study)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)
@@ -190,6 +196,15 @@ def select_policies(study, text):
         if not available():
             raise ValueError(MISSING)
     return tuple(p for p in known if p in names)
+
+
+def _pair(option, text) -> tuple:
+    """Two numbers from 'LOW,HIGH' (a ValueError naming ``option`` otherwise)."""
+    try:
+        low, high = (float(x) for x in text.split(','))
+    except ValueError:
+        raise ValueError(f'{option} wants LOW,HIGH (two numbers), got {text!r}') from None
+    return low, high
 
 
 def learner_overrides(params_file, settings) -> dict:

@@ -69,7 +69,9 @@ def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD
     import gymnasium
     from gymnasium import spaces
 
-    from smc_sim import PioneerWorld, WorldConfig
+    from smc_sim import PioneerWorld
+
+    from .fast_path import world_config
 
     if observation not in ('features', 'image'):
         raise ValueError(f"observation must be 'features' or 'image', got {observation!r}")
@@ -83,8 +85,7 @@ def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD
 
         def __init__(self):
             self.study = study
-            self.world = PioneerWorld(WorldConfig(arena=study.arena, start=study.start,
-                                                  control_dt=1.0 / study.camera_rate))
+            self.world = PioneerWorld(world_config(study))
             self.colour = ColourConfig()
             self.primitives = default_primitives()
             self.action_space = spaces.Discrete(len(self.primitives))

@@ -17,6 +17,15 @@ from ..perception.observation import ros_time, stamp_seconds
 from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job
 
 
+def world_config(study, arena: Optional[str] = None):
+    """The simulator's WorldConfig for ``study`` (in ``arena``, default the study's): the
+    camera period, the start and the marker-ahead distance; a ValueError names a world
+    parameter the study's settings make invalid."""
+    from smc_sim import WorldConfig
+    return WorldConfig(arena=arena or study.arena, control_dt=1.0 / study.camera_rate,
+                       start=study.start, start_distance=study.start_distance)
+
+
 class FastPath:
     """One world, reused by every stage and run of a job (:class:`protocol.RunPath`)."""
 
@@ -29,9 +38,8 @@ class FastPath:
         self._obs = self._info = self._prim = None
 
     def _world(self, arena):
-        from smc_sim import PioneerWorld, WorldConfig
-        return PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / self._study.camera_rate,
-                                        start=self._study.start))
+        from smc_sim import PioneerWorld
+        return PioneerWorld(world_config(self._study, arena))
 
     def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None:
         arena = stage.arena or job.study.arena

@@ -67,7 +67,7 @@ def regenerate(run_dir) -> dict:
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
-                'scene', 'wall_s', 'learner', 'merged_from'):
+                'start_distance', 'scene', 'wall_s', 'learner', 'merged_from'):
         if key in old:
             summary[key] = old[key]
     with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
@@ -119,7 +119,7 @@ def merge(out_dir, sources) -> dict:
             old = json.load(f)
         first = first or old
         for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random'),
-                             ('scene', 'random')):
+                             ('start_distance', [0.8, 1.4]), ('scene', 'random')):
             if old.get(key, default) != first.get(key, default) and \
                     None not in (old.get(key), first.get(key)):
                 raise ReportError(f'{d} was run with {key} {old.get(key)}, {sources[0]} with '
@@ -162,6 +162,7 @@ def merge(out_dir, sources) -> dict:
     if first.get('arena'):
         head['arena'] = first['arena']
     head['start'] = first.get('start', 'random')
+    head['start_distance'] = first.get('start_distance', [0.8, 1.4])
     head['scene'] = first.get('scene', 'random')
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(head, f, indent=2)

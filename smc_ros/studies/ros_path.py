@@ -58,7 +58,8 @@ class RosPath:
             Parameter('real_time_factor', value=float(real_time_factor)),
             Parameter('camera_rate', value=float(study.camera_rate)),
             Parameter('world.arena', value=study.arena),
-            Parameter('world.start', value=study.start)])
+            Parameter('world.start', value=study.start),
+            Parameter('world.start_distance', value=list(study.start_distance))])
         self.perception = PerceptionNode()
         self.executor = SingleThreadedExecutor()
         for n in (self.sim, self.perception):

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -535,6 +536,43 @@ def test_a_fixed_scene_study_keeps_the_objects_over_a_seeds_runs(tmp_path):
     assert len({tuple(sorted(o.items())) for o, _ in seen['random']}) == 3
 
 
+def test_a_marker_ahead_study_starts_at_its_start_distance(tmp_path):
+    # --start-distance through the study's own loop: each run's reset puts the marker that
+    # far ahead of the axle; the summary records it, and the CLI refuses what the world would
+    from smc_ros.cli import main
+    from smc_ros.studies.fast_path import FastPath
+    from smc_ros.studies.protocol import Job, run_job
+    seen = {}
+    for distance in ((0.8, 1.4), (0.5, 0.55)):
+        study = StudyConfig(runs=4, time_limit=1.0, arena='natural', start='marker_ahead',
+                            start_distance=distance)
+        path = FastPath(study)
+        reset, found = path.reset, []
+
+        def recording_reset(world_seed, scene_seed=None, reset=reset, found=found):
+            reset(world_seed, scene_seed)
+            x, y, _ = path._info['robot_pose']
+            mx, my = path._info['objects']['marker']
+            found.append(math.hypot(mx - x, my - y))
+
+        path.reset = recording_reset
+        try:
+            run_job(Job('ch4-study1', 1, 'random', study, str(tmp_path / str(distance))), path)
+        finally:
+            path.world.close()
+        seen[distance] = found
+    assert len(seen[(0.5, 0.55)]) == 4 and all(0.5 <= d <= 0.55 for d in seen[(0.5, 0.55)])
+    assert all(0.8 <= d <= 1.4 for d in seen[(0.8, 1.4)]) and max(seen[(0.8, 1.4)]) > 0.55
+    summary = run_study('ch4-study1', 1, str(tmp_path / 'close'),
+                        StudyConfig(runs=1, time_limit=1.0, start='marker_ahead',
+                                    start_distance=(0.5, 0.55)), policies=['random'])
+    assert summary['start_distance'] == [0.5, 0.55]
+    with pytest.raises(SystemExit) as refused:
+        main(['experiment', 'ch4-study1', '--start', 'marker_ahead', '--start-distance',
+              '0.5,9', '--out', str(tmp_path / 'far')])
+    assert refused.value.code == 2 and not (tmp_path / 'far').exists()
+
+
 def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     """Two seeds run on their own, merged by `smc-ros report --merge`, give the rows and the
     criteria of the two-seed study; a policy can be taken alone from a directory; rows
@@ -572,6 +610,9 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
               StudyConfig(runs=3, time_limit=4.0, scene='fixed'), first_seed=4,
               policies=['random'])
     assert json.loads((tmp_path / 'fixed' / 'summary.json').read_text())['scene'] == 'fixed'
+    run_study('ch4-study1', 1, str(tmp_path / 'close'),
+              StudyConfig(runs=3, time_limit=4.0, start='marker_ahead',
+                          start_distance=(0.5, 0.6)), first_seed=4, policies=['random'])
     with pytest.raises(ValueError, match='fast path only'):      # the sim node takes a seed
         run_study('ch4-study1', 1, str(tmp_path / 'r'), StudyConfig(runs=1, scene='fixed'),
                   ros_real_time_factor=4.0)
@@ -579,6 +620,7 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                           ([tmp_path / 'seed0', tmp_path / 'fixed'], 'scene fixed'),
                           ([tmp_path / 'seed0', tmp_path / 'longer'], 'do not compare'),
                           ([tmp_path / 'seed0', tmp_path / 'ahead'], 'start marker_ahead'),
+                          ([tmp_path / 'ahead', tmp_path / 'close'], 'start_distance'),
                           ([tmp_path / 'seed0'], 'at least two'),
                           ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
         res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
