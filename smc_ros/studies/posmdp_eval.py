@@ -32,6 +32,8 @@ import sys
 
 import numpy as np
 
+from .summary import mean_ci95
+
 LABEL_TOPIC = '/sim/view_label'
 TOPICS = ('/camera/image_raw', '/ir_bump', '/odom', '/cmd_vel', '/clock', LABEL_TOPIC)
 
@@ -298,11 +300,8 @@ def paired(rows, a, b, metric, resamples=10_000, seed=0) -> dict:
     d = np.array([v[a] - v[b] for v in by_bag.values() if a in v and b in v])
     if not len(d):
         return {}
-    draws = np.random.default_rng(seed).choice(d, (resamples, len(d))).mean(axis=1)
-    lo, hi = np.percentile(draws, [2.5, 97.5])
-    return {'mean': round(float(d.mean()), 4), 'ci95': [round(float(lo), 4),
-                                                          round(float(hi), 4)],
-            'bags_at_least': int((d >= 0).sum()), 'bags': int(len(d))}
+    mean, ci = mean_ci95(d, resamples, seed)
+    return {'mean': mean, 'ci95': ci, 'bags_at_least': int((d >= 0).sum()), 'bags': int(len(d))}
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,37 @@ from .efficiency import sample_efficiency
 from .protocol import COLUMNS, StudyConfig, policies_of
 
 
+def mean_ci95(diffs, resamples=10_000, seed=0):
+    """The mean of paired differences ``diffs`` and its 95% percentile bootstrap interval
+    (``resamples`` draws of len(diffs), seeded, so a summary is the same on every rerun)."""
+    d = np.asarray(diffs, dtype=float)
+    draws = np.random.default_rng(seed).choice(d, (resamples, len(d))).mean(axis=1)
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return round(float(d.mean()), 4), [round(float(lo), 4), round(float(hi), 4)]
+
+
+def against_random(rows, k) -> dict:
+    """Per learning policy, its share of the last ``k`` runs reaching the goal minus
+    random's, seed by seed (the same starts): the mean over seeds, its 95% bootstrap interval
+    over seeds and the number of seeds. An interval holding 0 is a difference these seeds
+    cannot tell from chance (docs/studies.md)."""
+    late = {}
+    for r in rows:
+        last = max(x.run for x in rows if x.policy == r.policy)
+        if r.run > last - k:
+            late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r.reached)
+    if 'random' not in late:
+        return {}
+    out = {}
+    for policy, by_seed in sorted(late.items()):
+        seeds = sorted(set(by_seed) & set(late['random']))
+        if policy == 'random' or not seeds:
+            continue
+        mean, ci = mean_ci95([np.mean(by_seed[s]) - np.mean(late['random'][s]) for s in seeds])
+        out[policy] = {'mean': mean, 'ci95': ci, 'seeds': len(seeds)}
+    return out
+
+
 def write_csv(path, records):
     with open(path, 'w', newline='') as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
@@ -119,6 +150,9 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         if recurrent:      # do the late runs revisit what earlier runs learned?
             p['recurrent_runs_last5'] = round(float(np.mean(recurrent)), 4)
         out['policies'][policy] = p
+    vs_random = against_random(rows, k)
+    if vs_random:
+        out['reached_last5_minus_random'] = vs_random
     if study_name == 'ch4-study1' and 'smdp' in out['policies']:
         s = out['policies']['smdp']
         out['criteria'] = {

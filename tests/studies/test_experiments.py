@@ -333,6 +333,25 @@ def test_a_study_runs_only_the_policies_asked_for_and_refuses_others(tmp_path):
     assert out.returncode == 2 and "ch4-study1 has no policy ['ppo']" in out.stderr
 
 
+def test_the_summary_says_whether_late_runs_beat_random_beyond_chance():
+    # reached_last5_minus_random: seed by seed (the same starts), a policy's share of runs
+    # 16-20 reaching the goal minus random's, with a 95% bootstrap interval over seeds
+    from smc_ros.studies.protocol import RunRecord
+    from smc_ros.studies.summary import summarise
+    late = {'smdp': (5, 4, 5, 3), 'qlearning': (1, 2, 0, 1), 'random': (1, 1, 1, 1)}
+    rows = [RunRecord(seed, p, r, 10.0 if hit else 120.0, int(hit), 0, 0.0, 1, 1)
+            for p, hits in late.items() for seed, n in enumerate(hits)
+            for r in range(1, 21) for hit in [r > 15 and r - 15 <= n]]
+    s = summarise('ch6-appearance', rows, StudyConfig())['reached_last5_minus_random']
+    assert set(s) == {'smdp', 'qlearning'}
+    assert s['smdp']['mean'] == pytest.approx((4 + 3 + 4 + 2) / 20) and s['smdp']['seeds'] == 4
+    assert 0 < s['smdp']['ci95'][0] <= s['smdp']['mean'] <= s['smdp']['ci95'][1]
+    assert s['qlearning']['mean'] == 0.0
+    assert s['qlearning']['ci95'][0] < 0 < s['qlearning']['ci95'][1]
+    assert 'reached_last5_minus_random' not in summarise(
+        'ch6-appearance', [r for r in rows if r.policy != 'random'], StudyConfig())
+
+
 def test_the_q_lambda_sweep_reports_each_setting_and_picks_the_fastest():
     from smc_ros.studies.protocol import POLICIES, Job, RunRecord, stages_of
     from smc_ros.studies.summary import summarise
