@@ -78,7 +78,6 @@ def experiment(argv) -> int:
     import argparse
     import json
 
-    from smc_ros.studies.fast_path import world_config
     from smc_ros.studies.protocol import (
         ARENAS,
         SCENES,
@@ -86,6 +85,7 @@ def experiment(argv) -> int:
         STUDIES,
         StudyConfig,
         learner_config,
+        world_config,
     )
     from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',

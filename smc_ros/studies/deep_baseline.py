@@ -35,7 +35,7 @@ import numpy as np
 from ..models.agent import sense
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
-from .protocol import Job, JobResult, RunRecord, Scorer
+from .protocol import Job, JobResult, RunRecord, Scorer, world_config
 
 HOLD_S = 0.5
 IMAGE_SHAPE = (48, 64, 3)
@@ -70,8 +70,6 @@ def make_env(seed: int, study, observation: str = 'features', hold: float = HOLD
     from gymnasium import spaces
 
     from smc_sim import PioneerWorld
-
-    from .fast_path import world_config
 
     if observation not in ('features', 'image'):
         raise ValueError(f"observation must be 'features' or 'image', got {observation!r}")

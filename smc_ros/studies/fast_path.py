@@ -14,16 +14,7 @@ from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
 from ..perception.observation import ros_time, stamp_seconds
-from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job
-
-
-def world_config(study, arena: Optional[str] = None):
-    """The simulator's WorldConfig for ``study`` (in ``arena``, default the study's): the
-    camera period, the start and the marker-ahead distance; a ValueError names a world
-    parameter the study's settings make invalid."""
-    from smc_sim import WorldConfig
-    return WorldConfig(arena=arena or study.arena, control_dt=1.0 / study.camera_rate,
-                       start=study.start, start_distance=study.start_distance)
+from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job, world_config
 
 
 class FastPath:

@@ -101,6 +101,15 @@ class StudyConfig:
         object.__setattr__(self, 'start_distance', tuple(float(d) for d in self.start_distance))
 
 
+def world_config(study, arena: Optional[str] = None):
+    """The simulator's WorldConfig for ``study`` (in ``arena``, default the study's): the
+    camera period, the start and the marker-ahead distance; a ValueError names a world
+    parameter the study's settings make invalid."""
+    from smc_sim import WorldConfig
+    return WorldConfig(arena=arena or study.arena, control_dt=1.0 / study.camera_rate,
+                       start=study.start, start_distance=study.start_distance)
+
+
 @dataclass(frozen=True)
 class RunRecord:
     """One row of ``runs.csv``: a run of one policy, scored from ground truth."""
