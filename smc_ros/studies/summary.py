@@ -29,10 +29,11 @@ def against_random(rows, k) -> dict:
     random's, seed by seed (the same starts): the mean over seeds, its 95% bootstrap interval
     over seeds and the number of seeds. An interval holding 0 is a difference these seeds
     cannot tell from chance (docs/studies.md)."""
-    late = {}
+    last, late = {}, {}
     for r in rows:
-        last = max(x.run for x in rows if x.policy == r.policy)
-        if r.run > last - k:
+        last[r.policy] = max(last.get(r.policy, 0), r.run)
+    for r in rows:
+        if r.run > last[r.policy] - k:
             late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r.reached)
     if 'random' not in late:
         return {}
