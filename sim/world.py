@@ -123,7 +123,11 @@ class WorldConfig:
         if self.spawn_half_extent > self.arena_size / 2 - 0.3:
             raise ValueError(f'spawn_half_extent must be at most arena_size/2 - 0.3 = '
                              f'{self.arena_size / 2 - 0.3}, got {self.spawn_half_extent}')
-        lo, hi = (float(d) for d in self.start_distance)
+        try:
+            lo, hi = (float(d) for d in self.start_distance)
+        except (TypeError, ValueError):
+            raise ValueError(f'start_distance must be two numbers (low, high), got '
+                             f'{self.start_distance!r}') from None
         if not 0.3 <= lo <= hi <= 2.0 * self.spawn_half_extent:
             raise ValueError(f'start_distance must be (low, high) with 0.3 <= low <= high <= '
                              f'2 * spawn_half_extent, got {self.start_distance}')

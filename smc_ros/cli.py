@@ -85,7 +85,6 @@ def experiment(argv) -> int:
         STUDIES,
         StudyConfig,
         learner_config,
-        world_config,
     )
     from smc_ros.studies.runner import SchedulerError, check_pretrained, run_study
     ap = argparse.ArgumentParser(prog='smc-ros experiment',
@@ -145,7 +144,6 @@ def experiment(argv) -> int:
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena,
                             start=args.start, scene=args.scene,
                             start_distance=_pair('--start-distance', args.start_distance))
-        world_config(study)
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)

@@ -88,16 +88,14 @@ class StudyConfig:
                       "alone, docs/studies.md)", choices=STARTS)
     start_distance: tuple = spec((0.8, 1.4), "start 'marker_ahead': the marker's distance "
                                  "from the axle, drawn between the two (m; the simulator's "
-                                 "world.start_distance)", 0.3, 10.0)
+                                 "world.start_distance, which checks it)")
     scene: str = spec('random', "where each run puts the objects: 'random' (anew every run), "
                       "or 'fixed' (every run of a seed in that seed's scene, only the robot's "
                       "start drawn anew; the fast path only)", choices=SCENES)
 
     def __post_init__(self):
         validate_fields(self)
-        if len(self.start_distance) != 2 or self.start_distance[0] > self.start_distance[1]:
-            raise ValueError(f'start_distance must be (low, high) with low <= high, got '
-                             f'{self.start_distance}')
+        world_config(self)      # what the world would refuse, refused before any job runs
         object.__setattr__(self, 'start_distance', tuple(float(d) for d in self.start_distance))
 
 

@@ -86,8 +86,9 @@ def test_marker_ahead_start_faces_the_marker_with_the_way_clear():
         assert seen < 12
     finally:
         w.close()
-    with pytest.raises(ValueError, match='start_distance'):
-        WorldConfig(start='marker_ahead', start_distance=(1.0, 0.5))
+    for bad in ((1.0, 0.5), (1.0,), (0.5, 1.0, 1.5), ('near', 'far')):
+        with pytest.raises(ValueError, match='start_distance'):
+            WorldConfig(start='marker_ahead', start_distance=bad)
 
 
 def test_a_fixed_scene_keeps_the_objects_where_they_are_and_moves_only_the_robot():
