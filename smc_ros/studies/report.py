@@ -120,10 +120,12 @@ def merge(out_dir, sources) -> dict:
         first = first or old
         for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random'),
                              ('start_distance', [0.8, 1.4]), ('scene', 'random')):
-            if old.get(key, default) != first.get(key, default) and \
-                    None not in (old.get(key), first.get(key)):
-                raise ReportError(f'{d} was run with {key} {old.get(key)}, {sources[0]} with '
-                                  f'{first.get(key)}: their times do not compare')
+            # a summary from before a setting existed was run at its default; only an
+            # arena left unsaid is unknown
+            this, that = old.get(key, default), first.get(key, default)
+            if this != that and None not in (this, that):
+                raise ReportError(f'{d} was run with {key} {this}, {sources[0]} with '
+                                  f'{that}: their times do not compare')
         got = [r for r in _rows(os.path.join(d, 'runs.csv'))
                if wanted is None or r.policy in wanted]
         missing = sorted((wanted or set()) - {r.policy for r in got})

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 
@@ -629,6 +630,12 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
               StudyConfig(runs=3, time_limit=4.0, scene='fixed'), first_seed=4,
               policies=['random'])
     assert json.loads((tmp_path / 'fixed' / 'summary.json').read_text())['scene'] == 'fixed'
+    older = tmp_path / 'older'            # a summary from before start and scene were kept
+    shutil.copytree(tmp_path / 'ahead', older)
+    summary = json.loads((older / 'summary.json').read_text())
+    for key in ('start', 'start_distance', 'scene'):
+        summary.pop(key)
+    (older / 'summary.json').write_text(json.dumps(summary))
     run_study('ch4-study1', 1, str(tmp_path / 'close'),
               StudyConfig(runs=3, time_limit=4.0, start='marker_ahead',
                           start_distance=(0.5, 0.6)), first_seed=4, policies=['random'])
@@ -640,6 +647,8 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                           ([tmp_path / 'seed0', tmp_path / 'longer'], 'do not compare'),
                           ([tmp_path / 'seed0', tmp_path / 'ahead'], 'start marker_ahead'),
                           ([tmp_path / 'ahead', tmp_path / 'close'], 'start_distance'),
+                          ([tmp_path / 'close', tmp_path / 'older'], 'start random'),
+                          ([tmp_path / 'fixed', tmp_path / 'older'], 'scene'),
                           ([tmp_path / 'seed0'], 'at least two'),
                           ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
         res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
