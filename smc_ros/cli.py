@@ -24,6 +24,9 @@
     smc-ros train-vocabulary --out FILE [--images N] [--words V] [--width W --height H]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
+    smc-ros train-cooccurrence --vocabulary FILE [--drives N] [--frames F]
+                                                  add the category co-occurrence counts
+                                                  (learner.similarity: cooccurrence)
     smc-ros word-purity --vocabulary FILE [--poses N] [--width W --height H]
                                                   how distinctive each object's words are
                                                   (simulator truth; docs/studies.md)
@@ -33,7 +36,7 @@ import os
 import sys
 
 COMMANDS = ('demo', 'experiment', 'report', 'bag', 'posmdp', 'train-vocabulary',
-            'word-purity')
+            'train-cooccurrence', 'word-purity')
 
 
 def main(argv=None):
@@ -64,6 +67,8 @@ def _main(argv=None):
         return report.main(rest)
     if cmd == 'train-vocabulary':
         return train_vocabulary(rest)
+    if cmd == 'train-cooccurrence':
+        return train_cooccurrence(rest)
     if cmd == 'word-purity':
         return word_purity(rest)
     if cmd == 'bag':
@@ -366,9 +371,12 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
+    ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
+                    help='short drives whose tracked features give the category '
+                    f'co-occurrence counts ({COOCCURRENCE_DRIVES}; 0: none)')
     args = ap.parse_args(argv)
-    if args.images < 1 or args.words < 2:
-        ap.error('need --images >= 1 and --words >= 2')
+    if args.images < 1 or args.words < 2 or args.cooccurrence_drives < 0:
+        ap.error('need --images >= 1, --words >= 2 and --cooccurrence-drives >= 0')
     if (args.width is None) != (args.height is None) or \
             (args.width is not None and min(args.width, args.height) < 16):
         ap.error('give --width and --height together, each at least 16')
@@ -382,7 +390,55 @@ def train_vocabulary(argv) -> int:
                             width=args.width, height=args.height, arena=args.arena)
         except ValueError as exc:
             ap.error(str(exc))
+    if args.cooccurrence_drives:
+        summary['cooccurrence'] = _cooccurrence(ap, args.out, args.cooccurrence_drives,
+                                                20, args.width, args.height, args.arena)
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+COOCCURRENCE_DRIVES = 100
+
+
+def _cooccurrence(ap, vocabulary, drives, frames, width, height, arena) -> dict:
+    from tqdm import tqdm
+
+    from smc_ros.studies.vocabulary import cooccurrence_from_arena
+    with tqdm(total=drives, desc='drives', unit='drive', file=sys.stderr) as bar:
+        try:
+            return cooccurrence_from_arena(vocabulary, drives, frames, width, height, arena,
+                                           progress=bar.update)
+        except ValueError as exc:
+            ap.error(str(exc))
+
+
+def train_cooccurrence(argv) -> int:
+    import argparse
+    import json
+    ap = argparse.ArgumentParser(
+        prog='smc-ros train-cooccurrence',
+        description='count which vocabulary words one tracked feature falls into from frame '
+        'to frame, on short drives of the natural arena no study uses, and write the counts '
+        'into the vocabulary file (learner.similarity: cooccurrence; docs/algorithms.md '
+        'section 10)')
+    ap.add_argument('--vocabulary', required=True, help='vocabulary file (.npz), rewritten')
+    ap.add_argument('--drives', type=int, default=COOCCURRENCE_DRIVES,
+                    help=f'drives, each one motion held from a random pose '
+                    f'({COOCCURRENCE_DRIVES})')
+    ap.add_argument('--frames', type=int, default=20, help='frames a drive (20)')
+    ap.add_argument('--width', type=int, default=None,
+                    help="view width (default: the simulated camera's, 160)")
+    ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
+    ap.add_argument('--arena', default='natural', choices=natural_arenas(),
+                    help='the arena to drive in (natural)')
+    args = ap.parse_args(argv)
+    if args.drives < 1 or args.frames < 2:
+        ap.error('need --drives >= 1 and --frames >= 2')
+    if not os.path.isfile(args.vocabulary):
+        ap.error(f'no vocabulary file {args.vocabulary} (smc-ros train-vocabulary)')
+    out = _cooccurrence(ap, args.vocabulary, args.drives, args.frames, args.width,
+                        args.height, args.arena)
+    print(json.dumps(out, indent=2))
     return 0
 
 

@@ -97,6 +97,11 @@ class LearnerConfig:
                           choices=('none', 'best'))
     t_i: float = spec(1.0, 'appearance: category similarity threshold T_I (1 = the same '
                       'word only)', 0.0, 1.0)
+    similarity: str = spec('centroid', 'appearance, categories: the category similarity '
+                           'I under T_I < 1, from the word centroids (centroid) or from how '
+                           'often a tracked feature changes word between frames '
+                           '(cooccurrence: counts in the vocabulary file)',
+                           choices=('centroid', 'cooccurrence'))
     t_matches: int = spec(2, 'appearance: feature matches an observation needs to be a '
                           'known state', 1, 1000)
     v_feature: float = spec(0.01, 'appearance: position variance above which a feature is '

@@ -98,8 +98,37 @@ class CategorySimilarity:
         sim = np.exp(-d2 / (2.0 * s2))
         return cls([np.flatnonzero(row >= t_i) for row in sim])
 
+    @classmethod
+    def from_cooccurrence(cls, cooccurrence, t_i: float) -> 'CategorySimilarity':
+        """I(c_a, c_b) from how often one tracked feature fell into c_a in one frame and c_b
+        in the next (:class:`~smc_ros.perception.cooccurrence.Cooccurrence`, counted on
+        drives no study uses): two words are similar when they are in practice the same
+        feature."""
+        if t_i >= 1.0:
+            return cls.identity(cooccurrence.vocabulary_size)
+        return cls(cooccurrence.similar_lists(t_i))
+
     def similar(self, c: int) -> np.ndarray:
         return self.lists[c] if 0 <= c < len(self.lists) else np.array([c])
+
+
+def category_similarity(t_i: float, kind: str = 'centroid', words=None, cooccurrence=None):
+    """The similarity ``kind`` names (``centroid``: from the vocabulary's ``words``;
+    ``cooccurrence``: from the vocabulary file's co-occurrence counts) at threshold T_I, or
+    None at T_I = 1 (the same word only); a clear error when what it needs is missing."""
+    if t_i >= 1.0:
+        return None
+    if kind == 'cooccurrence':
+        if cooccurrence is None:
+            raise ValueError('learner.similarity cooccurrence needs a vocabulary file with '
+                             'co-occurrence counts (smc-ros train-cooccurrence --vocabulary '
+                             'FILE adds them)')
+        return CategorySimilarity.from_cooccurrence(cooccurrence, t_i)
+    if kind != 'centroid':
+        raise ValueError(f'category similarity is centroid or cooccurrence, got {kind!r}')
+    if words is None:
+        raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
+    return CategorySimilarity.from_words(words, t_i)
 
 
 @dataclass
@@ -375,20 +404,19 @@ def bind_vocabulary(store, words, model: str):
 
 
 def appearance_agent(primitives, config, goal, state_config=None, similarity=None,
-                     store=None, words=None, graph=None):
+                     store=None, words=None, graph=None, cooccurrence=None):
     """The Ch.4 learner (``config.policy``: smdp, random or qlearning) on appearance states;
     T_I, T_matches and v from ``config`` (``t_i``, ``t_matches``, ``v_feature``) unless a
-    ``state_config`` is given; with T_I < 1 the similarity comes from the vocabulary's
-    ``words``."""
+    ``state_config`` is given; with T_I < 1 the similarity ``config.similarity`` names, from
+    the vocabulary's ``words`` or its ``cooccurrence`` counts."""
     from .agent import QLearningAgent, SMDPAgent
     if state_config is None:
         state_config = AppearanceStateConfig(t_i=config.t_i, t_matches=config.t_matches,
                                              v=config.v_feature,
                                              min_overlap=config.min_overlap)
-    if similarity is None and state_config.t_i < 1.0:
-        if words is None:
-            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
-        similarity = CategorySimilarity.from_words(words, state_config.t_i)
+    if similarity is None:
+        similarity = category_similarity(state_config.t_i, config.similarity, words,
+                                         cooccurrence)
     actions = tuple(p.name for p in primitives)
     if store is not None:
         bind_vocabulary(store, words, 'appearance')

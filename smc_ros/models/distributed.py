@@ -499,15 +499,17 @@ class CategoryAgent(DistributedAgent):
         return sense_categories(observation, self.cfg.v_feature, self.groups)
 
 
-def category_agent(primitives, config, goal, words=None, store=None, components=None):
-    """The reading-B learner; with T_I < 1 the vocabulary's ``words`` give the groups (and
-    a model file is bound to them, as the appearance states' file is)."""
-    from .appearance_states import CategorySimilarity, vocabulary_fingerprint
+def category_agent(primitives, config, goal, words=None, store=None, components=None,
+                   cooccurrence=None):
+    """The reading-B learner; with T_I < 1 the similarity ``config.similarity`` names (from
+    the vocabulary's ``words`` or its ``cooccurrence`` counts) gives the groups; a model
+    file is bound to the vocabulary, as the appearance states' file is."""
+    from .appearance_states import category_similarity, vocabulary_fingerprint
     groups = None
-    if config.t_i < 1.0:
-        if words is None:
-            raise ValueError('T_I < 1 needs the vocabulary words for the category similarity')
-        groups = representatives(CategorySimilarity.from_words(words, config.t_i), len(words))
+    similarity = category_similarity(config.t_i, config.similarity, words, cooccurrence)
+    if similarity is not None:
+        size = len(words) if words is not None else cooccurrence.vocabulary_size
+        groups = representatives(similarity, size)
     if store is not None:
         if words is None:
             raise ValueError('a categories model file needs the vocabulary its components '
@@ -701,6 +703,7 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
     words, the Chow-Liu tree and the training BoWs."""
     if vocabulary is not None and words is None:
         words = vocabulary.words
+    cooccurrence = getattr(vocabulary, 'cooccurrence', None)
     if config.model == 'posmdp':
         from .posmdp import PosmdpConfig, posmdp_agent
         if vocabulary is None:
@@ -714,13 +717,13 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'categories':
         return category_agent(primitives, config, goal, words=words, store=store,
-                              components=components)
+                              components=components, cooccurrence=cooccurrence)
     if config.model == 'combinatorial':
         return CombinatorialAgent(primitives, config, goal, store=store)
     if config.model == 'appearance':
         from .appearance_states import appearance_agent
         return appearance_agent(primitives, config, goal, store=store, words=words,
-                                graph=graph)
+                                graph=graph, cooccurrence=cooccurrence)
     from .agent import make_agent
     return make_agent(primitives, config, goal, graph=graph, store=store)
 

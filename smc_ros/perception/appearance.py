@@ -8,10 +8,12 @@ deviation). Each descriptor is quantised to its nearest vocabulary word by the C
 with normalised image positions, and the image's bag of words for FAB-MAP.
 
 A vocabulary file (``.npz``, no pickle) holds ``words``, optionally the index (``coarse``,
-``offsets``, ``members``), the Chow-Liu tree (``cl_*``) and the training BoWs
-(``training_bows``, for the sampled new-place term); :func:`train_vocabulary` makes one
-from any images (``smc-ros train-vocabulary`` uses views of the ``natural`` arena that the
-experiments never use: ``smc_ros.studies.vocabulary``).
+``offsets``, ``members``), the Chow-Liu tree (``cl_*``), the training BoWs
+(``training_bows``, for the sampled new-place term) and the category co-occurrence counts
+(``cooc_*``, :mod:`.cooccurrence`, added by :func:`write_cooccurrence`);
+:func:`train_vocabulary` makes one from any images (``smc-ros train-vocabulary`` uses
+views of the ``natural`` arena that the experiments never use:
+``smc_ros.studies.vocabulary``).
 """
 
 from dataclasses import dataclass
@@ -70,17 +72,35 @@ class AppearanceExtractor:
 @dataclass
 class VocabularyFile:
     """What a learner needs of a vocabulary file: its ``words``, the Chow-Liu ``tree``
-    (None if the file has none) and the training BoWs (None if absent); no detector."""
+    (None if the file has none), the training BoWs (None if absent) and the category
+    co-occurrence counts (None if absent); no detector."""
 
     words: np.ndarray
     tree: object
     training_bows: object
+    cooccurrence: object = None
 
     @classmethod
     def load(cls, path) -> 'VocabularyFile':
         data = bow.load_vocabulary(path)
         return cls(data['words'], ChowLiuTree.from_arrays(data) if 'cl_parent' in data
-                   else None, data.get('training_bows'))
+                   else None, data.get('training_bows'), load_cooccurrence(path, data))
+
+
+def load_cooccurrence(path, data):
+    """The file's :class:`~smc_ros.perception.cooccurrence.Cooccurrence`, None if it has
+    none; a clear error if its counts do not fit its words."""
+    from .cooccurrence import Cooccurrence
+    if 'cooc_totals' not in data:
+        return None
+    try:
+        cooc = Cooccurrence.from_arrays(data)
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f'{path}: {exc}') from None
+    if cooc.vocabulary_size != len(data['words']):
+        raise ValueError(f'{path}: co-occurrence counts for {cooc.vocabulary_size} words, '
+                         f'the vocabulary has {len(data["words"])}')
+    return cooc
 
 
 class AppearancePerception:
@@ -97,6 +117,7 @@ class AppearancePerception:
                                           data['members'], config.nprobe)
         self.tree = ChowLiuTree.from_arrays(data) if 'cl_parent' in data else None
         self.training_bows = data.get('training_bows')
+        self.cooccurrence = load_cooccurrence(vocabulary_path, data)
         self.extractor = AppearanceExtractor(config)
 
     @property
@@ -149,3 +170,25 @@ def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
                         members=index.members, training_bows=bows, **tree.arrays())
     return {'images': len(descs), 'descriptors': int(len(all_desc)), 'words': n_words,
             'mean_words_per_image': float(bows.sum(1).mean())}
+
+
+def write_cooccurrence(path, cooccurrence) -> None:
+    """Put ``cooccurrence``'s counts into the vocabulary file at ``path`` (replacing any it
+    had), atomically: the file is whole before and after."""
+    import os
+    import tempfile
+    data = bow.load_vocabulary(path)
+    if cooccurrence.vocabulary_size != len(data['words']):
+        raise ValueError(f'{path}: co-occurrence counts for {cooccurrence.vocabulary_size} '
+                         f'words, the vocabulary has {len(data["words"])}')
+    data = {k: v for k, v in data.items() if not k.startswith('cooc_')}
+    data.update(cooccurrence.arrays())
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix='.npz')
+    try:
+        with os.fdopen(fd, 'wb') as f:
+            np.savez(f, **data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise

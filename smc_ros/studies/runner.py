@@ -243,7 +243,15 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             print(f'training a vocabulary into {vocabulary} (smc-ros train-vocabulary)',
                   file=sys.stderr)
             # 300 views at the camera's size: ~5,000 descriptors for 500 words
-            train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena)
+            train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena,
+                             cooccurrence_runs=100)
+    if study_name.startswith(('ch6', 'ch7')) and cfg.similarity == 'cooccurrence' and \
+            cfg.t_i < 1.0:
+        from ..perception.appearance import VocabularyFile
+        if not vocabulary or VocabularyFile.load(vocabulary).cooccurrence is None:
+            raise ValueError(f'learner.similarity cooccurrence: the vocabulary {vocabulary} '
+                             f'has no co-occurrence counts (smc-ros train-cooccurrence '
+                             f'--vocabulary FILE adds them)')
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
                 os.path.abspath(pretrained) if pretrained else '',
                 os.path.abspath(vocabulary) if vocabulary else '')

@@ -38,10 +38,64 @@ def training_views(n_images, width=None, height=None, arena='natural'):
 
 
 def train_from_arena(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
-                     progress=None, width=None, height=None, arena='natural') -> dict:
-    """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``."""
-    return train_vocabulary(out_path, training_views(n_images, width, height, arena),
-                            n_words, config, progress)
+                     progress=None, width=None, height=None, arena='natural',
+                     cooccurrence_runs=0) -> dict:
+    """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``; with
+    ``cooccurrence_runs``, add the category co-occurrence counts of that many short drives
+    (:func:`cooccurrence_from_arena`)."""
+    summary = train_vocabulary(out_path, training_views(n_images, width, height, arena),
+                               n_words, config, progress)
+    if cooccurrence_runs:
+        summary['cooccurrence'] = cooccurrence_from_arena(
+            out_path, cooccurrence_runs, width=width, height=height, arena=arena)
+    return summary
+
+
+COOCCURRENCE_SEED_OFFSET = 30_000_000   # drives neither the studies nor training use
+# the learner's own motions (docs/algorithms.md section 2): rotate left, right, forward
+COOCCURRENCE_MOTIONS = ((0.0, 0.4), (0.0, -0.4), (0.15, 0.0))
+
+
+def cooccurrence_from_arena(vocabulary_path, n_runs=50, frames=20, width=None, height=None,
+                            arena='natural', progress=None) -> dict:
+    """Count which words the same feature falls into from one frame to the next
+    (``smc_ros.perception.cooccurrence``) over ``n_runs`` drives of ``frames`` frames in
+    ``arena``, each from a random pose under one of the learner's motions held (rotating
+    either way, forward), at the world's control rate; write the counts into the
+    vocabulary file. Returns a summary."""
+    import numpy as np
+
+    from smc_ros.perception.appearance import AppearancePerception, write_cooccurrence
+    from smc_ros.perception.cooccurrence import Cooccurrence
+    from smc_sim import PioneerWorld, WorldConfig
+    if n_runs < 1 or frames < 2:
+        raise ValueError(f'need at least one drive of two frames, got {n_runs} of {frames}')
+    if width is None or height is None:
+        width, height = camera_size()
+    perception = AppearancePerception(vocabulary_path)
+    cooc = Cooccurrence(perception.vocabulary_size)
+    world = PioneerWorld(WorldConfig(arena=arena, image_width=width, image_height=height))
+    try:
+        for k in range(n_runs):
+            obs, _ = world.reset(seed=COOCCURRENCE_SEED_OFFSET + k)
+            motion = COOCCURRENCE_MOTIONS[k % len(COOCCURRENCE_MOTIONS)]
+            views = [perception.observe(obs['image'])]
+            for _ in range(frames - 1):
+                obs, *_ = world.step(motion)
+                views.append(perception.observe(obs['image']))
+            cooc.observe_sequence(views)
+            if progress:
+                progress(1)
+    finally:
+        world.close()
+    write_cooccurrence(vocabulary_path, cooc)
+    pairs, sim = cooc.similarity()
+    tracked = int(cooc.totals.sum() - cooc.counts.sum())   # each pair once
+    return {'drives': n_runs, 'frame_pairs': cooc.frames, 'tracked_features': tracked,
+            'changed_word': float(cooc.counts.sum() / max(tracked, 1)),
+            'word_pairs_3_or_more': int(len(pairs)),
+            'similarity_quartiles': ([float(q) for q in np.quantile(sim, [0.25, 0.5, 0.75])]
+                                     if len(sim) else [])}
 
 
 DIAGNOSTIC_SEED_OFFSET = 20_000_000   # views neither the studies nor training use
