@@ -67,7 +67,8 @@ def regenerate(run_dir) -> dict:
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
-                'start_distance', 'scene', 'wall_s', 'learner', 'merged_from'):
+                'start_distance', 'scene', 'wall_s', 'vocabulary', 'learner',
+                'merged_from'):
         if key in old:
             summary[key] = old[key]
     with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
@@ -126,6 +127,12 @@ def merge(out_dir, sources) -> dict:
             if this != that and None not in (this, that):
                 raise ReportError(f'{d} was run with {key} {this}, {sources[0]} with '
                                   f'{that}: their times do not compare')
+        words = (old.get('vocabulary') or {}).get('words'), \
+            (first.get('vocabulary') or {}).get('words')
+        if None not in words and words[0] != words[1]:    # unrecorded before 2026-12-18
+            raise ReportError(f'{d} quantised with the vocabulary {words[0]}, {sources[0]} '
+                              f'with {words[1]}: their states are words of different '
+                              f'vocabularies')
         got = [r for r in _rows(os.path.join(d, 'runs.csv'))
                if wanted is None or r.policy in wanted]
         missing = sorted((wanted or set()) - {r.policy for r in got})
@@ -166,6 +173,8 @@ def merge(out_dir, sources) -> dict:
     head['start'] = first.get('start', 'random')
     head['start_distance'] = first.get('start_distance', [0.8, 1.4])
     head['scene'] = first.get('scene', 'random')
+    if first.get('vocabulary'):
+        head['vocabulary'] = first['vocabulary']
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(head, f, indent=2)
     return regenerate(out_dir)

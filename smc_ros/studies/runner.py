@@ -36,6 +36,7 @@ import os
 import pickle
 import sys
 import time
+from typing import Optional
 
 from .protocol import (
     DEEP_POLICIES,
@@ -286,4 +287,18 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     results = [r if r is not None else next(fresh) for r in results]
     return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,
                        path='ros' if ros else 'fast', learner=None if ros else cfg,
-                       resumed=len(kept))
+                       resumed=len(kept), vocabulary=describe_vocabulary(vocabulary))
+
+
+def describe_vocabulary(path) -> Optional[dict]:
+    """What a summary records of the vocabulary a study's learners quantised with: its file,
+    its words' digest (the one a model file is bound to) and how many frame pairs its
+    co-occurrence counts came from (None: it has none)."""
+    if not path:
+        return None
+    from ..models.appearance_states import vocabulary_fingerprint
+    from ..perception.appearance import VocabularyFile
+    v = VocabularyFile.load(path)
+    return {'file': os.path.abspath(path), 'words': vocabulary_fingerprint(v.words),
+            'cooccurrence_frame_pairs': None if v.cooccurrence is None
+            else v.cooccurrence.frames}

@@ -243,6 +243,11 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')
     assert 'reached_last5_at_least_0.70' in summary['criteria']
     assert 'reached_last5_at_least_0.70' in summary['criteria']['categories']
+    from smc_ros.models.appearance_states import vocabulary_fingerprint
+    from smc_ros.perception.appearance import VocabularyFile
+    assert summary['vocabulary'] == {   # which words the states are made of
+        'file': vocabulary, 'words': vocabulary_fingerprint(VocabularyFile.load(vocabulary).words),
+        'cooccurrence_frame_pairs': None}
     assert (out / 'traversals_smdp_run2.png').stat().st_size > 5_000
     # reading B has a component per word seen: the graphs drawn are the 8 likeliest only
     with open(out / 'components.csv') as f:
@@ -636,6 +641,12 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     for key in ('start', 'start_distance', 'scene'):
         summary.pop(key)
     (older / 'summary.json').write_text(json.dumps(summary))
+    for name, source, words in (('voc_a', 'seed0', '64x32:aaaa'), ('voc_b', 'seed1',
+                                                                   '64x32:bbbb')):
+        shutil.copytree(tmp_path / source, tmp_path / name)   # as if of two vocabularies
+        summary = json.loads((tmp_path / name / 'summary.json').read_text())
+        summary['vocabulary'] = {'words': words}
+        (tmp_path / name / 'summary.json').write_text(json.dumps(summary))
     run_study('ch4-study1', 1, str(tmp_path / 'close'),
               StudyConfig(runs=3, time_limit=4.0, start='marker_ahead',
                           start_distance=(0.5, 0.6)), first_seed=4, policies=['random'])
@@ -649,6 +660,8 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                           ([tmp_path / 'ahead', tmp_path / 'close'], 'start_distance'),
                           ([tmp_path / 'close', tmp_path / 'older'], 'start random'),
                           ([tmp_path / 'fixed', tmp_path / 'older'], 'scene'),
+                          ([tmp_path / 'voc_a', tmp_path / 'voc_b'],
+                           'different vocabularies'),
                           ([tmp_path / 'seed0'], 'at least two'),
                           ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
         res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
