@@ -100,6 +100,14 @@ def test_counts_live_in_the_vocabulary_file_and_a_learner_without_them_is_refuse
     with pytest.raises(ValueError, match='for 9 words'):
         write_cooccurrence(path, Cooccurrence(9))
     assert category_similarity(1.0, 'cooccurrence') is None  # T_I = 1: the same word only
+    # a file whose counts do not fit its words, or are broken, is refused by name
+    data = bow.load_vocabulary(path)
+    for key, value in (('cooc_totals', np.zeros(9, np.int64)),
+                       ('cooc_counts', np.array([-4]))):
+        broken = str(tmp_path / f'broken_{key}.npz')
+        bow.save_vocabulary(broken, **{**data, key: value})
+        with pytest.raises(ValueError, match='broken_'):
+            VocabularyFile.load(broken)
 
 
 def test_a_study_asking_for_cooccurrence_of_a_vocabulary_without_it_is_refused_up_front(
