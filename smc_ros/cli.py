@@ -371,6 +371,7 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
+    from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
                     help='short drives whose tracked features give the category '
                     f'co-occurrence counts ({COOCCURRENCE_DRIVES}; 0: none)')
@@ -397,9 +398,6 @@ def train_vocabulary(argv) -> int:
     return 0
 
 
-COOCCURRENCE_DRIVES = 100
-
-
 def _cooccurrence(ap, vocabulary, drives, frames, width, height, arena) -> dict:
     from tqdm import tqdm
 
@@ -415,6 +413,8 @@ def _cooccurrence(ap, vocabulary, drives, frames, width, height, arena) -> dict:
 def train_cooccurrence(argv) -> int:
     import argparse
     import json
+
+    from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap = argparse.ArgumentParser(
         prog='smc-ros train-cooccurrence',
         description='count which vocabulary words one tracked feature falls into from frame '

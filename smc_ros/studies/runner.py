@@ -240,12 +240,12 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     if study_name.startswith(('ch6', 'ch7')) and not vocabulary:
         vocabulary = os.path.join(out_dir, 'vocabulary.npz')
         if not os.path.exists(vocabulary):        # views of the arena no study run uses
-            from .vocabulary import train_from_arena
+            from .vocabulary import COOCCURRENCE_DRIVES, train_from_arena
             print(f'training a vocabulary into {vocabulary} (smc-ros train-vocabulary)',
                   file=sys.stderr)
             # 300 views at the camera's size: ~5,000 descriptors for 500 words
             train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena,
-                             cooccurrence_runs=100)
+                             cooccurrence_drives=COOCCURRENCE_DRIVES)
     if study_name.startswith(('ch6', 'ch7')) and cfg.similarity == 'cooccurrence' and \
             cfg.t_i < 1.0:
         from ..perception.appearance import VocabularyFile

@@ -39,28 +39,36 @@ def training_views(n_images, width=None, height=None, arena='natural'):
 
 def train_from_arena(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
                      progress=None, width=None, height=None, arena='natural',
-                     cooccurrence_runs=0) -> dict:
+                     cooccurrence_drives=0) -> dict:
     """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``; with
-    ``cooccurrence_runs``, add the category co-occurrence counts of that many short drives
+    ``cooccurrence_drives``, add the category co-occurrence counts of that many short drives
     (:func:`cooccurrence_from_arena`)."""
     summary = train_vocabulary(out_path, training_views(n_images, width, height, arena),
                                n_words, config, progress)
-    if cooccurrence_runs:
+    if cooccurrence_drives:
         summary['cooccurrence'] = cooccurrence_from_arena(
-            out_path, cooccurrence_runs, width=width, height=height, arena=arena)
+            out_path, cooccurrence_drives, width=width, height=height, arena=arena)
     return summary
 
 
 COOCCURRENCE_SEED_OFFSET = 30_000_000   # drives neither the studies nor training use
-# the learner's own motions (docs/algorithms.md section 2): rotate left, right, forward
-COOCCURRENCE_MOTIONS = ((0.0, 0.4), (0.0, -0.4), (0.15, 0.0))
+COOCCURRENCE_DRIVES = 100                # what train-vocabulary and the studies count
+# the default primitives a drive holds, in turn (backward sees what forward saw, reversed)
+COOCCURRENCE_PRIMITIVES = ('rotate_left', 'rotate_right', 'forward')
 
 
-def cooccurrence_from_arena(vocabulary_path, n_runs=50, frames=20, width=None, height=None,
-                            arena='natural', progress=None) -> dict:
+def cooccurrence_motions() -> list:
+    """(v, omega) of :data:`COOCCURRENCE_PRIMITIVES`, from the default configuration."""
+    from smc_ros.models.exploration import default_primitives
+    by_name = {p.name: (p.v, p.omega) for p in default_primitives()}
+    return [by_name[n] for n in COOCCURRENCE_PRIMITIVES]
+
+
+def cooccurrence_from_arena(vocabulary_path, n_drives=COOCCURRENCE_DRIVES, frames=20,
+                            width=None, height=None, arena='natural', progress=None) -> dict:
     """Count which words the same feature falls into from one frame to the next
-    (``smc_ros.perception.cooccurrence``) over ``n_runs`` drives of ``frames`` frames in
-    ``arena``, each from a random pose under one of the learner's motions held (rotating
+    (``smc_ros.perception.cooccurrence``) over ``n_drives`` drives of ``frames`` frames in
+    ``arena``, each from a random pose with one of the learner's primitives held (rotating
     either way, forward), at the world's control rate; write the counts into the
     vocabulary file. Returns a summary."""
     import numpy as np
@@ -68,17 +76,18 @@ def cooccurrence_from_arena(vocabulary_path, n_runs=50, frames=20, width=None, h
     from smc_ros.perception.appearance import AppearancePerception, write_cooccurrence
     from smc_ros.perception.cooccurrence import Cooccurrence
     from smc_sim import PioneerWorld, WorldConfig
-    if n_runs < 1 or frames < 2:
-        raise ValueError(f'need at least one drive of two frames, got {n_runs} of {frames}')
+    if n_drives < 1 or frames < 2:
+        raise ValueError(f'need at least one drive of two frames, got {n_drives} of {frames}')
+    motions = cooccurrence_motions()
     if width is None or height is None:
         width, height = camera_size()
     perception = AppearancePerception(vocabulary_path)
     cooc = Cooccurrence(perception.vocabulary_size)
     world = PioneerWorld(WorldConfig(arena=arena, image_width=width, image_height=height))
     try:
-        for k in range(n_runs):
+        for k in range(n_drives):
             obs, _ = world.reset(seed=COOCCURRENCE_SEED_OFFSET + k)
-            motion = COOCCURRENCE_MOTIONS[k % len(COOCCURRENCE_MOTIONS)]
+            motion = motions[k % len(motions)]
             views = [perception.observe(obs['image'])]
             for _ in range(frames - 1):
                 obs, *_ = world.step(motion)
@@ -91,7 +100,7 @@ def cooccurrence_from_arena(vocabulary_path, n_runs=50, frames=20, width=None, h
     write_cooccurrence(vocabulary_path, cooc)
     pairs, sim = cooc.similarity()
     tracked = int(cooc.totals.sum() - cooc.counts.sum())   # each pair once
-    return {'drives': n_runs, 'frame_pairs': cooc.frames, 'tracked_features': tracked,
+    return {'drives': n_drives, 'frame_pairs': cooc.frames, 'tracked_features': tracked,
             'changed_word': float(cooc.counts.sum() / max(tracked, 1)),
             'word_pairs_3_or_more': int(len(pairs)),
             'similarity_quartiles': ([float(q) for q in np.quantile(sim, [0.25, 0.5, 0.75])]
