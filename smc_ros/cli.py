@@ -354,6 +354,18 @@ def natural_arenas() -> tuple:
     return tuple(a for a in ARENAS if a.startswith('natural'))
 
 
+def _camera_size_args(ap):
+    ap.add_argument('--width', type=int, default=None,
+                    help="view width (default: the simulated camera's, 160)")
+    ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
+
+
+def _check_camera_size(ap, args):
+    if (args.width is None) != (args.height is None) or \
+            (args.width is not None and min(args.width, args.height) < 16):
+        ap.error('give --width and --height together, each at least 16')
+
+
 def train_vocabulary(argv) -> int:
     import argparse
     import json
@@ -366,9 +378,7 @@ def train_vocabulary(argv) -> int:
     ap.add_argument('--out', required=True, help='output file (.npz)')
     ap.add_argument('--images', type=int, default=100, help='arena poses (2 views each)')
     ap.add_argument('--words', type=int, default=1000, help='vocabulary size')
-    ap.add_argument('--width', type=int, default=None,
-                    help="view width (default: the simulated camera's, 160)")
-    ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
+    _camera_size_args(ap)
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
     from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
@@ -378,9 +388,7 @@ def train_vocabulary(argv) -> int:
     args = ap.parse_args(argv)
     if args.images < 1 or args.words < 2 or args.cooccurrence_drives < 0:
         ap.error('need --images >= 1, --words >= 2 and --cooccurrence-drives >= 0')
-    if (args.width is None) != (args.height is None) or \
-            (args.width is not None and min(args.width, args.height) < 16):
-        ap.error('give --width and --height together, each at least 16')
+    _check_camera_size(ap, args)
     try:                    # the output's folder made (or refused) before the views are drawn
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     except OSError as exc:
@@ -426,14 +434,13 @@ def train_cooccurrence(argv) -> int:
                     help=f'drives, each one motion held from a random pose '
                     f'({COOCCURRENCE_DRIVES})')
     ap.add_argument('--frames', type=int, default=20, help='frames a drive (20)')
-    ap.add_argument('--width', type=int, default=None,
-                    help="view width (default: the simulated camera's, 160)")
-    ap.add_argument('--height', type=int, default=None, help='view height (default 120)')
+    _camera_size_args(ap)
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena to drive in (natural)')
     args = ap.parse_args(argv)
     if args.drives < 1 or args.frames < 2:
         ap.error('need --drives >= 1 and --frames >= 2')
+    _check_camera_size(ap, args)
     if not os.path.isfile(args.vocabulary):
         ap.error(f'no vocabulary file {args.vocabulary} (smc-ros train-vocabulary)')
     out = _cooccurrence(ap, args.vocabulary, args.drives, args.frames, args.width,
