@@ -38,8 +38,11 @@ def test_word_purity_labels_every_feature_with_the_body_under_it(vocabulary, cap
 def test_train_vocabulary_makes_the_folder_it_writes_into(tmp_path, capsys):
     from smc_ros.cli import main
     out = tmp_path / 'not' / 'yet' / 'vocabulary.npz'
-    assert main(['train-vocabulary', '--out', str(out), '--images', '3', '--words', '8']) == 0
+    assert main(['train-vocabulary', '--out', str(out), '--images', '3', '--words', '8',
+                 '--cooccurrence-drives', '2']) == 0
     assert out.stat().st_size > 1000
+    from smc_ros.perception.appearance import VocabularyFile
+    assert VocabularyFile.load(str(out)).cooccurrence.frames == 2 * 19   # counted too
     (tmp_path / 'file').write_text('')
     with pytest.raises(SystemExit):          # refused before any view is drawn
         main(['train-vocabulary', '--out', str(tmp_path / 'file' / 'v.npz')])
