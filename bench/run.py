@@ -501,14 +501,18 @@ def bench_states():
     from dataclasses import replace
     import tempfile
 
-    from smc_ros.models.appearance_states import AppearanceGraph, AppearanceStateConfig
+    from smc_ros.models.appearance_states import (
+        AppearanceGraph,
+        AppearanceStateConfig,
+        CategorySimilarity,
+    )
     from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator
     from smc_ros.perception import fabmap as fm
     from smc_ros.perception.appearance import AppearancePerception
     from smc_ros.studies.vocabulary import train_from_arena
     with tempfile.TemporaryDirectory() as tmp:
         path = f'{tmp}/vocab.npz'
-        train_from_arena(path, n_images=60, n_words=500)
+        train_from_arena(path, n_images=60, n_words=500, cooccurrence_drives=30)
         perc = AppearancePerception(path)
     frames = natural_frames(perc, 700)
     build, probe = frames[:600], frames[600:]
@@ -541,6 +545,12 @@ def bench_states():
     t_match = min(match() for _ in range(3))
     row(f'appearance states: match a frame against {n_states}', t_match * 1e3, 'ms',
         'perceiving it', t_match / t_perceive)
+    # the same states, categories matched through the co-occurrence similarity at T_I 0.1
+    # (each word matches its partners too: more candidate features a frame)
+    g.similarity = CategorySimilarity.from_cooccurrence(perc.cooccurrence, 0.1)
+    t_cooc = min(match() for _ in range(3))
+    row(f'appearance states: match against {n_states}, co-occurrence I (T_I 0.1)',
+        t_cooc * 1e3, 'ms', 'the same word only', t_cooc / t_match)
 
     # Ch.7: 500 states seen several times each (continuous generators), belief spread
     def estimator(c):
