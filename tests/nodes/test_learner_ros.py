@@ -183,6 +183,35 @@ def test_the_appearance_learner_learns_on_smc_words(start_node, probe):
     assert int(f['states']) == 3 and int(f['epochs']) >= 10
 
 
+def test_the_learner_node_takes_the_cooccurrence_similarity_from_its_vocabulary_file(
+        start_node, probe, tmp_path):
+    """learner.similarity: cooccurrence on a vocabulary without counts: the node says what
+    to run and exits 2 before driving; with the counts written it runs on smc/words."""
+    import numpy as np
+    from sensor_msgs.msg import PointCloud2
+
+    from smc_msg_bridge import qos
+    from smc_ros.perception import bag_of_words as bow
+    from smc_ros.perception.appearance import write_cooccurrence
+    from smc_ros.perception.cooccurrence import Cooccurrence
+    vocabulary = str(tmp_path / 'vocabulary.npz')
+    bow.save_vocabulary(vocabulary, np.random.default_rng(0).integers(0, 256, (50, 32),
+                                                                      dtype=np.uint8))
+    args = ('-p', 'learner_node:learner.model:=categories', '-p',
+            'learner_node:learner.t_i:=0.1', '-p', 'learner_node:learner.similarity:='
+            'cooccurrence', '-p', f'learner_node:vocabulary:={vocabulary}')
+    refused = start_node('smc_ros.nodes.learner_node', *args, name='refused')
+    assert refused.proc.wait(60) == 2
+    assert 'smc-ros train-cooccurrence' in refused.log() and 'Traceback' not in refused.log()
+    counts = Cooccurrence(50)
+    counts.add([3] * 5, [7] * 5)
+    write_cooccurrence(vocabulary, counts)
+    words = probe.create_publisher(PointCloud2, 'smc/words', qos.SENSOR_PUB)
+    running = start_node('smc_ros.nodes.learner_node', *args, name='running')
+    probe.spin_until(lambda: words.get_subscription_count() > 0, 30, 'the learner on smc/words')
+    assert running.proc.poll() is None, running.log()[-2000:]
+
+
 @pytest.mark.parametrize('model', ['appearance', 'categories', 'posmdp'])
 def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node, probe,
                                                                      tmp_path, model):
