@@ -97,10 +97,14 @@ def load_cooccurrence(path, data):
         cooc = Cooccurrence.from_arrays(data)
     except (KeyError, ValueError) as exc:
         raise ValueError(f'{path}: {exc}') from None
-    if cooc.vocabulary_size != len(data['words']):
-        raise ValueError(f'{path}: co-occurrence counts for {cooc.vocabulary_size} words, '
-                         f'the vocabulary has {len(data["words"])}')
+    _check_fits(path, cooc, data['words'])
     return cooc
+
+
+def _check_fits(path, cooccurrence, words):
+    if cooccurrence.vocabulary_size != len(words):
+        raise ValueError(f'{path}: co-occurrence counts for {cooccurrence.vocabulary_size} '
+                         f'words, the vocabulary has {len(words)}')
 
 
 class AppearancePerception:
@@ -178,9 +182,7 @@ def write_cooccurrence(path, cooccurrence) -> None:
     import os
     import tempfile
     data = bow.load_vocabulary(path)
-    if cooccurrence.vocabulary_size != len(data['words']):
-        raise ValueError(f'{path}: co-occurrence counts for {cooccurrence.vocabulary_size} '
-                         f'words, the vocabulary has {len(data["words"])}')
+    _check_fits(path, cooccurrence, data['words'])
     data = {k: v for k, v in data.items() if not k.startswith('cooc_')}
     data.update(cooccurrence.arrays())
     folder = os.path.dirname(os.path.abspath(path))

@@ -246,13 +246,12 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             # 300 views at the camera's size: ~5,000 descriptors for 500 words
             train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena,
                              cooccurrence_drives=COOCCURRENCE_DRIVES)
+    described = describe_vocabulary(vocabulary)      # a broken file refused before any job
     if study_name.startswith(('ch6', 'ch7')) and cfg.similarity == 'cooccurrence' and \
-            cfg.t_i < 1.0:
-        from ..perception.appearance import VocabularyFile
-        if not vocabulary or VocabularyFile.load(vocabulary).cooccurrence is None:
-            raise ValueError(f'learner.similarity cooccurrence: the vocabulary {vocabulary} '
-                             f'has no co-occurrence counts (smc-ros train-cooccurrence '
-                             f'--vocabulary FILE adds them)')
+            cfg.t_i < 1.0 and (described or {}).get('cooccurrence_frame_pairs') is None:
+        raise ValueError(f'learner.similarity cooccurrence: the vocabulary {vocabulary} '
+                         f'has no co-occurrence counts (smc-ros train-cooccurrence '
+                         f'--vocabulary FILE adds them)')
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
                 os.path.abspath(pretrained) if pretrained else '',
                 os.path.abspath(vocabulary) if vocabulary else '')
@@ -287,7 +286,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     results = [r if r is not None else next(fresh) for r in results]
     return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,
                        path='ros' if ros else 'fast', learner=None if ros else cfg,
-                       resumed=len(kept), vocabulary=describe_vocabulary(vocabulary))
+                       resumed=len(kept), vocabulary=described)
 
 
 def describe_vocabulary(path) -> Optional[dict]:
