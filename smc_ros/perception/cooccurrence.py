@@ -44,7 +44,10 @@ def _common_shift(pa: np.ndarray, pb: np.ndarray, search: float, cell: float):
     """The displacement most feature pairs share: every pair's displacement shorter than
     ``search`` votes for its cell of side ``cell``; the cell with the most votes in it and
     its eight neighbours wins, and the shift is the median of those votes. None if no pair
-    is that close."""
+    is that close. Features at one place vote once: MSER regions whose box spans the image
+    put several keypoints at its centre in every frame, whatever the motion, and their
+    pairs alone would outvote the features that moved."""
+    pa, pb = np.unique(pa, axis=0), np.unique(pb, axis=0)
     d = (pb[None, :, :] - pa[:, None, :]).reshape(-1, 2)
     d = d[np.hypot(d[:, 0], d[:, 1]) < search]
     if not len(d):

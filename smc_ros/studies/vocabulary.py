@@ -84,24 +84,35 @@ def cooccurrence_from_arena(vocabulary_path, n_drives=COOCCURRENCE_DRIVES, frame
     perception = AppearancePerception(vocabulary_path)
     cooc = Cooccurrence(perception.vocabulary_size)
     world = PioneerWorld(WorldConfig(arena=arena, image_width=width, image_height=height))
+
+    def tracked_and_changed():
+        changed = int(cooc.counts.sum())
+        return int(cooc.totals.sum()) - changed, changed     # a changed pair counts twice
+    by_primitive = {n: [0, 0] for n in COOCCURRENCE_PRIMITIVES}
     try:
         for k in range(n_drives):
             obs, _ = world.reset(seed=COOCCURRENCE_SEED_OFFSET + k)
-            motion = motions[k % len(motions)]
+            name = COOCCURRENCE_PRIMITIVES[k % len(motions)]
+            before = tracked_and_changed()
             views = [perception.observe(obs['image'])]
             for _ in range(frames - 1):
-                obs, *_ = world.step(motion)
+                obs, *_ = world.step(motions[k % len(motions)])
                 views.append(perception.observe(obs['image']))
             cooc.observe_sequence(views)
+            after = tracked_and_changed()
+            by_primitive[name][0] += after[0] - before[0]
+            by_primitive[name][1] += after[1] - before[1]
             if progress:
                 progress(1)
     finally:
         world.close()
     write_cooccurrence(vocabulary_path, cooc)
     pairs, sim = cooc.similarity()
-    tracked = int(cooc.totals.sum() - cooc.counts.sum())   # each pair once
+    tracked, changed = tracked_and_changed()
     return {'drives': n_drives, 'frame_pairs': cooc.frames, 'tracked_features': tracked,
-            'changed_word': float(cooc.counts.sum() / max(tracked, 1)),
+            'changed_word': float(changed / max(tracked, 1)),
+            'changed_word_by_primitive': {n: round(c / max(t, 1), 4)
+                                          for n, (t, c) in by_primitive.items()},
             'word_pairs_3_or_more': int(len(pairs)),
             'similarity_quartiles': ([float(q) for q in np.quantile(sim, [0.25, 0.5, 0.75])]
                                      if len(sim) else [])}

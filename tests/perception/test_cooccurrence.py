@@ -144,6 +144,34 @@ def test_words_one_feature_flips_between_are_one_category_for_the_learners(tmp_p
         assert set(agent._seen(frame([5, 4], [[0.4, 0.6], [0.8, 0.2]]))) == {'word3', 'word4'}
 
 
+def test_on_real_views_the_tracker_finds_a_known_shift_and_the_shift_alone_flips_words(
+        tmp_path):
+    """The check docs/studies.md reports over 40 views: two crops of one rendered image,
+    4 pixels apart (no new viewpoint, nothing rendered anew), perceived apart."""
+    from smc_ros.perception.appearance import AppearancePerception
+    from smc_ros.perception.cooccurrence import _common_shift, _positions
+    from smc_ros.studies.vocabulary import train_from_arena
+    from smc_sim import PioneerWorld, WorldConfig
+    path = str(tmp_path / 'vocabulary.npz')
+    train_from_arena(path, n_images=10, n_words=100)
+    perception = AppearancePerception(path)
+    world = PioneerWorld(WorldConfig(arena='natural'))
+    shifts, tracked, changed = [], 0, 0
+    try:
+        for k in range(5):
+            image = world.reset(seed=30_000_500 + k)[0]['image']
+            a = perception.observe(np.ascontiguousarray(image[:, 4:160]))
+            b = perception.observe(np.ascontiguousarray(image[:, 0:156]))
+            shifts.append(_common_shift(_positions(a), _positions(b), 0.15, 0.02)[0] * 156)
+            ta, tb = track(a, b)
+            tracked += len(ta)
+            changed += int((ta != tb).sum())
+    finally:
+        world.close()
+    assert np.median(shifts) == pytest.approx(4.0, abs=0.5)   # pixels, as cropped
+    assert tracked >= 20 and 0 < changed < tracked / 2
+
+
 @pytest.mark.timeout(300)
 def test_train_cooccurrence_counts_the_arenas_drives_into_the_vocabulary_file(tmp_path):
     from smc_ros.studies.vocabulary import train_from_arena
@@ -158,6 +186,8 @@ def test_train_cooccurrence_counts_the_arenas_drives_into_the_vocabulary_file(tm
     summary = json.loads(out.stdout)
     assert summary['drives'] == 3 and summary['frame_pairs'] == 9
     assert summary['tracked_features'] > 0 and 0.0 <= summary['changed_word'] <= 1.0
+    assert set(summary['changed_word_by_primitive']) == {'rotate_left', 'rotate_right',
+                                                         'forward'}
     after = bow.load_vocabulary(path)
     assert np.array_equal(after['words'], before['words'])
     assert VocabularyFile.load(path).cooccurrence.frames == 9
