@@ -381,6 +381,13 @@ def train_vocabulary(argv) -> int:
     _camera_size_args(ap)
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
+    from smc_ros.perception.appearance import KEYPOINTS, KeypointConfig
+    ap.add_argument('--keypoint', default=KeypointConfig.keypoint, choices=KEYPOINTS,
+                    help="where a region's keypoint goes (recorded in the file; "
+                    f'{KeypointConfig.keypoint})')
+    ap.add_argument('--max-span', type=float, default=KeypointConfig.max_span,
+                    help='drop regions whose box spans more than this fraction of the '
+                    f'image width or height (recorded in the file; {KeypointConfig.max_span})')
     from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
                     help='short drives whose tracked features give the category '
@@ -389,6 +396,10 @@ def train_vocabulary(argv) -> int:
     if args.images < 1 or args.words < 2 or args.cooccurrence_drives < 0:
         ap.error('need --images >= 1, --words >= 2 and --cooccurrence-drives >= 0')
     _check_camera_size(ap, args)
+    try:
+        keypoints = KeypointConfig(args.keypoint, args.max_span)
+    except ValueError as exc:
+        ap.error(f'--max-span: {exc}')
     try:                    # the output's folder made (or refused) before the views are drawn
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     except OSError as exc:
@@ -396,7 +407,8 @@ def train_vocabulary(argv) -> int:
     with tqdm(total=2 * args.images, desc='views', unit='img', file=sys.stderr) as bar:
         try:
             summary = train(args.out, args.images, args.words, progress=bar.update,
-                            width=args.width, height=args.height, arena=args.arena)
+                            width=args.width, height=args.height, arena=args.arena,
+                            keypoints=keypoints)
         except ValueError as exc:
             ap.error(str(exc))
     if args.cooccurrence_drives:

@@ -73,9 +73,12 @@ class PerceptionNode(Node):
         self.frame_ms = 0.0
         what = f'colour components ({self.cfg.hue_bins} hue classes)'
         if self.appearance is not None:
+            kp = self.appearance.keypoints       # the vocabulary's, as its file records
+            span = (f', regions spanning more than {kp.max_span:g} of the image dropped'
+                    if kp.max_span < 1.0 else '')
             what = (f'appearance words ({self.appearance.vocabulary_size} words from '
-                    f'{self.ncfg.vocabulary})' + ('' if self.ncfg.mode == 'appearance'
-                                                  else f' and {what}'))
+                    f'{self.ncfg.vocabulary}, keypoints at the region {kp.keypoint}{span})'
+                    + ('' if self.ncfg.mode == 'appearance' else f' and {what}'))
         self.get_logger().info(f'perceiving {what}; images {qos.describe(image_qos)}')
 
     def _on_image(self, msg: Image):

@@ -1,7 +1,9 @@
 """Appearance features for the natural scenes (thesis Ch.6/7; docs/algorithms.md section 6).
 
 MSER regions on the grey image (OpenCV defaults, as OpenFABMAP's settings) become keypoints
-at their centroids with a size from their area; ORB descriptors are computed there (binary,
+with a size from their area, placed where the vocabulary's :class:`KeypointConfig` says (at
+the region's centroid by default; files made before it existed put them at the centre of the
+region's bounding box, and keep doing so); ORB descriptors are computed there (binary,
 fast; SURF, which the 2011 code used, is non-free in the OpenCV wheels: a recorded
 deviation). Each descriptor is quantised to its nearest vocabulary word by the C matcher
 (through the inverted-file index when the vocabulary has one), giving features (word, u, v)
@@ -10,7 +12,8 @@ with normalised image positions, and the image's bag of words for FAB-MAP.
 A vocabulary file (``.npz``, no pickle) holds ``words``, optionally the index (``coarse``,
 ``offsets``, ``members``), the Chow-Liu tree (``cl_*``), the training BoWs
 (``training_bows``, for the sampled new-place term) and the category co-occurrence counts
-(``cooc_*``, :mod:`.cooccurrence`, added by :func:`write_cooccurrence`);
+(``cooc_*``, :mod:`.cooccurrence`, added by :func:`write_cooccurrence`) and the keypoint
+placement it was trained with (``kp_*``, :class:`KeypointConfig`);
 :func:`train_vocabulary` makes one from any images (``smc-ros train-vocabulary`` uses
 views of the ``natural`` arena that the experiments never use:
 ``smc_ros.studies.vocabulary``).
@@ -41,9 +44,54 @@ class AppearanceConfig:
         validate_fields(self)
 
 
+KEYPOINTS = ('centroid', 'box_centre')
+
+
+@dataclass(frozen=True)
+class KeypointConfig:
+    """Where a region's keypoint goes, and which regions are too big to be features.
+
+    A property of the vocabulary, not of the perception node: words trained on descriptors
+    at one placement quantise descriptors at another poorly, so the file records the
+    placement it was trained with and :class:`AppearancePerception` uses it.
+
+    ``box_centre`` was the only placement before this class existed; it puts the keypoint of
+    every region whose bounding box spans the image (the floor, a wall) at the image centre
+    whatever is in view, a feature that never moves (docs/studies.md, "Keypoints at the image
+    centre"). ``centroid`` puts it at the mean of the region's pixels. ``max_span`` drops
+    regions whose box covers more than that fraction of the image's width or height
+    (1.0 keeps all)."""
+
+    keypoint: str = spec('centroid', "where a region's keypoint goes", choices=KEYPOINTS)
+    max_span: float = spec(1.0, 'drop regions whose bounding box spans more than this '
+                           'fraction of the image width or height (1.0 keeps all)', 0.05, 1.0)
+
+    def __post_init__(self):
+        validate_fields(self)
+
+    def arrays(self) -> dict:
+        return {'kp_keypoint': np.array(self.keypoint), 'kp_max_span': np.array(self.max_span)}
+
+    @classmethod
+    def from_arrays(cls, data, path='vocabulary') -> 'KeypointConfig':
+        """The placement a vocabulary file records; :data:`LEGACY_KEYPOINTS` for a file made
+        before files recorded it (all of those used it)."""
+        if 'kp_keypoint' not in data:
+            return LEGACY_KEYPOINTS
+        try:
+            return cls(str(data['kp_keypoint']), float(data['kp_max_span']))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f'{path}: bad keypoint record: {exc}') from None
+
+
+LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0)
+
+
 class AppearanceExtractor:
-    def __init__(self, config: AppearanceConfig = AppearanceConfig()):
+    def __init__(self, config: AppearanceConfig = AppearanceConfig(),
+                 keypoints: KeypointConfig = KeypointConfig()):
         self.cfg = config
+        self.keypoints = keypoints
         self._mser = cv2.MSER_create(delta=config.mser_delta, min_area=config.mser_min_area,
                                      max_area=config.mser_max_area)
         self._orb = cv2.ORB_create(nfeatures=config.max_features)
@@ -54,11 +102,20 @@ class AppearanceExtractor:
             raise ValueError(f'expected an H x W x 3 uint8 RGB image, got {rgb.dtype} '
                              f'{rgb.shape}')
         grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
-        _, boxes = self._mser.detectRegions(grey)
+        regions, boxes = self._mser.detectRegions(grey)
+        height, width = grey.shape
+        max_w, max_h = self.keypoints.max_span * width, self.keypoints.max_span * height
+        centroid = self.keypoints.keypoint == 'centroid'
         kps = []
-        for x, y, w, h in boxes:
+        for points, (x, y, w, h) in zip(regions, boxes):
+            if w > max_w or h > max_h:
+                continue
             size = max(8.0, 2.0 * math.sqrt(w * h / math.pi))
-            kps.append(cv2.KeyPoint(float(x + w / 2.0), float(y + h / 2.0), size))
+            if centroid:
+                cx, cy = points.mean(axis=0)
+            else:
+                cx, cy = x + w / 2.0, y + h / 2.0
+            kps.append(cv2.KeyPoint(float(cx), float(cy), size))
         kps.sort(key=lambda k: -k.size)
         kps = kps[:self.cfg.max_features]
         if not kps:
@@ -79,12 +136,14 @@ class VocabularyFile:
     tree: object
     training_bows: object
     cooccurrence: object = None
+    keypoints: KeypointConfig = LEGACY_KEYPOINTS
 
     @classmethod
     def load(cls, path) -> 'VocabularyFile':
         data = bow.load_vocabulary(path)
         return cls(data['words'], ChowLiuTree.from_arrays(data) if 'cl_parent' in data
-                   else None, data.get('training_bows'), load_cooccurrence(path, data))
+                   else None, data.get('training_bows'), load_cooccurrence(path, data),
+                   KeypointConfig.from_arrays(data, path))
 
 
 def load_cooccurrence(path, data):
@@ -108,7 +167,8 @@ def _check_fits(path, cooccurrence, words):
 
 
 class AppearancePerception:
-    """Image -> AppearanceObservation, with a vocabulary loaded from a file."""
+    """Image -> AppearanceObservation, with a vocabulary loaded from a file (whose keypoint
+    placement, :class:`KeypointConfig`, the extractor takes)."""
 
     def __init__(self, vocabulary_path: str, config: AppearanceConfig = AppearanceConfig()):
         data = bow.load_vocabulary(vocabulary_path)
@@ -122,7 +182,8 @@ class AppearancePerception:
         self.tree = ChowLiuTree.from_arrays(data) if 'cl_parent' in data else None
         self.training_bows = data.get('training_bows')
         self.cooccurrence = load_cooccurrence(vocabulary_path, data)
-        self.extractor = AppearanceExtractor(config)
+        self.keypoints = KeypointConfig.from_arrays(data, vocabulary_path)
+        self.extractor = AppearanceExtractor(config, self.keypoints)
 
     @property
     def vocabulary_size(self) -> int:
@@ -143,13 +204,13 @@ class AppearancePerception:
 
 
 def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
-                     progress=None):
+                     progress=None, keypoints=KeypointConfig()):
     """Describe ``images`` (an iterable of RGB arrays), cluster (k-majority), index, build
     BoWs and the Chow-Liu tree; write everything to ``out_path``. Returns a summary dict.
 
     Where the images come from is the caller's business (the core renders nothing):
     ``smc_ros.studies.vocabulary`` feeds it views of the simulated natural arena."""
-    ex = AppearanceExtractor(config)
+    ex = AppearanceExtractor(config, keypoints)
     descs, per_image = [], []
     for img in images:
         _, d = ex.describe(img)
@@ -171,9 +232,11 @@ def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
             bows[i, index.nearest(d)[0]] = True
     tree = train_chow_liu(bows)
     bow.save_vocabulary(out_path, words, coarse=index.coarse, offsets=index.offsets,
-                        members=index.members, training_bows=bows, **tree.arrays())
+                        members=index.members, training_bows=bows, **tree.arrays(),
+                        **keypoints.arrays())
     return {'images': len(descs), 'descriptors': int(len(all_desc)), 'words': n_words,
-            'mean_words_per_image': float(bows.sum(1).mean())}
+            'mean_words_per_image': float(bows.sum(1).mean()),
+            'keypoint': keypoints.keypoint, 'max_span': keypoints.max_span}
 
 
 def write_cooccurrence(path, cooccurrence) -> None:

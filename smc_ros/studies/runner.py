@@ -291,13 +291,14 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
 
 def describe_vocabulary(path) -> Optional[dict]:
     """What a summary records of the vocabulary a study's learners quantised with: its file,
-    its words' digest (the one a model file is bound to) and how many frame pairs its
-    co-occurrence counts came from (None: it has none)."""
+    its words' digest (the one a model file is bound to), its keypoint placement and how
+    many frame pairs its co-occurrence counts came from (None: it has none)."""
     if not path:
         return None
     from ..models.appearance_states import vocabulary_fingerprint
     from ..perception.appearance import VocabularyFile
     v = VocabularyFile.load(path)
     return {'file': os.path.abspath(path), 'words': vocabulary_fingerprint(v.words),
+            'keypoint': v.keypoints.keypoint, 'max_span': v.keypoints.max_span,
             'cooccurrence_frame_pairs': None if v.cooccurrence is None
             else v.cooccurrence.frames}

@@ -6,7 +6,7 @@ above those the studies use (``1000 * seed + run``), so no study is scored on a 
 vocabulary was trained on.
 """
 
-from smc_ros.perception.appearance import AppearanceConfig, train_vocabulary
+from smc_ros.perception.appearance import AppearanceConfig, KeypointConfig, train_vocabulary
 
 TRAINING_SEED_OFFSET = 10_000_000     # the experiments use world seeds below this
 
@@ -39,12 +39,13 @@ def training_views(n_images, width=None, height=None, arena='natural'):
 
 def train_from_arena(out_path, n_images=100, n_words=1000, config=AppearanceConfig(),
                      progress=None, width=None, height=None, arena='natural',
-                     cooccurrence_drives=0) -> dict:
-    """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``; with
+                     cooccurrence_drives=0, keypoints=KeypointConfig()) -> dict:
+    """Train and write a vocabulary file from ``2 * n_images`` views of ``arena``, its
+    keypoints placed as ``keypoints`` says (recorded in the file); with
     ``cooccurrence_drives``, add the category co-occurrence counts of that many short drives
     (:func:`cooccurrence_from_arena`)."""
     summary = train_vocabulary(out_path, training_views(n_images, width, height, arena),
-                               n_words, config, progress)
+                               n_words, config, progress, keypoints)
     if cooccurrence_drives:
         summary['cooccurrence'] = cooccurrence_from_arena(
             out_path, cooccurrence_drives, width=width, height=height, arena=arena)

@@ -102,3 +102,66 @@ def test_perception_node_publishes_words_and_a_debug_image(start_node, probe, vo
     assert len(obs.words) > 5 and obs.words.max() < 300
     cloud_to_observation(observations[-1])
     assert debug[-1].encoding == 'rgb8' and debug[-1].width == 160
+
+
+def _l_shaped_region():
+    """A grey image with one dark L along its left and bottom edges: an MSER region whose
+    bounding box is the whole image (as the floor or a wall is in the arena's views) and whose
+    pixels' mean is far from the image centre."""
+    img = np.full((120, 160, 3), 200, np.uint8)
+    img[:, :30] = 40
+    img[90:, :] = 40
+    ys, xs = np.nonzero(img[:, :, 0] == 40)
+    return img, (xs.mean(), ys.mean())
+
+
+def _near(kps, point, tol):
+    return [k for k in kps if abs(k.pt[0] - point[0]) < tol and abs(k.pt[1] - point[1]) < tol]
+
+
+def test_a_region_spanning_the_image_gets_its_keypoint_where_its_pixels_are():
+    from smc_ros.perception.appearance import AppearanceExtractor, KeypointConfig
+    img, centroid = _l_shaped_region()
+    old, _ = AppearanceExtractor(keypoints=KeypointConfig('box_centre', 1.0)).describe(img)
+    assert _near(old, (80.0, 60.0), 0.6)          # the box centre: the image centre
+    new, desc = AppearanceExtractor().describe(img)    # the default: the centroid
+    assert KeypointConfig().keypoint == 'centroid' and len(desc) == len(new)
+    assert not _near(new, (80.0, 60.0), 0.6)
+    assert _near(new, centroid, 1.0)
+    dropped, _ = AppearanceExtractor(keypoints=KeypointConfig(max_span=0.9)).describe(img)
+    assert not _near(dropped, centroid, 3.0)      # spans the image: not a feature
+    assert len(dropped) >= 1                       # the bright rest spans 81% of it: kept
+    with pytest.raises(ValueError, match='max_span'):
+        KeypointConfig(max_span=1.5)
+    with pytest.raises(ValueError, match='keypoint'):
+        KeypointConfig('corner')
+
+
+def test_a_vocabulary_file_carries_its_keypoint_placement_to_the_perception(tmp_path):
+    from smc_ros.perception import bag_of_words as bow
+    from smc_ros.perception.appearance import LEGACY_KEYPOINTS, KeypointConfig, VocabularyFile
+    from smc_ros.studies.vocabulary import train_from_arena
+    path = str(tmp_path / 'v.npz')
+    train_from_arena(path, n_images=3, n_words=8, keypoints=KeypointConfig(max_span=0.9))
+    assert VocabularyFile.load(path).keypoints == KeypointConfig('centroid', 0.9)
+    perc = AppearancePerception(path)
+    assert perc.extractor.keypoints == KeypointConfig('centroid', 0.9)
+    img, centroid = _l_shaped_region()
+    assert not [(u, v) for u, v in zip(perc.observe(img).u, perc.observe(img).v)
+                if abs(u * 160 - centroid[0]) < 3 and abs(v * 120 - centroid[1]) < 3]
+    data = bow.load_vocabulary(path)              # a file from before the record existed
+    old = {k: v for k, v in data.items() if not k.startswith('kp_')}
+    bow.save_vocabulary(str(tmp_path / 'old.npz'), **old)
+    assert AppearancePerception(str(tmp_path / 'old.npz')).keypoints == LEGACY_KEYPOINTS
+    assert LEGACY_KEYPOINTS == KeypointConfig('box_centre', 1.0)
+    old.update(kp_keypoint=np.array('middle'), kp_max_span=np.array(1.0))
+    bow.save_vocabulary(str(tmp_path / 'bad.npz'), **old)
+    with pytest.raises(ValueError, match='bad.npz: bad keypoint record'):
+        AppearancePerception(str(tmp_path / 'bad.npz'))
+
+
+def test_train_vocabulary_refuses_a_bad_span(tmp_path, capsys):
+    from smc_ros.cli import main
+    with pytest.raises(SystemExit):
+        main(['train-vocabulary', '--out', str(tmp_path / 'v.npz'), '--max-span', '0'])
+    assert 'max_span' in capsys.readouterr().err and not (tmp_path / 'v.npz').exists()
