@@ -22,6 +22,7 @@
                                                   Ch.7: the state estimators on the bags,
                                                   precision/recall against the labels
     smc-ros train-vocabulary --out FILE [--images N] [--words V] [--width W --height H]
+                             [--keypoint centroid|box_centre] [--max-span F]
                                                   vocabulary + Chow-Liu tree from the
                                                   natural arena (views no study uses)
     smc-ros train-cooccurrence --vocabulary FILE [--drives N] [--frames F]
