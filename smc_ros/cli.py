@@ -21,6 +21,8 @@
     smc-ros posmdp evaluate BAG [BAG ...] --vocabulary FILE --out DIR
                                                   Ch.7: the state estimators on the bags,
                                                   precision/recall against the labels
+    smc-ros posmdp compare --base DIR [DIR ...] --new DIR [DIR ...] [--out FILE]
+                                                  two evaluations of the same bags, paired
     smc-ros train-vocabulary --out FILE [--images N] [--words V] [--width W --height H]
                              [--keypoint centroid|box_centre] [--max-span F]
                                                   vocabulary + Chow-Liu tree from the
@@ -325,10 +327,26 @@ def posmdp(argv) -> int:
                     'perceived with')
     ev.add_argument('--out', required=True, help='output directory')
     ev.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    cmp_ = sub.add_parser('compare', help='two evaluations of the same bags (say, with two '
+                          'vocabularies): new minus base, bag by bag, per condition')
+    cmp_.add_argument('--base', nargs='+', required=True, help='evaluation folders (pooled)')
+    cmp_.add_argument('--new', nargs='+', required=True, help='evaluation folders (pooled)')
+    cmp_.add_argument('--out', default=None, help='also write the comparison to this .json')
     args = ap.parse_args(argv)
+    from smc_ros.studies import posmdp_eval
+    if args.verb == 'compare':
+        try:
+            out = posmdp_eval.compare_evaluations(args.base, args.new)
+            if args.out:
+                with open(args.out, 'w') as f:
+                    json.dump(out, f, indent=2)
+        except (ValueError, OSError) as exc:
+            print(f'smc-ros posmdp compare: {exc}', file=sys.stderr)
+            return 1
+        print(json.dumps(out, indent=2))
+        return 0
     if not os.path.isfile(args.vocabulary):
         ap.error(f'--vocabulary {args.vocabulary}: no such file')
-    from smc_ros.studies import posmdp_eval
     try:
         if args.verb == 'record':
             with tqdm(desc='recording', unit='frame', file=sys.stderr) as bar:

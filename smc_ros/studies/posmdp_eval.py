@@ -347,10 +347,15 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
                   log=print) -> dict:
     """Every condition on every bag; writes ``conditions.csv`` (a row per bag and
     condition), ``summary.json`` (means over bags per condition, and the criteria) and the
-    plots into ``out_dir``."""
+    plots into ``out_dir``; the summary records the vocabulary (its words' digest and
+    keypoint placement), so :func:`compare_evaluations` can say what two evaluations of the
+    same bags differ in."""
     import multiprocessing as mp
 
     from tqdm import tqdm
+
+    from .runner import describe_vocabulary
+    described = describe_vocabulary(vocabulary)      # a broken file refused before any bag
     os.makedirs(out_dir, exist_ok=True)
     files = []
     for k, bag in enumerate(bags):
@@ -379,7 +384,64 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
                 for r in pool.imap(run_eval_job, jobs):
                     rows.append(r)
                     bar.update(1)
-    return write_results(rows, out_dir, log)
+    return write_results(rows, out_dir, log, vocabulary=described)
+
+
+def read_conditions(out_dir) -> list:
+    """The rows of an evaluation's ``conditions.csv`` (numbers as floats)."""
+    path = os.path.join(out_dir, 'conditions.csv')
+    try:
+        with open(path, newline='') as f:
+            rows = list(csv.DictReader(f))
+    except OSError as exc:
+        raise ValueError(f'{out_dir}: no evaluation here ({exc.strerror}: {path})') from None
+    if not rows or not set(FIELDS) <= set(rows[0]):
+        raise ValueError(f'{path} is not a conditions table of smc-ros posmdp evaluate')
+    return [{k: (v if k in ('bag', 'condition') else float(v)) for k, v in r.items()}
+            for r in rows]
+
+
+def _vocabulary_of(out_dir):
+    try:
+        with open(os.path.join(out_dir, 'summary.json')) as f:
+            return json.load(f).get('vocabulary')
+    except (OSError, ValueError):
+        return None
+
+
+COMPARED = ('precision', 'recall', 'states')
+
+
+def compare_evaluations(base_dirs, new_dirs, resamples=10_000, seed=0) -> dict:
+    """Two evaluations of the same bags (say, perceived with two vocabularies): per
+    condition and metric, ``new`` minus ``base`` bag by bag, with the mean, a 95% bootstrap
+    interval over bags and how many bags have ``new`` at least ``base`` (:func:`paired`).
+    Each side may pool several evaluation folders; bags are matched by path, and only bags
+    both sides scored are compared."""
+    sides = []
+    for dirs in (base_dirs, new_dirs):
+        rows = [r for d in dirs for r in read_conditions(d)]
+        keys = [(r['bag'], r['condition']) for r in rows]
+        if len(set(keys)) != len(keys):
+            raise ValueError(f'{", ".join(dirs)}: a bag is scored twice on one side')
+        sides.append(rows)
+    bags = sorted({r['bag'] for r in sides[0]} & {r['bag'] for r in sides[1]})
+    if not bags:
+        raise ValueError('the two sides share no bag: compare evaluations of the same bags')
+    merged = [dict(r, condition=(side, r['condition']))
+              for side, rows in zip(('base', 'new'), sides) for r in rows if r['bag'] in bags]
+    common = [c for c in dict.fromkeys(r['condition'] for r in sides[0])
+              if c in {r['condition'] for r in sides[1]}]
+    out = {'bags': len(bags),
+           'only_base': sorted({r['bag'] for r in sides[0]} - set(bags)),
+           'only_new': sorted({r['bag'] for r in sides[1]} - set(bags)),
+           'base': {'dirs': [os.path.abspath(d) for d in base_dirs],
+                    'vocabulary': [_vocabulary_of(d) for d in base_dirs]},
+           'new': {'dirs': [os.path.abspath(d) for d in new_dirs],
+                   'vocabulary': [_vocabulary_of(d) for d in new_dirs]},
+           'new_minus_base': {c: {m: paired(merged, ('new', c), ('base', c), m, resamples,
+                                            seed) for m in COMPARED} for c in common}}
+    return out
 
 
 FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall',
@@ -417,7 +479,7 @@ def precision_at_equal_recall(means, location) -> list:
     return out
 
 
-def write_results(rows, out_dir, log=print) -> dict:
+def write_results(rows, out_dir, log=print, vocabulary=None) -> dict:
     with open(os.path.join(out_dir, 'conditions.csv'), 'w', newline='') as f:
         w = csv.DictWriter(f, FIELDS, extrasaction='ignore')
         w.writeheader()
@@ -468,7 +530,8 @@ def write_results(rows, out_dir, log=print) -> dict:
         'condition': default,
         'per_bag': per_bag, 'met': bool(per_bag) and all(v['within_twice']
                                                         for v in per_bag.values())}
-    summary = {'conditions': means, 'criteria': criteria, 'default_condition': default,
+    summary = {'vocabulary': vocabulary,
+               'conditions': means, 'criteria': criteria, 'default_condition': default,
                'per_label_recall': {r['bag']: r['per_label_recall'] for r in rows
                                     if r['condition'] == default}}
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:

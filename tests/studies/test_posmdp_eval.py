@@ -40,7 +40,7 @@ def test_a_recorded_bag_carries_a_label_per_frame_and_the_robots_topics(tmp_path
                  '--duration', '1']) == 1
 
 
-def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabulary):
+def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabulary, capsys):
     bags = []
     for seed in (1, 2):
         bag = str(tmp_path / f'bag{seed}')
@@ -74,6 +74,40 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     assert 'states_within_twice_the_labels' in summary['criteria']
     assert (out / 'precision_recall.png').stat().st_size > 10_000
     assert (out / 'p_new.png').stat().st_size > 10_000
+    assert summary['vocabulary']['keypoint'] == 'centroid'     # what the frames were made with
+    _compare_pairs_bags(tmp_path, out, rows, capsys)
+
+
+def _compare_pairs_bags(tmp_path, out, rows, capsys):
+    """`posmdp compare` on the evaluation and a copy whose first bag scored 0.1 higher in
+    precision and one state more under one condition: the differences are those, per bag."""
+    other = tmp_path / 'eval-other'
+    other.mkdir()
+    cond, first = 'recursive+loc-mean_field-p0.1', rows[0]['bag']
+    changed = []
+    for r in rows:
+        r = dict(r)
+        if r['bag'] == first and r['condition'] == cond:
+            r['precision'] = str(float(r['precision']) - 0.1)
+            r['states'] = str(int(r['states']) + 1)
+        changed.append(r)
+    with open(other / 'conditions.csv', 'w', newline='') as f:
+        w = csv.DictWriter(f, list(rows[0]))
+        w.writeheader()
+        w.writerows(changed)
+    result = tmp_path / 'compare.json'
+    assert main(['posmdp', 'compare', '--base', str(other), '--new', str(out),
+                 '--out', str(result)]) == 0
+    cmp_ = json.loads(result.read_text())
+    assert cmp_['bags'] == 2 and cmp_['only_base'] == cmp_['only_new'] == []
+    assert cmp_['new']['vocabulary'][0]['keypoint'] == 'centroid'
+    diff = cmp_['new_minus_base'][cond]
+    assert diff['precision']['mean'] == pytest.approx(0.05, abs=1e-5)   # +0.1 on one of two
+    assert diff['precision']['bags_at_least'] == 2 and diff['states']['mean'] == -0.5
+    assert cmp_['new_minus_base']['standard-mean_field-p0.1']['recall']['mean'] == 0.0
+    capsys.readouterr()
+    assert main(['posmdp', 'compare', '--base', str(tmp_path), '--new', str(out)]) == 1
+    assert 'no evaluation here' in capsys.readouterr().err
 
 
 def test_precision_is_compared_at_equal_recall_along_each_priors_sweep():
