@@ -468,6 +468,14 @@ def bench_perception():
     row('perception 320x240, colour + appearance words', 1.0 / t_full, 'frames/s',
         'colour only', t_colour / t_full)
 
+    # the keypoint at the region's centroid (the mean of its pixels) against the box centre
+    from smc_ros.perception.appearance import LEGACY_KEYPOINTS, AppearanceExtractor
+    by_centroid, by_box = AppearanceExtractor(), AppearanceExtractor(keypoints=LEGACY_KEYPOINTS)
+    t_centroid = best_of(lambda: [by_centroid.describe(f) for f in frames], 5) / len(frames)
+    t_box = best_of(lambda: [by_box.describe(f) for f in frames], 5) / len(frames)
+    row('MSER + ORB 320x240, keypoints at region centroids', t_centroid * 1e3, 'ms',
+        'at box centres', t_centroid / t_box)
+
 
 def natural_frames(perc, n, seed=0):
     """``n`` perceived frames of the natural arena at the studies' 160x120, one every 5
