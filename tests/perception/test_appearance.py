@@ -165,3 +165,25 @@ def test_train_vocabulary_refuses_a_bad_span(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(['train-vocabulary', '--out', str(tmp_path / 'v.npz'), '--max-span', '0'])
     assert 'max_span' in capsys.readouterr().err and not (tmp_path / 'v.npz').exists()
+
+
+def test_the_one_pass_centroids_equal_each_regions_own_mean():
+    import cv2
+
+    from smc_ros.perception.appearance import AppearanceConfig, _centroids
+    from smc_sim import PioneerWorld, WorldConfig
+    c = AppearanceConfig()
+    mser = cv2.MSER_create(delta=c.mser_delta, min_area=c.mser_min_area,
+                           max_area=c.mser_max_area)
+    world = PioneerWorld(WorldConfig(arena='natural'))
+    try:
+        regions = []
+        for k in range(3):
+            obs, _ = world.reset(seed=k)
+            regions += list(mser.detectRegions(cv2.cvtColor(obs['image'],
+                                                            cv2.COLOR_RGB2GRAY))[0])
+    finally:
+        world.close()
+    assert len(regions) > 50
+    assert np.array_equal(_centroids(regions), np.array([r.mean(axis=0) for r in regions]))
+    assert _centroids([]).shape == (0, 2)
