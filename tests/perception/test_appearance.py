@@ -147,7 +147,9 @@ def test_a_vocabulary_file_carries_its_keypoint_placement_to_the_perception(tmp_
     perc = AppearancePerception(path)
     assert perc.extractor.keypoints == KeypointConfig('centroid', 0.9)
     img, centroid = _l_shaped_region()
-    assert not [(u, v) for u, v in zip(perc.observe(img).u, perc.observe(img).v)
+    seen = perc.observe(img)                      # the L dropped, the bright rest kept
+    assert len(seen.words) >= 1
+    assert not [(u, v) for u, v in zip(seen.u, seen.v)
                 if abs(u * 160 - centroid[0]) < 3 and abs(v * 120 - centroid[1]) < 3]
     data = bow.load_vocabulary(path)              # a file from before the record existed
     old = {k: v for k, v in data.items() if not k.startswith('kp_')}
