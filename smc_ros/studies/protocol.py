@@ -16,6 +16,7 @@ simulated time. The learners never see it.
 """
 
 from dataclasses import dataclass, field, fields, replace
+import math
 import os
 import shutil
 from typing import Optional, Protocol
@@ -125,6 +126,11 @@ class RunRecord:
     beam_by: str = ''          # what broke the beam at the goal (simulator truth, for scoring)
     recurrent: float = float('nan')   # share of the run's frames in states made before the
     #                                   run (one-graph learners; nan: not measured)
+    bearing_state: float = float('nan')   # share of the run's marker-in-view frames whose
+    #                       bearing (left / ahead / right) the state's earlier runs told
+    #                       (:class:`BearingTally`; nan: not measured, or no earlier frames)
+    bearing_base: float = float('nan')    # the same share told by the earlier runs'
+    #                       commonest bearing alone, whatever the state
 
 
 COLUMNS = tuple(f.name for f in fields(RunRecord))
@@ -293,6 +299,10 @@ class RunPath(Protocol):
     def truth(self) -> tuple:
         """(marker in view, marker touching the robot) from the simulator, for scoring."""
 
+    def marker_bearing(self) -> Optional[float]:
+        """The marker's bearing from the camera (radians, positive to the left) when it is
+        in view now, else None: simulator truth, for scoring only."""
+
     def beam_broken_by(self) -> str:
         """The simulator's name of what is across the beam now ('' when clear), for
         scoring only."""
@@ -305,6 +315,66 @@ class RunPath(Protocol):
 
     def after_run(self) -> None:
         """Make the run durable (checkpoint the model file)."""
+
+
+AHEAD_DEG = 8.0      # |bearing| up to this is 'ahead' (docs/studies.md: from within 8
+#                      degrees, driving forward at once took the marker between the paddles)
+
+
+def bearing_of(robot_pose, marker_xy, camera_x: float) -> float:
+    """The bearing (radians, positive to the left, in (-pi, pi]) of ``marker_xy`` from a
+    camera ``camera_x`` ahead of the axle at ``robot_pose`` (x, y, yaw)."""
+    x, y, yaw = robot_pose
+    cx, cy = x + camera_x * math.cos(yaw), y + camera_x * math.sin(yaw)
+    b = math.atan2(marker_xy[1] - cy, marker_xy[0] - cx) - yaw
+    return math.atan2(math.sin(b), math.cos(b))
+
+
+def bearing_bin(bearing: float) -> int:
+    """0 left, 1 ahead (within :data:`AHEAD_DEG`), 2 right."""
+    d = math.degrees(bearing)
+    return 1 if abs(d) <= AHEAD_DEG else (0 if d > 0 else 2)
+
+
+class BearingTally:
+    """Does the learner's state tell where the marker is? Over one learner's runs (a stage).
+
+    Each frame with the marker in view is tallied as (the learner's state, the marker's
+    bearing bin: left, ahead or right, :func:`bearing_bin`). At the end of a run, each of its
+    frames is *told* if the commonest bearing of its state over the earlier runs' frames is
+    the frame's (a state the earlier runs never saw with the marker guesses the earlier
+    runs' commonest bearing; ties go to the commoner bearing overall); the *base* guesses
+    that commonest bearing for every frame. ``bearing_state`` minus ``bearing_base`` is what
+    the states carry about the marker's bearing beyond its base rate, counted only on what
+    the learner could have known before the run: a state made in the run, or one too coarse
+    to follow the marker across the image, scores the base. This is the quantity a learner
+    acting on its state needs to turn toward the marker (docs/studies.md, "Does the state
+    tell the marker's bearing?")."""
+
+    def __init__(self):
+        self.by_state = {}                 # state -> counts per bin over earlier runs
+        self.overall = np.zeros(3)
+        self._run = []
+
+    def frame(self, state: int, bearing: float) -> None:
+        self._run.append((int(state), bearing_bin(bearing)))
+
+    def end_run(self) -> tuple:
+        """(bearing_state, bearing_base) of the run just ended (nan, nan without frames or
+        earlier frames); its frames then join the earlier runs'."""
+        frames, self._run = self._run, []
+        out = (float('nan'), float('nan'))
+        if frames and self.overall.sum() > 0:
+            base = int(np.argmax(self.overall))
+            weight = self.overall.sum() + 1.0      # the state's counts first, then overall
+            told = sum(int(np.argmax(self.by_state[s] * weight + self.overall)) == b
+                       if s in self.by_state else base == b for s, b in frames)
+            out = (round(told / len(frames), 4),
+                   round(sum(base == b for _, b in frames) / len(frames), 4))
+        for s, b in frames:
+            self.by_state.setdefault(s, np.zeros(3))[b] += 1
+            self.overall[b] += 1
+        return out
 
 
 class Scorer:
@@ -331,9 +401,11 @@ class Scorer:
 
 
 def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal: bool,
-                scene_seed: Optional[int] = None) -> dict:
+                scene_seed: Optional[int] = None,
+                bearings: Optional[BearingTally] = None) -> dict:
     """One run: reset, decide and advance until the goal or the time limit; the scored
-    fields of a :class:`RunRecord`. ``scene_seed``: the objects' places (``scene`` 'fixed')."""
+    fields of a :class:`RunRecord`. ``scene_seed``: the objects' places (``scene`` 'fixed');
+    ``bearings``: the stage's tally of state against the marker's bearing."""
     path.reset(world_seed, scene_seed)
     scorer = Scorer(1.0 / study.camera_rate)
     t, reached = 0.0, False
@@ -346,6 +418,10 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
         if known is not None and isinstance(s, (int, np.integer)):
             frames += 1
             old += int(s < known)
+            if bearings is not None:
+                b = path.marker_bearing()
+                if b is not None:
+                    bearings.frame(s, b)
         if stop_at_goal and path.agent.at_goal:
             reached = True
             break
@@ -353,12 +429,14 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
         scorer.sample(t, *path.truth())
     states, links = path.agent.model_size()
     steered = getattr(path.agent, 'steered', {})
+    told, base = bearings.end_run() if bearings is not None else (float('nan'),) * 2
     return {'time_to_goal_s': round(min(t, study.time_limit), 3), 'reached': int(reached),
             'collisions': scorer.collisions, 'time_in_view_s': round(scorer.in_view_s, 3),
             'states': states, 'links': links,
             'steered': max(sorted(steered), key=steered.get) if steered else '',
             'beam_by': path.beam_broken_by() if reached else '',
-            'recurrent': round(old / frames, 4) if frames else float('nan')}
+            'recurrent': round(old / frames, 4) if frames else float('nan'),
+            'bearing_state': told, 'bearing_base': base}
 
 
 def _snapshot(g, values) -> dict:
@@ -434,10 +512,11 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
     for stage in stages_of(job, prefix):
         runs = stage.runs or job.study.runs
         path.begin_stage(job, stage, prepare_model_file(job, stage))
+        bearings = BearingTally()
         try:
             for r in range(1, runs + 1):
                 m = run_episode(path, 1000 * job.seed + r - 1, job.study, stage.goal.terminal,
-                                job.seed if job.study.scene == 'fixed' else None)
+                                job.seed if job.study.scene == 'fixed' else None, bearings)
                 path.after_run()
                 rec = RunRecord(job.seed, stage.label, r, **m)
                 (result.rows if stage.scored else result.pretrain_rows).append(rec)

@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Optional
 
-from .protocol import SCENE_FAST_ONLY, Job, Stage, run_job
+from .protocol import SCENE_FAST_ONLY, Job, Stage, bearing_of, run_job
 
 PREFIX = 'ros-'            # model files of this path: models/ros-study1-seed0.sqlite, ...
 
@@ -109,6 +109,13 @@ class RosPath:
     def truth(self) -> tuple:
         world = self.sim.world
         return 'marker' in world.in_view(), 'marker' in world.contacts()
+
+    def marker_bearing(self) -> Optional[float]:
+        world = self.sim.world
+        if 'marker' not in world.in_view():
+            return None
+        return bearing_of(world.robot_pose(), world.object_positions()['marker'],
+                          world.config.camera_x)
 
     def beam_broken_by(self) -> str:
         return self.sim.world.beam_broken_by() or ''

@@ -152,6 +152,11 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         recurrent = [r.recurrent for r in late if np.isfinite(r.recurrent)]
         if recurrent:      # do the late runs revisit what earlier runs learned?
             p['recurrent_runs_last5'] = round(float(np.mean(recurrent)), 4)
+        told = [(r.bearing_state, r.bearing_base) for r in late
+                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base)]
+        if told:           # do the late runs' states tell where the marker is?
+            p['bearing_state_runs_last5'] = round(float(np.mean([a for a, _ in told])), 4)
+            p['bearing_base_runs_last5'] = round(float(np.mean([b for _, b in told])), 4)
         out['policies'][policy] = p
     vs_random = against_random(rows, k)
     if vs_random:

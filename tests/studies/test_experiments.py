@@ -55,7 +55,7 @@ def test_a_study_started_with_the_marker_ahead_sees_it_from_the_first_frame(tmp_
     # --start marker_ahead: every run begins with the marker in view (scored from the
     # simulator's truth), where random starts mostly do not; the summary says which
     smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
-    views = {}
+    views, rows = {}, {}
     for start in ('random', 'marker_ahead'):
         out = subprocess.run([smc, 'experiment', 'ch4-study1', '--seeds', '1', '--runs', '6',
                               '--time-limit', '1', '--policies', 'random', '--start', start,
@@ -63,11 +63,18 @@ def test_a_study_started_with_the_marker_ahead_sees_it_from_the_first_frame(tmp_
                              capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr
         with open(tmp_path / start / 'runs.csv') as f:
-            views[start] = [float(r['time_in_view_s']) for r in csv.DictReader(f)]
+            rows[start] = list(csv.DictReader(f))
+        views[start] = [float(r['time_in_view_s']) for r in rows[start]]
         summary = json.loads((tmp_path / start / 'summary.json').read_text())
         assert summary['start'] == start
     assert all(v >= 0.1 for v in views['marker_ahead']), views
     assert any(v == 0.0 for v in views['random']), views
+    # the marker in view in every run: from the second on, each run is scored on whether
+    # its states told the marker's bearing (the first has no earlier runs to tell from)
+    told = [(float(r['bearing_state']), float(r['bearing_base'])) for r in rows['marker_ahead']]
+    assert all(math.isnan(x) for x in told[0]), told
+    assert all(0.0 <= x <= 1.0 for pair in told[1:] for x in pair), told
+    assert 0 <= summary['policies']['random']['bearing_state_runs_last5'] <= 1
 
 
 def test_cli_help_piped_into_head_ends_quietly():
@@ -114,8 +121,8 @@ def test_a_study_runs_through_the_ros_nodes(tmp_path, ros_env):
     smc = os.path.join(os.path.dirname(sys.executable), 'smc-ros')
     out = subprocess.run([smc, 'experiment', 'ch4-study1', '--path', 'ros', '--seeds', '1',
                           '--runs', '2', '--time-limit', '10', '--real-time-factor', '4',
-                          '--out', str(tmp_path)], env=ros_env, capture_output=True,
-                         text=True, timeout=300, cwd=str(tmp_path))
+                          '--start', 'marker_ahead', '--out', str(tmp_path)], env=ros_env,
+                         capture_output=True, text=True, timeout=300, cwd=str(tmp_path))
     assert out.returncode == 0, out.stderr[-3000:]
     with open(tmp_path / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
@@ -123,6 +130,8 @@ def test_a_study_runs_through_the_ros_nodes(tmp_path, ros_env):
         len(rows) == 8
     assert all(int(r['states']) >= 1 for r in rows)
     assert all(int(r['links']) >= 1 for r in rows if r['run'] == '2')      # d_max 6 s
+    # the marker starts in view: the second run is scored on the first's states
+    assert all(0.0 <= float(r['bearing_state']) <= 1.0 for r in rows if r['run'] == '2')
     assert json.loads((tmp_path / 'summary.json').read_text())['path'] == 'ros'
     assert (tmp_path / 'models' / 'ros-study1-seed0.sqlite').exists()
 
