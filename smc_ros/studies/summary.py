@@ -157,6 +157,13 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         if told:           # do the late runs' states tell where the marker is?
             p['bearing_state_runs_last5'] = round(float(np.mean([a for a, _ in told])), 4)
             p['bearing_base_runs_last5'] = round(float(np.mean([b for _, b in told])), 4)
+            by_seed = {}
+            for r in late:
+                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base):
+                    by_seed.setdefault(r.seed, []).append(r.bearing_state - r.bearing_base)
+            mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
+            p['bearing_state_minus_base_last5'] = {'mean': mean, 'ci95': ci,
+                                                   'seeds': len(by_seed)}
         out['policies'][policy] = p
     vs_random = against_random(rows, k)
     if vs_random:

@@ -56,3 +56,21 @@ def test_a_run_without_the_marker_in_view_is_not_scored_and_changes_nothing():
     _run(tally, [(0, LEFT)])
     assert all(math.isnan(x) for x in tally.end_run())
     assert _run(tally, [(0, LEFT), (1, RIGHT)]) == (0.5, 0.5)
+
+
+def test_the_summary_gives_what_the_late_states_told_beyond_the_base_seed_by_seed():
+    from smc_ros.studies.protocol import RunRecord, StudyConfig
+    from smc_ros.studies.summary import summarise
+    nan = float('nan')
+    # seed 0's late states tell 0.2 beyond the base, seed 1's 0.4; early runs and runs
+    # without a score (nan) are left out
+    rows = [RunRecord(seed, 'smdp', r, 60.0, 0, 0, 1.0, 5, 5,
+                      bearing_state=(0.5 + 0.2 * (seed + 1)) if r > 15 else 0.0,
+                      bearing_base=nan if (seed, r) == (1, 20) else 0.5)
+            for seed in (0, 1) for r in range(1, 21)]
+    p = summarise('ch6-appearance', rows, StudyConfig())['policies']['smdp']
+    d = p['bearing_state_minus_base_last5']
+    assert d['mean'] == pytest.approx(0.3) and d['seeds'] == 2
+    assert d['ci95'] == [pytest.approx(0.2), pytest.approx(0.4)]
+    assert p['bearing_base_runs_last5'] == 0.5
+    assert p['bearing_state_runs_last5'] == pytest.approx((5 * 0.7 + 4 * 0.9) / 9, abs=1e-4)
