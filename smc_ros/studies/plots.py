@@ -84,6 +84,8 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     plt.close(fig)
     if study_name == 'ch4-study1':
         efficiency_figure(rows, os.path.join(out_dir, 'sample_efficiency.png'))
+    if any(np.isfinite(r.bearing_state) for r in rows):
+        bearing_figure(rows, os.path.join(out_dir, 'bearing.png'), study_name, colours)
     for name, snap in snapshots.items():
         title = f'{study_name} seed 0: {name.replace("_run", " after run ")}'
         if 'components' in snap:                 # the distributed model: one per component
@@ -93,6 +95,35 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
                              what=comp)
         else:
             graph_figure(snap, os.path.join(out_dir, f'graph_{name}.png'), title)
+
+
+def bearing_figure(rows, path, study_name, colours):
+    """Per policy and run, the mean over seeds of ``bearing_state`` (solid: the marker's
+    bearing told by the state's earlier runs) and ``bearing_base`` (dashed: by the earlier
+    runs' commonest bearing alone); docs/studies.md, "What a study writes"."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for p in dict.fromkeys(r.policy for r in rows):
+        scored = [r for r in rows if r.policy == p and np.isfinite(r.bearing_state)
+                  and np.isfinite(r.bearing_base)]
+        if not scored:
+            continue
+        runs = sorted({r.run for r in scored})
+        for key, style, what in (('bearing_state', '-o', 'state'),
+                                 ('bearing_base', '--', 'base rate')):
+            ax.plot(runs, [np.mean([getattr(r, key) for r in scored if r.run == k])
+                           for k in runs], style, ms=3, color=colours.get(p),
+                    label=f'{p}: {what}')
+    ax.set_xlabel('run')
+    ax.set_ylabel('share of marker-in-view frames')
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"{study_name}: the marker's bearing told from earlier runs (mean over "
+                 f'seeds)', fontsize=10)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def efficiency_figure(rows, path, reference='smdp', window=5):

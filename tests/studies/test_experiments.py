@@ -75,6 +75,7 @@ def test_a_study_started_with_the_marker_ahead_sees_it_from_the_first_frame(tmp_
     assert all(math.isnan(x) for x in told[0]), told
     assert all(0.0 <= x <= 1.0 for pair in told[1:] for x in pair), told
     assert 0 <= summary['policies']['random']['bearing_state_runs_last5'] <= 1
+    assert (tmp_path / 'marker_ahead' / 'bearing.png').stat().st_size > 10_000
 
 
 def test_cli_help_piped_into_head_ends_quietly():
