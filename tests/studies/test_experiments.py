@@ -251,6 +251,8 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     # the appearance states were made from what the camera saw: more than the empty view
     # (a 64-word vocabulary matches loosely: 8 matches keep views of it apart)
     assert all(int(r['states']) >= 2 for r in rows if r['policy'] != 'random')
+    # reading B's components each have their own states: no one state to tell the bearing
+    assert all(r['bearing_state'] == 'nan' for r in rows if r['policy'] == 'categories')
     assert 'reached_last5_at_least_0.70' in summary['criteria']
     assert 'reached_last5_at_least_0.70' in summary['criteria']['categories']
     from smc_ros.models.appearance_states import vocabulary_fingerprint
