@@ -311,8 +311,11 @@ def ch5_criteria(rows, study, policies, components) -> dict:
 
 def table_6_1(rows, stats, settings) -> list:
     """One row per (T_I, T_matches, v) setting: the model's nodes and links after the last
-    run, link traversals (mean, median, % traversed once), each a mean over seeds, and the
-    median time to goal over every run and seed."""
+    run, link traversals (mean, median, % traversed once), each a mean over seeds, the
+    median time to goal over every run and seed; and over the last five runs, the share of
+    frames in states made before the run (``recurrent``) and the marker's bearing the states
+    told beyond the base rate (``bearing_state`` minus ``bearing_base``), the two sides of
+    resolution against recurrence (docs/studies.md), None where not measured."""
     out = []
     for setting in settings:
         mine = [x for x in stats if x['policy'] == setting]
@@ -325,5 +328,13 @@ def table_6_1(rows, stats, settings) -> list:
             row[key] = round(float(np.mean([x[key] for x in mine])), 3)
         row['median_time_to_goal_s'] = _median(times)
         row['reached'] = float(np.mean([r.reached for r in rows if r.policy == setting]))
+        last = max((r.run for r in rows if r.policy == setting), default=0)
+        late = [r for r in rows if r.policy == setting and r.run > last - 5]
+        rec = [r.recurrent for r in late if np.isfinite(r.recurrent)]
+        told = [r.bearing_state - r.bearing_base for r in late
+                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base)]
+        row['recurrent_last5'] = round(float(np.mean(rec)), 4) if rec else None
+        row['bearing_state_minus_base_last5'] = round(float(np.mean(told)), 4) if told \
+            else None
         out.append(row)
     return out

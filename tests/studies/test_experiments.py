@@ -275,7 +275,9 @@ def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
     assert len(settings) == 27 == len(set(settings))
     cfg = stages_of(Job('ch6-sweep', 0, 'TI0.8-Tm10-v0.0025', StudyConfig(), '/tmp'))[0].learner
     assert (cfg.model, cfg.t_i, cfg.t_matches, cfg.v_feature) == ('appearance', 0.8, 10, 0.0025)
-    rows = [RunRecord(s, 'TI1.0-Tm3-v0.0004', r, t, int(t < 120), 0, 0.0, 10, 20)
+    rows = [RunRecord(s, 'TI1.0-Tm3-v0.0004', r, t, int(t < 120), 0, 0.0, 10, 20,
+                      recurrent=0.5 * (r - 1), bearing_state=0.6 if r > 1 else float('nan'),
+                      bearing_base=0.4 + 0.1 * s)
             for s in (0, 1) for r, t in ((1, 120.0), (2, 30.0))]
     stats = [{'seed': s, 'policy': 'TI1.0-Tm3-v0.0004', 'nodes': 10 + s, 'links': 20,
               'mean_traversals': 2.0, 'median_traversals': 1.0,
@@ -284,7 +286,8 @@ def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
     assert row == {'setting': 'TI1.0-Tm3-v0.0004', 'nodes': 10.5, 'links': 20.0,
                    'mean_traversals': 2.0, 'median_traversals': 1.0,
                    'links_traversed_once_pct': 55.0, 'median_time_to_goal_s': 75.0,
-                   'reached': 0.5}
+                   'reached': 0.5, 'recurrent_last5': 0.25,
+                   'bearing_state_minus_base_last5': 0.15}
 
 
 def test_killing_a_study_ends_its_workers(tmp_path):
