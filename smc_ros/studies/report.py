@@ -66,6 +66,14 @@ def regenerate(run_dir) -> dict:
                         c[k] = float(c[k])
                 components.append(c)
     summary = summarise(study_name, rows, study, components)
+    spath = os.path.join(run_dir, 'graph_stats.csv')
+    if study_name == 'ch6-sweep' and os.path.exists(spath):   # Table 6.1, from its rows
+        from .protocol import policies_of
+        from .summary import table_6_1
+        with open(spath, newline='') as f:
+            stats = [{k: (v if k == 'policy' else int(v) if k == 'seed' else float(v))
+                      for k, v in c.items()} for c in csv.DictReader(f)]
+        summary['table_6_1'] = table_6_1(rows, stats, policies_of(study_name, extras=True))
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
                 'start_distance', 'scene', 'wall_s', 'vocabulary', 'learner',
                 'merged_from'):

@@ -290,6 +290,23 @@ def test_the_table_6_1_sweep_is_27_jobs_and_its_table_is_their_rows():
                    'bearing_state_minus_base_last5': 0.15}
 
 
+def test_reporting_a_sweep_directory_again_keeps_its_table_6_1(tmp_path):
+    # `smc-ros report DIR` rewrites summary.json from the rows: the table must come back
+    from smc_ros.studies.protocol import RunRecord
+    from smc_ros.studies.report import regenerate
+    from smc_ros.studies.summary import write_csv, write_tables
+    setting = 'TI0.6-Tm5-v0.01'
+    write_csv(tmp_path / 'runs.csv', [RunRecord(0, setting, r, 50.0, 1, 0, 1.0, 4, 6)
+                                      for r in (1, 2)])
+    write_tables(str(tmp_path), [], [{'seed': 0, 'policy': setting, 'nodes': 4, 'links': 6,
+                                      'mean_traversals': 1.5, 'median_traversals': 1.0,
+                                      'links_traversed_once_pct': 50.0}])
+    (tmp_path / 'summary.json').write_text(json.dumps({'study': 'ch6-sweep', 'runs': 2}))
+    regenerate(str(tmp_path))
+    (row,) = json.loads((tmp_path / 'summary.json').read_text())['table_6_1']
+    assert row['setting'] == setting and row['nodes'] == 4.0 and row['reached'] == 1.0
+
+
 def test_killing_a_study_ends_its_workers(tmp_path):
     """SIGKILL to `smc-ros experiment` (as a scheduler or `kill -9` sends it) leaves no pool
     worker computing on."""
