@@ -326,6 +326,20 @@ class PioneerWorld:
         pos, orn = self._client.getBasePositionAndOrientation(self._robot)
         return pos[0], pos[1], self._client.getEulerFromQuaternion(orn)[2]
 
+    def camera_pose(self) -> tuple:
+        """Ground-truth (x, y, yaw) of the camera, ``camera_x`` ahead of the axle."""
+        x, y, yaw = self.robot_pose()
+        return (x + self.config.camera_x * math.cos(yaw),
+                y + self.config.camera_x * math.sin(yaw), yaw)
+
+    def bearing_to(self, name: str) -> float:
+        """The bearing of object ``name`` from the camera (radians in (-pi, pi], positive to
+        the left), for scoring only."""
+        x, y, yaw = self.camera_pose()
+        pos, _ = self._client.getBasePositionAndOrientation(self._bodies[name])
+        b = math.atan2(pos[1] - y, pos[0] - x) - yaw
+        return math.atan2(math.sin(b), math.cos(b))
+
     def object_positions(self) -> dict:
         out = {}
         for obj in self.layout.objects:
@@ -374,9 +388,7 @@ class PioneerWorld:
             best = max((o.name for o in self.layout.objects), key=lambda n: frac.get(n, 0.0))
             if frac.get(best, 0.0) >= self.config.label_min_fraction:
                 return best
-        x, y, yaw = self.robot_pose()
-        x += self.config.camera_x * math.cos(yaw)
-        y += self.config.camera_x * math.sin(yaw)
+        x, y, yaw = self.camera_pose()
         h = self.layout.half_size
         c, s = math.cos(yaw), math.sin(yaw)
         hits = []                      # (distance, wall, coordinate along it)

@@ -14,7 +14,7 @@ from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
 from ..perception.observation import ros_time, stamp_seconds
-from .protocol import DEEP_POLICIES, Job, JobResult, Stage, bearing_of, run_job, world_config
+from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job, world_config
 
 
 class FastPath:
@@ -75,8 +75,7 @@ class FastPath:
     def marker_bearing(self) -> Optional[float]:
         if 'marker' not in self._info['in_view']:
             return None
-        return bearing_of(self._info['robot_pose'], self._info['objects']['marker'],
-                          self.world.config.camera_x)
+        return self.world.bearing_to('marker')
 
     def beam_broken_by(self) -> str:
         return self._info.get('beam_broken_by') or ''

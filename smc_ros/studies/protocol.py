@@ -301,7 +301,8 @@ class RunPath(Protocol):
 
     def marker_bearing(self) -> Optional[float]:
         """The marker's bearing from the camera (radians, positive to the left) when it is
-        in view now, else None: simulator truth, for scoring only."""
+        in view now, else None: simulator truth (``PioneerWorld.bearing_to``), for scoring
+        only."""
 
     def beam_broken_by(self) -> str:
         """The simulator's name of what is across the beam now ('' when clear), for
@@ -319,15 +320,6 @@ class RunPath(Protocol):
 
 AHEAD_DEG = 8.0      # |bearing| up to this is 'ahead' (docs/studies.md: from within 8
 #                      degrees, driving forward at once took the marker between the paddles)
-
-
-def bearing_of(robot_pose, marker_xy, camera_x: float) -> float:
-    """The bearing (radians, positive to the left, in (-pi, pi]) of ``marker_xy`` from a
-    camera ``camera_x`` ahead of the axle at ``robot_pose`` (x, y, yaw)."""
-    x, y, yaw = robot_pose
-    cx, cy = x + camera_x * math.cos(yaw), y + camera_x * math.sin(yaw)
-    b = math.atan2(marker_xy[1] - cy, marker_xy[0] - cx) - yaw
-    return math.atan2(math.sin(b), math.cos(b))
 
 
 def bearing_bin(bearing: float) -> int:

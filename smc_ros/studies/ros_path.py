@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Optional
 
-from .protocol import SCENE_FAST_ONLY, Job, Stage, bearing_of, run_job
+from .protocol import SCENE_FAST_ONLY, Job, Stage, run_job
 
 PREFIX = 'ros-'            # model files of this path: models/ros-study1-seed0.sqlite, ...
 
@@ -114,8 +114,7 @@ class RosPath:
         world = self.sim.world
         if 'marker' not in world.in_view():
             return None
-        return bearing_of(world.robot_pose(), world.object_positions()['marker'],
-                          world.config.camera_x)
+        return world.bearing_to('marker')
 
     def beam_broken_by(self) -> str:
         return self.sim.world.beam_broken_by() or ''

@@ -229,6 +229,26 @@ def test_the_view_label_names_what_is_in_front_of_the_camera():
         w.close()
 
 
+def test_the_bearing_to_an_object_is_from_the_camera_positive_to_the_left():
+    """Ground truth for scoring whether a learner's states tell where the marker is
+    (``bearing_state`` in a study's runs.csv)."""
+    w = PioneerWorld(WorldConfig(arena='natural'))
+    try:
+        far = {'crate': (-1.5, 1.5), 'drum': (1.5, -1.5), 'panel': (-1.0, -0.5)}
+        cx = w.config.camera_x
+        for pose, marker, bearing in (((0.0, 0.0, 0.0), (1.0, 0.0), 0.0),
+                                      ((0.0, 0.0, 0.0), (1.0 + cx, 1.0), math.pi / 4),
+                                      ((-cx, 0.0, 0.0), (1.0, -1.0), -math.pi / 4),
+                                      ((0.0, -cx, math.pi / 2), (1.0, 1.0), -math.pi / 4),
+                                      # beside the axle: behind the camera, to the left
+                                      ((0.0, 0.0, 0.0), (cx - 0.5, 0.5), 3 * math.pi / 4)):
+            w.reset(seed=0, options={'robot_pose': pose, 'objects': {**far, 'marker': marker}})
+            assert w.bearing_to('marker') == pytest.approx(bearing, abs=1e-3), (pose, marker)
+        assert w.camera_pose() == pytest.approx((cx, 0.0, 0.0), abs=1e-3)
+    finally:
+        w.close()
+
+
 def test_the_checker_arena_paints_the_marker_alone_black_and_white():
     """``natural_checker``: the marker in a pattern no other body has; everything else as
     in ``natural``, so the same pose shows the same scenery."""

@@ -5,17 +5,12 @@ import math
 
 import pytest
 
-from smc_ros.studies.protocol import AHEAD_DEG, BearingTally, bearing_bin, bearing_of
+from smc_ros.studies.protocol import AHEAD_DEG, BearingTally, bearing_bin
 
 LEFT, AHEAD, RIGHT = math.radians(20), 0.0, math.radians(-20)
 
 
-def test_the_bearing_is_from_the_camera_positive_to_the_left():
-    assert bearing_of((0.0, 0.0, 0.0), (1.0, 0.0), 0.12) == pytest.approx(0.0)
-    assert bearing_of((0.0, 0.0, 0.0), (1.0, 1.0), 0.0) == pytest.approx(math.pi / 4)
-    assert bearing_of((0.0, 0.0, math.pi / 2), (1.0, 1.0), 0.0) == pytest.approx(-math.pi / 4)
-    # from the camera 0.5 m ahead, a point beside the axle is behind and to the left
-    assert bearing_of((0.0, 0.0, 0.0), (0.0, 0.5), 0.5) == pytest.approx(3 * math.pi / 4)
+def test_bearings_fall_left_ahead_or_right_of_eight_degrees():
     assert [bearing_bin(b) for b in (LEFT, AHEAD, RIGHT)] == [0, 1, 2]
     assert bearing_bin(math.radians(AHEAD_DEG)) == 1 and \
         bearing_bin(math.radians(AHEAD_DEG + 0.1)) == 0
