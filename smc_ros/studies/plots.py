@@ -84,7 +84,7 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     plt.close(fig)
     if study_name == 'ch4-study1':
         efficiency_figure(rows, os.path.join(out_dir, 'sample_efficiency.png'))
-    if any(np.isfinite(r.bearing_state) for r in rows):
+    if any(r.bearing_scored for r in rows):
         bearing_figure(rows, os.path.join(out_dir, 'bearing.png'), study_name, colours)
     for name, snap in snapshots.items():
         title = f'{study_name} seed 0: {name.replace("_run", " after run ")}'
@@ -103,8 +103,7 @@ def bearing_figure(rows, path, study_name, colours):
     runs' commonest bearing alone); docs/studies.md, "What a study writes"."""
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for p in dict.fromkeys(r.policy for r in rows):
-        scored = [r for r in rows if r.policy == p and np.isfinite(r.bearing_state)
-                  and np.isfinite(r.bearing_base)]
+        scored = [r for r in rows if r.policy == p and r.bearing_scored]
         if not scored:
             continue
         runs = sorted({r.run for r in scored})

@@ -132,6 +132,11 @@ class RunRecord:
     bearing_base: float = float('nan')    # the same share told by the earlier runs'
     #                       commonest bearing alone, whatever the state
 
+    @property
+    def bearing_scored(self) -> bool:
+        """Whether the run has a bearing score (both columns finite)."""
+        return math.isfinite(self.bearing_state) and math.isfinite(self.bearing_base)
+
 
 COLUMNS = tuple(f.name for f in fields(RunRecord))
 

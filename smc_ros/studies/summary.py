@@ -152,15 +152,15 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         recurrent = [r.recurrent for r in late if np.isfinite(r.recurrent)]
         if recurrent:      # do the late runs revisit what earlier runs learned?
             p['recurrent_runs_last5'] = round(float(np.mean(recurrent)), 4)
-        told = [(r.bearing_state, r.bearing_base) for r in late
-                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base)]
+        told = [r for r in late if r.bearing_scored]
         if told:           # do the late runs' states tell where the marker is?
-            p['bearing_state_runs_last5'] = round(float(np.mean([a for a, _ in told])), 4)
-            p['bearing_base_runs_last5'] = round(float(np.mean([b for _, b in told])), 4)
+            p['bearing_state_runs_last5'] = round(float(np.mean([r.bearing_state
+                                                                 for r in told])), 4)
+            p['bearing_base_runs_last5'] = round(float(np.mean([r.bearing_base
+                                                                for r in told])), 4)
             by_seed = {}
-            for r in late:
-                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base):
-                    by_seed.setdefault(r.seed, []).append(r.bearing_state - r.bearing_base)
+            for r in told:
+                by_seed.setdefault(r.seed, []).append(r.bearing_state - r.bearing_base)
             mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
             p['bearing_state_minus_base_last5'] = {'mean': mean, 'ci95': ci,
                                                    'seeds': len(by_seed)}
@@ -331,8 +331,7 @@ def table_6_1(rows, stats, settings) -> list:
         last = max((r.run for r in rows if r.policy == setting), default=0)
         late = [r for r in rows if r.policy == setting and r.run > last - 5]
         rec = [r.recurrent for r in late if np.isfinite(r.recurrent)]
-        told = [r.bearing_state - r.bearing_base for r in late
-                if np.isfinite(r.bearing_state) and np.isfinite(r.bearing_base)]
+        told = [r.bearing_state - r.bearing_base for r in late if r.bearing_scored]
         row['recurrent_last5'] = round(float(np.mean(rec)), 4) if rec else None
         row['bearing_state_minus_base_last5'] = round(float(np.mean(told)), 4) if told \
             else None
