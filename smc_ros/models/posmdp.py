@@ -61,6 +61,15 @@ and 0.009 with it, recall unchanged; on twenty bags scored afterwards the two ru
 level (0.736 against 0.732 with the location term, 0.768 against 0.769 without;
 docs/studies.md, Ch.7). It is kept as the rule without the loop.
 
+**Teaching from the evidence (our option, ``learn: evidence``).** The recursive prior may
+hold the MAP on s for a frame whose words favour another state (that is its point, for an
+ambiguous view); with ``learn: map`` the frame is assigned to s and s's generator learns the
+other state's words, so the filter's inertia blurs the state it holds. With ``evidence``
+only a frame whose evidence alone (the state of ``transitions: evidence``) is s teaches s;
+the MAP, and the score, are as before. Standard Bayes is unchanged by it. Measured on 20 bags
+(docs/studies.md, Ch.7) and not the default: it helps recursive precision without the
+location term only.
+
 **Duration-aware prior** (``belief: duration``): recursive, but while the robot stays in
 the MAP state s under action a for d seconds the mass kept on s is exp(-d / y(s, a)), y the
 mean time spent in s under a so far, and the rest goes by T to the other states.
@@ -113,6 +122,9 @@ class PosmdpConfig:
     location_cap: float = spec(5.0, "location: bound on one word's log-ratio", 0.0, 100.0)
     assign_threshold: float = spec(0.0, 'a frame updates its MAP state only with at least '
                                    'this belief', 0.0, 1.0)
+    learn: str = spec('map', 'which frames teach the MAP state: every frame assigned to '
+                      'it (map), or only those whose evidence alone also favours it '
+                      '(evidence; module doc)', choices=('map', 'evidence'))
     transitions: str = spec('evidence', "recursive: T counts the state the frame's "
                             'evidence alone favours (evidence; module doc) or the MAP state '
                             'after it (map)',
@@ -362,13 +374,14 @@ class PosmdpEstimator:
         k = int(np.argmax(post))
         created = k == 0
         prev = self.map_state
+        e = self._evidence_state(ll, l_new) if not created else None
         if created:
             s = self._new_state(present, xy, h)
             belief = np.append(post[1:], post[0])
         else:
             s = k - 1
             belief = post[1:]
-            if belief[s] >= cfg.assign_threshold:
+            if belief[s] >= cfg.assign_threshold and (cfg.learn == 'map' or e == s):
                 self.places.observe(s, present)
                 self.positions.update(s, present, self._nearest(s, present, xy))
                 self.frames[s] += 1
@@ -377,10 +390,8 @@ class PosmdpEstimator:
             key = (prev, int(action))
             row = self._counts.setdefault(key, {})
             nxt = s
-            if cfg.transitions == 'evidence' and len(ll) and not created:
-                e = int(np.argmax(ll))
-                if ll[e] + math.log((1.0 - cfg.p_new) / len(ll)) >= l_new + math.log(cfg.p_new):
-                    nxt = e
+            if cfg.transitions == 'evidence' and e is not None:
+                nxt = e
             row[nxt] = row.get(nxt, 0) + 1
             self._totals[key] = self._totals.get(key, 0) + 1
             self._dirty['T'].add((*key, nxt))
@@ -393,6 +404,17 @@ class PosmdpEstimator:
         self.map_state = s
         self.belief = belief
         return Estimate(s, created, belief, float(post[0]))
+
+    def _evidence_state(self, ll, l_new):
+        """The known state the frame's evidence alone favours (the argmax of the likelihood
+        under the fixed prior), or None when the new hypothesis beats it."""
+        if not len(ll):
+            return None
+        e = int(np.argmax(ll))
+        if ll[e] + math.log((1.0 - self.cfg.p_new) / len(ll)) >= \
+                l_new + math.log(self.cfg.p_new):
+            return e
+        return None
 
     def _new_state(self, present, xy, h):
         s = self.places.add(present)

@@ -253,8 +253,10 @@ def condition_name(belief, location, new_place='mean_field', p_new=None, tag='')
 def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     """(name, PosmdpConfig overrides): standard vs recursive, each with and without the
     location term and with either new-place term, at the default p_new; recursive with T
-    counted between MAP states (``-mapT``, the rule before ``transitions: evidence``) and the
-    duration-aware recursive prior (``belief: duration``); then
+    counted between MAP states (``-mapT``, the rule before ``transitions: evidence``),
+    recursive with the generators taught only by frames their evidence favours
+    (``-learnE``, ``learn: evidence``) and the duration-aware recursive prior (``belief:
+    duration``); then
     p_new swept for standard and recursive (recursive further, to 0.999), with and without
     the location term."""
     from ..models.posmdp import PosmdpConfig
@@ -269,6 +271,8 @@ def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     for location in (False, True):
         out.append((condition_name('recursive', location, tag='-mapT'),
                     {'belief': 'recursive', 'location': location, 'transitions': 'map'}))
+        out.append((condition_name('recursive', location, tag='-learnE'),
+                    {'belief': 'recursive', 'location': location, 'learn': 'evidence'}))
         out.append((condition_name('duration', location),
                     {'belief': 'duration', 'location': location}))
     for location in (False, True):
@@ -340,16 +344,109 @@ def run_eval_job(job: EvalJob) -> dict:
     states = estimate(frames, ChowLiuTree.from_arrays(data), cfg, data.get('training_bows'))
     out = scores(states, frames.labels)
     out.update({'bag': job.bag, 'condition': job.condition, 'frames': len(frames)})
+    if job.condition in per_state_conditions():
+        out['assignments'] = states.tolist()
     return out
+
+
+def per_state_conditions() -> tuple:
+    """The conditions whose state of every frame is kept (``assignments.csv``) and drawn
+    state by state (``states_<bag>.png``): standard Bayes and the default, recursive,
+    everything else as in the default."""
+    from ..models.posmdp import PosmdpConfig
+    c = PosmdpConfig()
+    return (condition_name('standard', c.location, c.new_place), default_condition())
+
+
+def per_state_scores(states, labels) -> list:
+    """Per state, in the order made: (state, frames, its most common label, precision =
+    the share of its frames with that label, recall = the share of that label's frames it
+    holds): the bars of the thesis's Figs. 7.10-7.11."""
+    states, labels = np.asarray(states), np.asarray(labels)
+    out = []
+    for st in np.unique(states):
+        lab = labels[states == st]
+        names, counts = np.unique(lab, return_counts=True)
+        j = int(np.argmax(counts))
+        out.append((int(st), int(len(lab)), str(names[j]), float(counts[j] / len(lab)),
+                    float(counts[j] / (labels == names[j]).sum())))
+    return out
+
+
+def write_assignments(rows, files, out_dir, log=print):
+    """``assignments.csv`` (bag, frame, stamp, label, then the state each kept condition
+    gave the frame) and a ``states_<bag>.png`` per bag; the rows lose their assignments."""
+    kept = per_state_conditions()
+    by_bag = {}
+    for r in rows:
+        if 'assignments' in r:
+            by_bag.setdefault(r['bag'], {})[r['condition']] = r.pop('assignments')
+    if not by_bag:
+        return
+    with open(os.path.join(out_dir, 'assignments.csv'), 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['bag', 'frame', 'stamp', 'label', *kept])
+        for bag, path in files:
+            got = by_bag.get(bag, {})
+            if set(got) != set(kept):
+                continue
+            frames = load_frames(path)
+            for i, (t, lab) in enumerate(zip(frames.stamps, frames.labels)):
+                w.writerow([bag, i, f'{float(t):.3f}', lab, *(got[c][i] for c in kept)])
+            try:
+                plot_states(os.path.basename(os.path.normpath(bag)), frames, got, out_dir)
+            except Exception as exc:        # a plot failing must not lose the numbers
+                log(f'states plot of {bag} not written: {exc!r}')
+
+
+def plot_states(name, frames, by_condition, out_dir):
+    """``states_<name>.png``, a row per kept condition: each state's precision and recall
+    as bars (the thesis's Figs. 7.10-7.11), and the state of every frame against time,
+    coloured by what the simulator says was in front of the camera (Figs. 7.12, 7.16-7.17:
+    when a state held and what it held)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    labels = np.asarray(frames.labels)
+    names = sorted(set(labels.tolist()))
+    colour = {n: plt.get_cmap('tab20')(k % 20) for k, n in enumerate(names)}
+    t = np.asarray(frames.stamps, np.float64) - float(frames.stamps[0])
+    fig, axes = plt.subplots(len(by_condition), 2, figsize=(13, 3.6 * len(by_condition)),
+                             squeeze=False, gridspec_kw={'width_ratios': [1, 1.6]})
+    for row, (cond, states) in zip(axes, by_condition.items()):
+        per = per_state_scores(states, labels)
+        s = scores(states, labels)
+        x = np.arange(len(per))
+        row[0].bar(x - 0.2, [q[3] for q in per], 0.4, label='precision',
+                   color=[colour[q[2]] for q in per], edgecolor='k', lw=0.4)
+        row[0].bar(x + 0.2, [q[4] for q in per], 0.4, label='recall of its label',
+                   color='lightgrey', edgecolor='k', lw=0.4)
+        row[0].set_ylim(0, 1.05)
+        row[0].set_xlabel("state (in the order made; precision bar in its label's colour)")
+        row[0].set_title(f'{cond}: P {s["precision"]:.3f}, R {s["recall"]:.3f}, '
+                         f'{s["states"]} states / {s["labels"]} labels', fontsize=9)
+        row[0].legend(fontsize=7)
+        row[1].scatter(t, states, c=[colour[lab] for lab in labels], s=3, marker='|')
+        row[1].set_xlabel('time in the bag (s)')
+        row[1].set_ylabel('MAP state')
+        row[1].set_title('the state of each frame, coloured by the ground-truth label',
+                         fontsize=9)
+    handles = [plt.Line2D([], [], color=colour[n], marker='s', ls='', label=n) for n in names]
+    fig.legend(handles=handles, loc='lower center', ncol=min(len(names), 8), fontsize=7)
+    fig.suptitle(f"{name}: the POSMDP's states against ground truth")
+    fig.tight_layout(rect=(0, 0.07, 1, 0.97))
+    fig.savefig(os.path.join(out_dir, f'states_{name}.png'), dpi=100)
+    plt.close(fig)
 
 
 def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWEEP,
                   log=print) -> dict:
     """Every condition on every bag; writes ``conditions.csv`` (a row per bag and
-    condition), ``summary.json`` (means over bags per condition, and the criteria) and the
-    plots into ``out_dir``; the summary records the vocabulary (its words' digest and
-    keypoint placement), so :func:`compare_evaluations` can say what two evaluations of the
-    same bags differ in."""
+    condition), ``summary.json`` (means over bags per condition, and the criteria),
+    ``assignments.csv`` (the state of every frame under :func:`per_state_conditions`) and the
+    plots, with a ``states_<bag>.png`` per bag, into ``out_dir``; the summary records the
+    vocabulary (its words' digest and keypoint placement), so :func:`compare_evaluations`
+    can say what two evaluations of the same bags differ in."""
     import multiprocessing as mp
 
     from tqdm import tqdm
@@ -384,6 +481,8 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
                 for r in pool.imap(run_eval_job, jobs):
                     rows.append(r)
                     bar.update(1)
+    write_assignments(rows, [(os.path.abspath(b), f) for b, f in zip(bags, files)],
+                      out_dir, log)
     return write_results(rows, out_dir, log, vocabulary=described)
 
 
@@ -515,6 +614,14 @@ def write_results(rows, out_dir, log=print, vocabulary=None) -> dict:
             # the duration-aware prior against the plain recursive one, bag by bag
             criteria[f'duration_minus_recursive{"_loc" if loc else ""}'] = {
                 m: paired(rows, dn, rn, m) for m in ('precision', 'recall')}
+    for loc in (False, True):
+        en = condition_name('recursive', loc, tag='-learnE')
+        rn = condition_name('recursive', loc)
+        if en in means and rn in means:
+            # the generators taught only by frames their evidence favours, against every
+            # frame the MAP gives them, bag by bag
+            criteria[f'learn_evidence_minus_map{"_loc" if loc else ""}'] = {
+                m: paired(rows, en, rn, m) for m in ('precision', 'recall', 'states')}
     for loc in (False, True):
         points = precision_at_equal_recall(means, loc)
         gains = [q['gain'] for q in points if q['gain'] is not None]

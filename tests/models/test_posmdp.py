@@ -183,6 +183,27 @@ def test_the_transitions_count_what_the_evidence_shows_not_what_the_prior_held(t
     assert moved['map'] == 0.0 and moved['evidence'] > 0.0
 
 
+def test_with_learn_evidence_a_frame_the_prior_held_does_not_teach_the_state(tree):
+    """The same mostly-object-1 view after object 0's: the prior holds the MAP on object
+    0's state either way. With ``learn: map`` the frame is assigned there and object 0's
+    generator takes object 1's words; with ``learn: evidence`` (its evidence favours object
+    1's state) it teaches nothing, and object 0's state stays what it saw."""
+    taught = {}
+    for rule in ('map', 'evidence'):
+        rng = np.random.default_rng(3)
+        est = PosmdpEstimator(tree, PosmdpConfig(p_new=0.05, location=False, learn=rule))
+        run(est, [1] * 10, rng, action=1)
+        run(est, [0] * 40, rng, action=0)
+        s0 = est.map_state
+        frames, g = est.frames[s0], est.places.dense()[s0][OBJECTS[1][:14]].mean()
+        mixed = np.r_[OBJECTS[0][:4], OBJECTS[1][:14]]
+        assert est.update(mixed, *where(rng, mixed, 0.0), 0, 0).state == s0
+        taught[rule] = (est.frames[s0] - frames,
+                        est.places.dense()[s0][OBJECTS[1][:14]].mean() - g)
+    assert taught['map'][0] == 1 and taught['map'][1] > 0.0
+    assert taught['evidence'] == (0, 0.0)
+
+
 @pytest.mark.parametrize('choice', ['map', 'qmdp'])
 def test_the_learner_on_the_posmdp_goes_for_what_broke_the_beam(tree, choice):
     """Object 0 in view: forward breaks the beam (object 4 comes into the gripper);

@@ -8,6 +8,7 @@ import os
 import pytest
 
 from smc_ros.cli import main
+from smc_ros.studies.posmdp_eval import scores
 
 
 @pytest.fixture(scope='module')
@@ -57,6 +58,7 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
             'standard+loc-sampled-p0.1', 'recursive+loc-mean_field-p0.1',
             'recursive-mean_field-p0.9', 'recursive+loc-mean_field-p0.9',
             'recursive-mapT-mean_field-p0.1', 'duration-mean_field-p0.1',
+            'recursive-learnE-mean_field-p0.1', 'recursive+loc-learnE-mean_field-p0.1',
             'duration+loc-mean_field-p0.1'} <= names
     assert len(rows) == 2 * len(names)
     for r in rows:
@@ -71,10 +73,27 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
     assert summary['default_condition'] == 'recursive+loc-mean_field-p0.1'
     assert 'recursive_precision_at_equal_recall_loc' in summary['criteria']
     assert summary['criteria']['duration_minus_recursive_loc']['recall']['bags'] == 2
+    assert summary['criteria']['learn_evidence_minus_map']['states']['bags'] == 2
     assert 'states_within_twice_the_labels' in summary['criteria']
     assert (out / 'precision_recall.png').stat().st_size > 10_000
     assert (out / 'p_new.png').stat().st_size > 10_000
     assert summary['vocabulary']['keypoint'] == 'centroid'     # what the frames were made with
+    # the state of every frame under standard Bayes and the default, which score as the
+    # table says, and a figure of the states per bag
+    with open(out / 'assignments.csv') as f:
+        frames = list(csv.DictReader(f))
+    kept = ('standard+loc-mean_field-p0.1', 'recursive+loc-mean_field-p0.1')
+    assert len(frames) == 160 and set(kept) <= set(frames[0])
+    for bag in {r['bag'] for r in frames}:
+        mine = [r for r in frames if r['bag'] == bag]
+        assert [int(r['frame']) for r in mine] == list(range(80))
+        for cond in kept:
+            row = next(r for r in rows if r['bag'] == bag and r['condition'] == cond)
+            got = scores([int(r[cond]) for r in mine], [r['label'] for r in mine])
+            assert got['precision'] == pytest.approx(float(row['precision']), abs=1e-6)
+            assert got['states'] == int(row['states'])
+    for seed in (1, 2):
+        assert (out / f'states_bag{seed}.png').stat().st_size > 10_000
     _compare_pairs_bags(tmp_path, out, rows, capsys)
 
 
