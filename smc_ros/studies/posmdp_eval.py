@@ -373,9 +373,10 @@ def per_state_scores(states, labels) -> list:
     return out
 
 
-def write_assignments(rows, files, out_dir, log=print):
+def write_assignments(rows, bag_frames, out_dir, log=print):
     """``assignments.csv`` (bag, frame, stamp, label, then the state each kept condition
-    gave the frame) and a ``states_<bag>.png`` per bag; the rows lose their assignments."""
+    gave the frame) and a ``states_<bag>.png`` per bag, from ``bag_frames`` [(bag, its
+    frames file)]; the rows lose their assignments."""
     kept = per_state_conditions()
     by_bag = {}
     for r in rows:
@@ -386,7 +387,7 @@ def write_assignments(rows, files, out_dir, log=print):
     with open(os.path.join(out_dir, 'assignments.csv'), 'w', newline='') as f:
         w = csv.writer(f)
         w.writerow(['bag', 'frame', 'stamp', 'label', *kept])
-        for bag, path in files:
+        for bag, path in bag_frames:
             got = by_bag.get(bag, {})
             if set(got) != set(kept):
                 continue
