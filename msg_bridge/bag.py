@@ -134,7 +134,8 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
     """Record ``topics`` for ``duration`` wall seconds into a new bag directory ``out``.
 
     Waits up to ``discovery_timeout`` s for each topic to be advertised (its type comes
-    from the graph); topics never seen are reported, not fatal, unless none is seen.
+    from the graph) and published (the bag keeps the publishers' QoS for ``ros2 bag
+    play``); topics never seen are reported, not fatal, unless none is seen.
     Returns ``{topic: messages}``. SIGINT or SIGTERM ends the recording early and keeps
     the bag, closed and readable.
     """
@@ -158,8 +159,12 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
         try:
             types = {}
             deadline = time.monotonic() + discovery_timeout
-            while time.monotonic() < deadline and len(types) < len(topics) and \
-                    not stop.is_set():
+            # a topic is in the graph as soon as anything subscribes to it (the simulator's
+            # cmd_vel), before its publisher is discovered; the bag needs the publishers'
+            # QoS, so wait for a publisher on each topic too
+            while time.monotonic() < deadline and not stop.is_set() and (
+                    len(types) < len(topics) or
+                    any(node.count_publishers(t) == 0 for t in types)):
                 executor.spin_once(timeout_sec=0.1)
                 advertised = dict(node.get_topic_names_and_types())
                 types.update({t: advertised[t][0] for t in topics if advertised.get(t)})
@@ -169,6 +174,9 @@ def record(out: str, topics=DEFAULT_TOPICS, duration: float = 10.0, storage: str
                                f's (ROS_DOMAIN_ID {os.environ.get("ROS_DOMAIN_ID", "0")})')
             if missing:
                 log(f'not recording {missing}: never advertised')
+            silent = sorted(t for t in types if node.count_publishers(t) == 0)
+            if silent:
+                log(f'no publisher yet on {silent}: recorded if one comes, without its QoS')
             writer.open()
             for topic, msgtype in types.items():
                 if msgtype not in typestore.types:

@@ -132,6 +132,49 @@ def test_a_recorded_run_replays_into_perception_and_the_learner(tmp_path, ros_en
     assert all(abs(p[5] - q[5]) < 1e-9 for p, q in zip(learned[links_q], replayed[links_q]))
 
 
+LATE_PUBLISHER = """
+import sys, time
+import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('late')
+node.create_subscription(String, '/late', lambda m: None, 10)   # the topic is in the graph
+print('subscribed', flush=True)
+time.sleep(float(sys.argv[1]))
+pub = node.create_publisher(String, '/late', QoSProfile(
+    depth=7, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+end = time.monotonic() + 20
+while time.monotonic() < end:
+    pub.publish(String(data='x'))
+    rclpy.spin_once(node, timeout_sec=0.05)
+"""
+
+
+@pytest.mark.ros
+def test_a_topic_subscribed_before_it_is_published_keeps_its_publishers_qos(tmp_path, ros_env):
+    """The simulator subscribes to cmd_vel before the learner publishes it: the recorder
+    waits for the publisher, so the bag carries the QoS ``ros2 bag play`` offers again
+    (it recorded an empty list when the learner came up late)."""
+    late = subprocess.Popen([sys.executable, '-c', LATE_PUBLISHER, '2.0'], env=ros_env,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert late.stdout.readline().strip() == 'subscribed'
+        bag = tmp_path / 'late'
+        r = smc('bag', 'record', '--out', str(bag), '--topics', '/late', '--duration', '1',
+                env=ros_env, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        assert json.loads(r.stdout)['/late'] > 0
+        meta = (bag / 'metadata.yaml').read_text()
+        assert 'offered_qos_profiles: []' not in meta
+        # what discovery tells of a publisher (history and depth it does not carry)
+        assert 'durability: transient_local' in meta and 'reliability: reliable' in meta, meta
+    finally:
+        late.kill()
+        late.wait()
+
+
+
 @pytest.mark.parametrize('msgtype', ['os/msg/system', 'subprocess/Popen', 'sensor_msgs/srv/X',
                                      'sensor_msgs/msg/__loader__', 'not a type'])
 def test_a_bag_cannot_make_us_import_what_is_not_a_message_package(msgtype):
