@@ -200,14 +200,19 @@ def read_frames(bag, vocabulary, progress=None) -> Frames:
 
 # --- scoring -----------------------------------------------------------------------------
 
+def contingency(states, labels) -> tuple:
+    """(state ids, label names, table): table[j, l] is the number of frames of state j
+    with label l."""
+    names, lab = np.unique(np.asarray(labels), return_inverse=True)
+    ids, st = np.unique(np.asarray(states), return_inverse=True)
+    table = np.zeros((len(ids), len(names)), np.int64)
+    np.add.at(table, (st, lab), 1)
+    return ids, names, table
+
+
 def scores(states, labels) -> dict:
     """Precision per state, recall per label, pairwise P/R (module doc)."""
-    states = np.asarray(states)
-    labels = np.asarray(labels)
-    names, lab = np.unique(labels, return_inverse=True)
-    ids, st = np.unique(states, return_inverse=True)
-    table = np.zeros((len(ids), len(names)), np.int64)       # frames of state j with label l
-    np.add.at(table, (st, lab), 1)
+    ids, names, table = contingency(states, labels)
     per_state = table.max(axis=1) / table.sum(axis=1)
     per_label = table.max(axis=0) / table.sum(axis=0)
     pairs = lambda x: (x * (x - 1) / 2.0).sum()                 # noqa: E731
@@ -362,15 +367,12 @@ def per_state_scores(states, labels) -> list:
     """Per state, in the order made: (state, frames, its most common label, precision =
     the share of its frames with that label, recall = the share of that label's frames it
     holds): the bars of the thesis's Figs. 7.10-7.11."""
-    states, labels = np.asarray(states), np.asarray(labels)
-    out = []
-    for st in np.unique(states):
-        lab = labels[states == st]
-        names, counts = np.unique(lab, return_counts=True)
-        j = int(np.argmax(counts))
-        out.append((int(st), int(len(lab)), str(names[j]), float(counts[j] / len(lab)),
-                    float(counts[j] / (labels == names[j]).sum())))
-    return out
+    ids, names, table = contingency(states, labels)
+    best = table.argmax(axis=1)
+    held = table[np.arange(len(ids)), best]
+    return [(int(s), int(n), str(names[b]), float(h / n), float(h / of))
+            for s, n, b, h, of in zip(ids, table.sum(axis=1), best, held,
+                                      table.sum(axis=0)[best])]
 
 
 def write_assignments(rows, bag_frames, out_dir, log=print):
@@ -388,9 +390,7 @@ def write_assignments(rows, bag_frames, out_dir, log=print):
         w = csv.writer(f)
         w.writerow(['bag', 'frame', 'stamp', 'label', *kept])
         for bag, path in bag_frames:
-            got = by_bag.get(bag, {})
-            if set(got) != set(kept):
-                continue
+            got = by_bag[bag]
             frames = load_frames(path)
             for i, (t, lab) in enumerate(zip(frames.stamps, frames.labels)):
                 w.writerow([bag, i, f'{float(t):.3f}', lab, *(got[c][i] for c in kept)])

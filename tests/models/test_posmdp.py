@@ -15,7 +15,7 @@ from smc_ros.models.planner import Goal
 from smc_ros.models.posmdp import PosmdpConfig, PosmdpEstimator, posmdp_agent
 from smc_ros.perception import fabmap as fm
 from smc_ros.perception.observation import AppearanceObservation
-from smc_ros.studies.posmdp_eval import scores
+from smc_ros.studies.posmdp_eval import per_state_scores, scores
 
 V = 120
 OBJECTS = {k: np.arange(20 * k, 20 * k + 20) for k in range(5)}     # disjoint word sets
@@ -160,6 +160,11 @@ def test_scores_count_what_the_definitions_say():
     # pairs sharing a label: 10 + 3 = 13
     assert s['pairwise_precision'] == pytest.approx(5 / 8)
     assert s['pairwise_recall'] == pytest.approx(5 / 13)
+    # state by state (the bars of states_<bag>.png): its label, precision, and the share
+    # of that label's frames it holds
+    assert per_state_scores(states, labels) == [
+        (0, 4, 'a', pytest.approx(3 / 4), pytest.approx(3 / 5)),
+        (1, 2, 'b', 1.0, pytest.approx(2 / 3)), (2, 2, 'a', 1.0, pytest.approx(2 / 5))]
 
 
 def test_the_transitions_count_what_the_evidence_shows_not_what_the_prior_held(tree):
