@@ -125,6 +125,20 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     return summary
 
 
+def by_block(rows, k=5) -> list:
+    """The runs of one policy in blocks of ``k`` (runs 1-5, 6-10, ...): how many reached the
+    goal of how many rows, their mean time and mean time with the marker in view, over all
+    seeds; the learning curve the Ch.6 sections of docs/studies.md tabulate."""
+    blocks = {}
+    for r in rows:
+        blocks.setdefault((r.run - 1) // k, []).append(r)
+    return [{'runs': [b * k + 1, b * k + k], 'reached': int(sum(r.reached for r in rs)),
+             'of': len(rs),
+             'mean_time_s': round(float(np.mean([r.time_to_goal_s for r in rs])), 2),
+             'mean_in_view_s': round(float(np.mean([r.time_in_view_s for r in rs])), 2)}
+            for b, rs in sorted(blocks.items())]
+
+
 def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     by = {}
     for r in rows:
@@ -149,6 +163,7 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         }
         p['late_over_early_median_ratio'] = p['median_time_runs_last5_s'] / \
             p['median_time_runs_first5_s']
+        p['by_block'] = by_block(rs, k)
         recurrent = [r.recurrent for r in late if np.isfinite(r.recurrent)]
         if recurrent:      # do the late runs revisit what earlier runs learned?
             p['recurrent_runs_last5'] = round(float(np.mean(recurrent)), 4)

@@ -1,0 +1,28 @@
+"""The study summary's learning curve by blocks of runs (`summary.json → policies.P.by_block`)."""
+
+import pytest
+
+from smc_ros.studies.protocol import RunRecord, StudyConfig
+from smc_ros.studies.summary import summarise
+
+
+def _row(seed, policy, run, reached, in_view=10.0):
+    return RunRecord(seed, policy, run, 5.0 if reached else 60.0, reached, 0, in_view, 3, 4)
+
+
+def test_blocks_count_the_goals_of_every_seed_five_runs_at_a_time():
+    # 12 runs of 2 seeds: blocks 1-5, 6-10 and a short 11-12; seed 0 reaches the goal in
+    # runs 2, 7 and 12, seed 1 in runs 8 and 9; random never
+    goals = {0: {2, 7, 12}, 1: {8, 9}}
+    rows = [_row(s, 'smdp', r, int(r in goals[s]), in_view=float(r))
+            for s in (0, 1) for r in range(1, 13)]
+    rows += [_row(s, 'random', r, 0) for s in (0, 1) for r in range(1, 13)]
+    out = summarise('ch6-appearance', rows, StudyConfig(runs=12))['policies']
+    blocks = out['smdp']['by_block']
+    assert [b['runs'] for b in blocks] == [[1, 5], [6, 10], [11, 15]]
+    assert [b['reached'] for b in blocks] == [1, 3, 1]
+    assert [b['of'] for b in blocks] == [10, 10, 4]
+    # block 2: 3 goals at 5 s and 7 limits of 60 s over 10 rows
+    assert blocks[1]['mean_time_s'] == pytest.approx((3 * 5.0 + 7 * 60.0) / 10)
+    assert blocks[0]['mean_in_view_s'] == pytest.approx(3.0)     # runs 1-5, either seed
+    assert [b['reached'] for b in out['random']['by_block']] == [0, 0, 0]
