@@ -40,6 +40,13 @@ def test_each_study_writes_runs_plots_and_summary(tmp_path, study, policies):
     assert json.loads((out / 'summary.json').read_text())['study'] == study
     assert all(0 <= summary['policies'][p]['recurrent_runs_last5'] <= 1 for p in policies)
     assert set(summary['policies']) == policies and 'criteria' in summary
+    for p in policies:         # the learning curve by block counts what runs.csv holds
+        block, = summary['policies'][p]['by_block']
+        mine = [r for r in rows if r['policy'] == p]
+        assert block['runs'] == [1, 5] and block['of'] == len(mine) == 5
+        assert block['reached'] == sum(int(r['reached']) for r in mine)
+        assert block['mean_time_s'] == pytest.approx(
+            sum(float(r['time_to_goal_s']) for r in mine) / 5, abs=0.01)
     assert (out / 'learning_curves.png').stat().st_size > 10_000
     assert any(p.startswith('graph_') for p in os.listdir(out))
 
