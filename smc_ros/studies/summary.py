@@ -126,13 +126,15 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
 
 
 def by_block(rows, k=5) -> list:
-    """The runs of one policy in blocks of ``k`` (runs 1-5, 6-10, ...): how many reached the
-    goal of how many rows, their mean time and mean time with the marker in view, over all
-    seeds; the learning curve the Ch.6 sections of docs/studies.md tabulate."""
+    """The runs of one policy in blocks of ``k`` (runs 1-5, 6-10, ...; a last block short
+    of ``k`` says the runs it has): how many reached the goal of how many rows, their mean
+    time and mean time with the marker in view, over all seeds; the learning curve the
+    Ch.6 sections of docs/studies.md tabulate."""
     blocks = {}
     for r in rows:
         blocks.setdefault((r.run - 1) // k, []).append(r)
-    return [{'runs': [b * k + 1, b * k + k], 'reached': int(sum(r.reached for r in rs)),
+    return [{'runs': [b * k + 1, max(r.run for r in rs)],
+             'reached': int(sum(r.reached for r in rs)),
              'of': len(rs),
              'mean_time_s': round(float(np.mean([r.time_to_goal_s for r in rs])), 2),
              'mean_in_view_s': round(float(np.mean([r.time_in_view_s for r in rs])), 2)}

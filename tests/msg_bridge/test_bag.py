@@ -174,7 +174,6 @@ def test_a_topic_subscribed_before_it_is_published_keeps_its_publishers_qos(tmp_
         late.wait()
 
 
-
 @pytest.mark.parametrize('msgtype', ['os/msg/system', 'subprocess/Popen', 'sensor_msgs/srv/X',
                                      'sensor_msgs/msg/__loader__', 'not a type'])
 def test_a_bag_cannot_make_us_import_what_is_not_a_message_package(msgtype):

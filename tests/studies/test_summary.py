@@ -19,7 +19,7 @@ def test_blocks_count_the_goals_of_every_seed_five_runs_at_a_time():
     rows += [_row(s, 'random', r, 0) for s in (0, 1) for r in range(1, 13)]
     out = summarise('ch6-appearance', rows, StudyConfig(runs=12))['policies']
     blocks = out['smdp']['by_block']
-    assert [b['runs'] for b in blocks] == [[1, 5], [6, 10], [11, 15]]
+    assert [b['runs'] for b in blocks] == [[1, 5], [6, 10], [11, 12]]
     assert [b['reached'] for b in blocks] == [1, 3, 1]
     assert [b['of'] for b in blocks] == [10, 10, 4]
     # block 2: 3 goals at 5 s and 7 limits of 60 s over 10 rows
