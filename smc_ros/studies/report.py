@@ -200,6 +200,27 @@ def _table(d: dict) -> str:
     return '<table>' + ''.join(cells) + '</table>'
 
 
+def _blocks_table(policies: dict) -> str:
+    """The learning curve by block (``by_block`` of every policy) as one table: a row per
+    block of runs, for each policy the goals of its rows and their mean time."""
+    curves = {name: p['by_block'] for name, p in policies.items() if p.get('by_block')}
+    if not curves:
+        return ''
+    spans = sorted({tuple(b['runs']) for blocks in curves.values() for b in blocks})
+    head = ''.join(f'<th>{html.escape(name)}: reached</th><th>mean time (s)</th>'
+                   for name in curves)
+    rows = []
+    for span in spans:
+        cells = []
+        for blocks in curves.values():
+            b = next((b for b in blocks if tuple(b['runs']) == span), None)
+            cells.append('<td></td><td></td>' if b is None else
+                         f'<td>{b["reached"]}/{b["of"]}</td><td>{b["mean_time_s"]:.1f}</td>')
+        rows.append(f'<tr><th>runs {span[0]}-{span[1]}</th>{"".join(cells)}</tr>')
+    return ('<h2>Learning curve by block (all seeds)</h2><table><tr><th></th>'
+            f'{head}</tr>{"".join(rows)}</table>')
+
+
 def write_report(run_dir) -> str:
     """Regenerate (a study) and write ``run_dir/report.html``; returns its path."""
     if not os.path.isdir(run_dir):
@@ -223,8 +244,10 @@ def write_report(run_dir) -> str:
     if is_study:
         if 'criteria' in summary:
             parts.append('<h2>Criteria</h2>' + _table(summary['criteria']))
+        parts.append(_blocks_table(summary.get('policies', {})))
         for policy, p in summary.get('policies', {}).items():
-            parts.append(f'<h2>{html.escape(policy)}</h2>' + _table(p))
+            rest = {k: v for k, v in p.items() if k != 'by_block'}
+            parts.append(f'<h2>{html.escape(policy)}</h2>' + _table(rest))
         extra = {k: v for k, v in summary.items() if k not in ('criteria', 'policies')}
         parts.append('<h2>Run</h2>' + _table(extra))
     else:

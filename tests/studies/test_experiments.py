@@ -238,6 +238,20 @@ def test_report_regenerates_a_study_directory_into_one_self_contained_page(tmp_p
     pngs = [p for p in os.listdir(run_dir) if p.endswith('.png')]
     assert page.count('src="data:image/png;base64,') == len(pngs) >= 3
     assert 'http://' not in page and 'https://' not in page        # nothing fetched
+    # the learning curve by block, one row per block, each policy's goals counted from the rows
+    with open(run_dir / 'runs.csv') as f:
+        rows = list(csv.DictReader(f))
+    curve = page[page.index('Learning curve by block'):]
+    for first in (1, 16):
+        row = curve[curve.index(f'<th>runs {first}-{first + 4}</th>'):]
+        row = row[:row.index('</tr>')]
+        cells = [c.split('</td>')[0] for c in row.split('<td>')[1:]]
+        policies = list(again['policies'])
+        for i, policy in enumerate(policies):
+            block = [r for r in rows if r['policy'] == policy
+                     and first <= int(r['run']) <= first + 4]
+            assert cells[2 * i] == f"{sum(int(r['reached']) for r in block)}/{len(block)}"
+    assert "'reached':" not in page          # the blocks are a table, not a dict printed
     with pytest.raises(SystemExit) as exc:
         main(['report', str(tmp_path)])                            # no summary.json
     assert exc.value.code == 2
