@@ -34,6 +34,19 @@ def _by_run(rows, policy, key, runs):
             for k in range(1, runs + 1)]
 
 
+def _block_curve(ax, rows, colour, label, k=5):
+    """One policy's fraction of runs reaching the goal per block of ``k`` runs, drawn at
+    the block's middle run with its 95% seed-bootstrap interval (``by_block``)."""
+    # imported here: summary imports this module to draw
+    from .summary import by_block
+    blocks = by_block(rows, k)
+    mid = [(b['runs'][0] + b['runs'][1]) / 2.0 for b in blocks]
+    frac = [b['reached'] / b['of'] for b in blocks]
+    lo, hi = zip(*(b['reached_ci95_over_seeds'] for b in blocks))
+    ax.plot(mid, frac, '-o', ms=4, lw=2, color=colour, label=f'{label}, runs in blocks of {k}')
+    ax.fill_between(mid, lo, hi, color=colour, alpha=0.15)
+
+
 def plot_study(study_name, rows, snapshots, out_dir, study):
     policies = list(dict.fromkeys(r.policy for r in rows))
     colours = _colours(policies)
@@ -54,6 +67,10 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
         if study_name == 'ch4-study3':
             coll = [np.mean(v) for v in _by_run(rows, p, 'collisions', n)]
             axes[1].plot(x, coll, '-o', ms=ms, color=c, label=p)
+        elif n >= 10:          # per run faint; per block of 5 bold, with its seed interval
+            axes[1].plot(x, [np.mean(v) for v in _by_run(rows, p, 'reached', n)], '-',
+                         color=c, alpha=0.3, lw=0.8)
+            _block_curve(axes[1], [r for r in rows if r.policy == p], c, p)
         else:
             axes[1].plot(x, [np.mean(v) for v in _by_run(rows, p, 'reached', n)], '-o',
                          ms=ms, color=c, label=p)
@@ -71,7 +88,7 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
     axes[1].set_ylabel('collisions per run (mean)' if study_name == 'ch4-study3'
                        else 'fraction of runs reaching the goal')
     axes[1].set_title('collisions with the marker' if study_name == 'ch4-study3'
-                      else 'runs to goal')
+                      else 'runs to goal (band: 95% over seeds)')
     axes[2].set_ylabel('count (median over seeds)')
     axes[2].set_title('model size after each run')
     for ax in axes:

@@ -26,3 +26,21 @@ def test_blocks_count_the_goals_of_every_seed_five_runs_at_a_time():
     assert blocks[1]['mean_time_s'] == pytest.approx((3 * 5.0 + 7 * 60.0) / 10)
     assert blocks[0]['mean_in_view_s'] == pytest.approx(3.0)     # runs 1-5, either seed
     assert [b['reached'] for b in out['random']['by_block']] == [0, 0, 0]
+
+
+def test_each_block_has_the_seed_interval_of_its_reach():
+    # 4 seeds, 5 runs: seeds 0-1 reach the goal in every run, seeds 2-3 in none, so the
+    # pooled fraction is 0.5 and resampling seeds spans [0.25, 0.75] at least; one seed
+    # alone has its own fraction at both ends
+    rows = [_row(s, 'smdp', r, int(s < 2)) for s in range(4) for r in range(1, 6)]
+    block, = summarise('ch6-appearance', rows, StudyConfig(runs=5))['policies']['smdp'][
+        'by_block']
+    lo, hi = block['reached_ci95_over_seeds']
+    assert block['reached'] / block['of'] == 0.5
+    assert lo <= 0.25 and hi >= 0.75 and 0.0 <= lo < 0.5 < hi <= 1.0
+    one = summarise('ch6-appearance', [r for r in rows if r.seed == 0],
+                    StudyConfig(runs=5))['policies']['smdp']['by_block'][0]
+    assert one['reached_ci95_over_seeds'] == [1.0, 1.0]
+    # the rows in another order (a Dask cluster finishes the jobs as it likes): the same
+    again = summarise('ch6-appearance', rows[::-1], StudyConfig(runs=5))['policies']['smdp']
+    assert again['by_block'][0]['reached_ci95_over_seeds'] == [lo, hi]
