@@ -131,6 +131,9 @@ class RunRecord:
     #                       (:class:`BearingTally`; nan: not measured, or no earlier frames)
     bearing_base: float = float('nan')    # the same share told by the earlier runs'
     #                       commonest bearing alone, whatever the state
+    start_bearing_deg: float = float('nan')   # the marker's bearing from the camera at the
+    #                       run's start, degrees, left positive (simulator truth, for
+    #                       scoring; nan: the marker out of view at the start)
 
     @property
     def bearing_scored(self) -> bool:
@@ -404,6 +407,7 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
     fields of a :class:`RunRecord`. ``scene_seed``: the objects' places (``scene`` 'fixed');
     ``bearings``: the stage's tally of state against the marker's bearing."""
     path.reset(world_seed, scene_seed)
+    b0 = path.marker_bearing()
     scorer = Scorer(1.0 / study.camera_rate)
     t, reached = 0.0, False
     graph = getattr(path.agent, 'graph', None)
@@ -433,7 +437,8 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
             'steered': max(sorted(steered), key=steered.get) if steered else '',
             'beam_by': path.beam_broken_by() if reached else '',
             'recurrent': round(old / frames, 4) if frames else float('nan'),
-            'bearing_state': told, 'bearing_base': base}
+            'bearing_state': told, 'bearing_base': base,
+            'start_bearing_deg': float('nan') if b0 is None else round(math.degrees(b0), 2)}
 
 
 def _snapshot(g, values) -> dict:

@@ -5,6 +5,7 @@ ran the jobs. ``docs/studies.md`` explains each number."""
 import csv
 from dataclasses import asdict, fields
 import json
+import math
 import os
 import time
 
@@ -143,6 +144,23 @@ def by_block(rows, k=5) -> list:
             for b, rs in sorted(blocks.items())]
 
 
+START_BEARING_BINS = (0.0, 5.0, 10.0, 15.0, 20.0, 180.0)    # degrees off the camera's axis
+
+
+def by_start_bearing(rows) -> list:
+    """The runs whose start had the marker in view, by how far off the camera's axis it
+    was (``start_bearing_deg``, either side; bins of :data:`START_BEARING_BINS`): how many
+    reached the goal of how many. Empty when no run has a start bearing."""
+    rs = [r for r in rows if math.isfinite(r.start_bearing_deg)]
+    out = []
+    for lo, hi in zip(START_BEARING_BINS[:-1], START_BEARING_BINS[1:]):
+        b = [r for r in rs if lo <= abs(r.start_bearing_deg) < hi]
+        if b:
+            out.append({'abs_bearing_deg': [lo, hi], 'reached': int(sum(r.reached for r in b)),
+                        'of': len(b)})
+    return out
+
+
 def _seed_interval(rows, resamples=2000) -> list:
     """The 95% bootstrap interval, over seeds, of the mean of each seed's fraction of
     ``rows`` reaching the goal (percentile; the same rng and seeds in order every time,
@@ -198,6 +216,9 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
             p['bearing_state_minus_base_last5'] = {'mean': mean, 'ci95': ci,
                                                    'seeds': len(by_seed)}
+        by_bearing = by_start_bearing([r for r in rs if r.run > last // 2])
+        if by_bearing:     # which starts does the later half reach the goal from?
+            p['by_start_bearing_later_half'] = by_bearing
         out['policies'][policy] = p
     vs_random = against_random(rows, k)
     if vs_random:

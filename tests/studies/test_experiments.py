@@ -76,6 +76,12 @@ def test_a_study_started_with_the_marker_ahead_sees_it_from_the_first_frame(tmp_
         assert summary['start'] == start
     assert all(v >= 0.1 for v in views['marker_ahead']), views
     assert any(v == 0.0 for v in views['random']), views
+    # where the marker was at each start: off the camera's axis by at most the start's
+    # 20 degrees and the camera's offset, every run its own; out of view, no bearing
+    starts = [float(r['start_bearing_deg']) for r in rows['marker_ahead']]
+    assert all(abs(b) <= 30.0 for b in starts) and len(set(starts)) == len(starts), starts
+    assert all(math.isnan(float(r['start_bearing_deg'])) for r in rows['random']
+               if float(r['time_in_view_s']) == 0.0)
     # the marker in view in every run: from the second on, each run is scored on whether
     # its states told the marker's bearing (the first has no earlier runs to tell from)
     told = [(float(r['bearing_state']), float(r['bearing_base'])) for r in rows['marker_ahead']]

@@ -44,3 +44,21 @@ def test_each_block_has_the_seed_interval_of_its_reach():
     # the rows in another order (a Dask cluster finishes the jobs as it likes): the same
     again = summarise('ch6-appearance', rows[::-1], StudyConfig(runs=5))['policies']['smdp']
     assert again['by_block'][0]['reached_ci95_over_seeds'] == [lo, hi]
+
+
+def test_the_later_half_by_how_far_off_axis_the_marker_started():
+    # 10 runs of one seed: the later half (runs 6-10) started 2, -7, 12, 25 degrees off
+    # and once out of view; it reached the goal from the first two only
+    starts = {6: 2.0, 7: -7.0, 8: 12.0, 9: 25.0, 10: float('nan')}
+    rows = [RunRecord(0, 'smdp', r, 5.0 if r in (6, 7) else 60.0, int(r in (6, 7)), 0, 1.0,
+                      3, 4, start_bearing_deg=starts.get(r, 0.0)) for r in range(1, 11)]
+    p = summarise('ch6-appearance', rows, StudyConfig(runs=10))['policies']['smdp']
+    assert p['by_start_bearing_later_half'] == [
+        {'abs_bearing_deg': [0.0, 5.0], 'reached': 1, 'of': 1},
+        {'abs_bearing_deg': [5.0, 10.0], 'reached': 1, 'of': 1},
+        {'abs_bearing_deg': [10.0, 15.0], 'reached': 0, 'of': 1},
+        {'abs_bearing_deg': [20.0, 180.0], 'reached': 0, 'of': 1}]
+    # a study whose runs have no start bearing (random starts out of view) has no table
+    blind = [RunRecord(0, 'smdp', r, 60.0, 0, 0, 1.0, 3, 4) for r in range(1, 11)]
+    assert 'by_start_bearing_later_half' not in summarise(
+        'ch6-appearance', blind, StudyConfig(runs=10))['policies']['smdp']
