@@ -10,6 +10,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .blocks import by_block  # noqa: E402
+
 COLOURS = {'smdp': 'tab:blue', 'qlearning': 'tab:orange', 'random': 'tab:gray',
            'qlambda': 'tab:green', 'dqn': 'tab:red', 'dqn_image': 'tab:purple',
            'smdp_fresh': 'tab:orange', 'smdp_reused': 'tab:blue',
@@ -37,8 +39,6 @@ def _by_run(rows, policy, key, runs):
 def _block_curve(ax, rows, colour, label, k=5):
     """One policy's fraction of runs reaching the goal per block of ``k`` runs, drawn at
     the block's middle run with its 95% seed-bootstrap interval (``by_block``)."""
-    # imported here: summary imports this module to draw
-    from .summary import by_block
     blocks = by_block(rows, k)
     mid = [(b['runs'][0] + b['runs'][1]) / 2.0 for b in blocks]
     frac = [b['reached'] / b['of'] for b in blocks]
