@@ -136,8 +136,10 @@ def by_start_bearing(rows) -> list:
     reached the goal of how many. Empty when no run has a start bearing."""
     rs = [r for r in rows if math.isfinite(r.start_bearing_deg)]
     out = []
+    last = START_BEARING_BINS[-1]
     for lo, hi in zip(START_BEARING_BINS[:-1], START_BEARING_BINS[1:]):
-        b = [r for r in rs if lo <= abs(r.start_bearing_deg) < hi]
+        b = [r for r in rs if lo <= abs(r.start_bearing_deg) < hi
+             or (hi == last and abs(r.start_bearing_deg) == last)]   # directly behind
         if b:
             out.append({'abs_bearing_deg': [lo, hi], 'reached': int(sum(r.reached for r in b)),
                         'of': len(b)})

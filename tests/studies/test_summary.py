@@ -47,9 +47,10 @@ def test_each_block_has_the_seed_interval_of_its_reach():
 
 
 def test_the_later_half_by_how_far_off_axis_the_marker_started():
-    # 10 runs of one seed: the later half (runs 6-10) started 2, -7, 12, 25 degrees off
-    # and once out of view; it reached the goal from the first two only
-    starts = {6: 2.0, 7: -7.0, 8: 12.0, 9: 25.0, 10: float('nan')}
+    # 10 runs of one seed: the later half (runs 6-10) started 2, -7, 12, 180 degrees off
+    # and once out of view; it reached the goal from the first two only (run 9 began
+    # with the marker directly behind the camera, +-180 degrees: the last bin holds it)
+    starts = {6: 2.0, 7: -7.0, 8: 12.0, 9: -180.0, 10: float('nan')}
     rows = [RunRecord(0, 'smdp', r, 5.0 if r in (6, 7) else 60.0, int(r in (6, 7)), 0, 1.0,
                       3, 4, start_bearing_deg=starts.get(r, 0.0)) for r in range(1, 11)]
     p = summarise('ch6-appearance', rows, StudyConfig(runs=10))['policies']['smdp']
