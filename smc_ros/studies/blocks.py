@@ -1,7 +1,17 @@
 """The learning curve in blocks of runs (``summary.json → policies.P.by_block``, the
-runs-to-goal panel of ``learning_curves.png``, the block table of ``report.html``)."""
+runs-to-goal panel of ``learning_curves.png``, the block table of ``report.html``), and the
+seeded bootstrap interval it and the summary's other intervals share."""
 
 import numpy as np
+
+
+def mean_ci95(diffs, resamples=10_000, seed=0):
+    """The mean of paired differences ``diffs`` and its 95% percentile bootstrap interval
+    (``resamples`` draws of len(diffs), seeded, so a summary is the same on every rerun)."""
+    d = np.asarray(diffs, dtype=float)
+    draws = np.random.default_rng(seed).choice(d, (resamples, len(d))).mean(axis=1)
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return round(float(d.mean()), 4), [round(float(lo), 4), round(float(hi), 4)]
 
 
 def by_block(rows, k=5) -> list:
@@ -22,16 +32,14 @@ def by_block(rows, k=5) -> list:
             for b, rs in sorted(blocks.items())]
 
 
-def _seed_interval(rows, resamples=2000) -> list:
-    """The 95% bootstrap interval, over seeds, of the mean of each seed's fraction of
-    ``rows`` reaching the goal (percentile; the same rng and seeds in order every time,
-    so the same rows in any order give the same interval; one seed: its own fraction
-    twice)."""
+def _seed_interval(rows) -> list:
+    """The 95% bootstrap interval over seeds (:func:`mean_ci95`) of the mean of each seed's
+    fraction of ``rows`` reaching the goal; seeds in order, so the same rows in any order
+    give the same interval; one seed: its own fraction twice."""
     per_seed = {}
     for r in rows:
         per_seed.setdefault(r.seed, []).append(r.reached)
-    f = np.array([np.mean(per_seed[k]) for k in sorted(per_seed)], np.float64)  # any row order
+    f = [float(np.mean(per_seed[k])) for k in sorted(per_seed)]
     if len(f) == 1:
-        return [round(float(f[0]), 4)] * 2
-    means = f[np.random.default_rng(0).integers(0, len(f), (resamples, len(f)))].mean(axis=1)
-    return [round(float(x), 4) for x in np.percentile(means, [2.5, 97.5])]
+        return [round(f[0], 4)] * 2
+    return mean_ci95(f)[1]

@@ -32,7 +32,7 @@ import sys
 
 import numpy as np
 
-from .summary import mean_ci95
+from .blocks import mean_ci95
 
 LABEL_TOPIC = '/sim/view_label'
 TOPICS = ('/camera/image_raw', '/ir_bump', '/odom', '/cmd_vel', '/clock', LABEL_TOPIC)

@@ -11,19 +11,10 @@ import time
 
 import numpy as np
 
-from .blocks import by_block
+from .blocks import by_block, mean_ci95
 from .efficiency import median as _median
 from .efficiency import sample_efficiency
 from .protocol import COLUMNS, StudyConfig, policies_of
-
-
-def mean_ci95(diffs, resamples=10_000, seed=0):
-    """The mean of paired differences ``diffs`` and its 95% percentile bootstrap interval
-    (``resamples`` draws of len(diffs), seeded, so a summary is the same on every rerun)."""
-    d = np.asarray(diffs, dtype=float)
-    draws = np.random.default_rng(seed).choice(d, (resamples, len(d))).mean(axis=1)
-    lo, hi = np.percentile(draws, [2.5, 97.5])
-    return round(float(d.mean()), 4), [round(float(lo), 4), round(float(hi), 4)]
 
 
 def against_random(rows, k) -> dict:

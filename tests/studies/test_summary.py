@@ -1,4 +1,5 @@
-"""The study summary's learning curve by blocks of runs (`summary.json → policies.P.by_block`)."""
+"""The study summary's learning curve by blocks of runs (`summary.json → policies.P.by_block`)
+and its later runs by where the marker started (`by_start_bearing_later_half`)."""
 
 import pytest
 
