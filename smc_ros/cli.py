@@ -400,13 +400,17 @@ def train_vocabulary(argv) -> int:
     _camera_size_args(ap)
     ap.add_argument('--arena', default='natural', choices=natural_arenas(),
                     help='the arena whose views it learns from (natural)')
-    from smc_ros.perception.appearance import KEYPOINTS, KeypointConfig
+    from smc_ros.perception.appearance import BORDERS, KEYPOINTS, KeypointConfig
     ap.add_argument('--keypoint', default=KeypointConfig.keypoint, choices=KEYPOINTS,
                     help="where a region's keypoint goes (recorded in the file; "
                     f'{KeypointConfig.keypoint})')
     ap.add_argument('--max-span', type=float, default=KeypointConfig.max_span,
                     help='drop regions whose box spans more than this fraction of the '
                     f'image width or height (recorded in the file; {KeypointConfig.max_span})')
+    ap.add_argument('--border', default=KeypointConfig.border, choices=BORDERS,
+                    help="keypoints within ORB's patch (31 px) of the image edge: described on "
+                    'the image mirrored out (pad) or dropped (drop; files made before the '
+                    f'choice was recorded) (recorded in the file; {KeypointConfig.border})')
     from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
                     help='short drives whose tracked features give the category '
@@ -416,7 +420,7 @@ def train_vocabulary(argv) -> int:
         ap.error('need --images >= 1, --words >= 2 and --cooccurrence-drives >= 0')
     _check_camera_size(ap, args)
     try:
-        keypoints = KeypointConfig(args.keypoint, args.max_span)
+        keypoints = KeypointConfig(args.keypoint, args.max_span, args.border)
     except ValueError as exc:
         ap.error(f'--max-span: {exc}')
     try:                    # the output's folder made (or refused) before the views are drawn

@@ -45,6 +45,7 @@ class AppearanceConfig:
 
 
 KEYPOINTS = ('centroid', 'box_centre')
+BORDERS = ('pad', 'drop')
 
 
 @dataclass(frozen=True)
@@ -60,31 +61,46 @@ class KeypointConfig:
     whatever is in view, a feature that never moves (docs/studies.md, "Keypoints at the image
     centre"). ``centroid`` puts it at the mean of the region's pixels. ``max_span`` drops
     regions whose box covers more than that fraction of the image's width or height
-    (1.0 keeps all)."""
+    (1.0 keeps all).
+
+    ``border`` says what becomes of a keypoint nearer the image edge than ORB's patch
+    reaches (its ``edgeThreshold``, 31 px). ORB drops it (``drop``, what every file made
+    before this field did): at the camera's 160x120 that leaves features only in the middle
+    61% of the width and 48% of the height, a field of view of +-20 degrees for words
+    against the camera's +-30, so a marker 20 degrees off the axis has no words at all
+    (docs/studies.md, "The image border"). ``pad`` [choice] describes it on the image
+    extended by mirroring (OpenCV's BORDER_REFLECT_101, which ORB uses for its own
+    pyramid), so the whole image gives features; a keypoint at least 31 px inside gets the
+    same descriptor either way."""
 
     keypoint: str = spec('centroid', "where a region's keypoint goes", choices=KEYPOINTS)
     max_span: float = spec(1.0, 'drop regions whose bounding box spans more than this '
                            'fraction of the image width or height (1.0 keeps all)', 0.05, 1.0)
+    border: str = spec('pad', "keypoints within ORB's patch of the image edge: described "
+                       'on the image mirrored out (pad) or dropped (drop)', choices=BORDERS)
 
     def __post_init__(self):
         validate_fields(self)
 
     def arrays(self) -> dict:
-        return {'kp_keypoint': np.array(self.keypoint), 'kp_max_span': np.array(self.max_span)}
+        return {'kp_keypoint': np.array(self.keypoint), 'kp_max_span': np.array(self.max_span),
+                'kp_border': np.array(self.border)}
 
     @classmethod
     def from_arrays(cls, data, path='vocabulary') -> 'KeypointConfig':
         """The placement a vocabulary file records; :data:`LEGACY_KEYPOINTS` for a file made
-        before files recorded it (all of those used it)."""
+        before files recorded it (all of those used it); ``drop`` for one made before the
+        border was recorded."""
         if 'kp_keypoint' not in data:
             return LEGACY_KEYPOINTS
         try:
-            return cls(str(data['kp_keypoint']), float(data['kp_max_span']))
+            border = str(data['kp_border']) if 'kp_border' in data else 'drop'
+            return cls(str(data['kp_keypoint']), float(data['kp_max_span']), border)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f'{path}: bad keypoint record: {exc}') from None
 
 
-LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0)
+LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0, 'drop')
 
 
 class AppearanceExtractor:
@@ -119,10 +135,26 @@ class AppearanceExtractor:
         kps = kps[:self.cfg.max_features]
         if not kps:
             return [], np.zeros((0, 32), np.uint8)
+        if self.keypoints.border == 'pad':
+            return self._describe_padded(grey, kps)
         kps, desc = self._orb.compute(grey, kps)
         if desc is None:
             return [], np.zeros((0, 32), np.uint8)
         return kps, desc
+
+    def _describe_padded(self, grey, kps):
+        """ORB descriptors at ``kps`` on ``grey`` mirrored out by ORB's edge threshold, so
+        that none is dropped for being near the edge (:class:`KeypointConfig` ``border``);
+        the keypoints come back in the unpadded image's coordinates."""
+        e = self._orb.getEdgeThreshold()
+        e += e % 2         # even: ORB rounds a half-pixel keypoint to even, so 31 would move it
+        padded = cv2.copyMakeBorder(grey, e, e, e, e, cv2.BORDER_REFLECT_101)
+        shifted = [cv2.KeyPoint(k.pt[0] + e, k.pt[1] + e, k.size) for k in kps]
+        shifted, desc = self._orb.compute(padded, shifted)
+        if desc is None:
+            return [], np.zeros((0, 32), np.uint8)
+        return [cv2.KeyPoint(k.pt[0] - e, k.pt[1] - e, k.size, k.angle, k.response,
+                             k.octave, k.class_id) for k in shifted], desc
 
 
 def _centroids(regions) -> np.ndarray:
@@ -246,7 +278,8 @@ def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
                         **keypoints.arrays())
     return {'images': len(descs), 'descriptors': int(len(all_desc)), 'words': n_words,
             'mean_words_per_image': float(bows.sum(1).mean()),
-            'keypoint': keypoints.keypoint, 'max_span': keypoints.max_span}
+            'keypoint': keypoints.keypoint, 'max_span': keypoints.max_span,
+            'border': keypoints.border}
 
 
 def write_cooccurrence(path, cooccurrence) -> None:

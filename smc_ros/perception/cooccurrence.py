@@ -43,10 +43,15 @@ def _mutual_nearest(pa: np.ndarray, pb: np.ndarray, limit: float, allowed=None):
 def _common_shift(pa: np.ndarray, pb: np.ndarray, search: float, cell: float):
     """The displacement most feature pairs share: every pair's displacement shorter than
     ``search`` votes for its cell of side ``cell``; the cell with the most votes in it and
-    its eight neighbours wins, and the shift is the median of those votes. None if no pair
-    is that close. Features at one place vote once: MSER regions whose box spans the image
-    put several keypoints at its centre in every frame, whatever the motion, and their
-    pairs alone would outvote the features that moved."""
+    its eight neighbours wins; the shift starts at the median of the votes in the
+    neighbourhood's fullest cell and moves to the median of the votes within half a cell
+    of it until it stays (at most 5 times). A neighbourhood three cells wide can hold two
+    clusters, the features that moved and those that stay where they are (regions cut by
+    the image edge, described since vocabularies pad the border), and the median of all
+    its votes, as before, fell between them. None if no pair is that close. Features at
+    one place vote once: MSER regions whose box spans the image put several keypoints at
+    its centre in every frame, whatever the motion, and their pairs alone would outvote
+    the features that moved."""
     pa, pb = np.unique(pa, axis=0), np.unique(pb, axis=0)
     d = (pb[None, :, :] - pa[:, None, :]).reshape(-1, 2)
     d = d[np.hypot(d[:, 0], d[:, 1]) < search]
@@ -66,7 +71,15 @@ def _common_shift(pa: np.ndarray, pb: np.ndarray, search: float, cell: float):
     best = keys[np.argmax(support)]
     near = (np.abs(key // (4 * span) - best // (4 * span)) <= 1) & \
         (np.abs(key % (4 * span) - best % (4 * span)) <= 1)
-    return np.median(d[near], axis=0)
+    votes, vkeys = d[near], key[near]
+    cells, counts = np.unique(vkeys, return_counts=True)
+    shift = np.median(votes[vkeys == cells[np.argmax(counts)]], axis=0)
+    for _ in range(5):
+        moved = np.median(votes[np.abs(votes - shift).max(axis=1) <= cell / 2.0], axis=0)
+        if np.allclose(moved, shift):
+            break
+        shift = moved
+    return shift
 
 
 def _positions(obs) -> np.ndarray:

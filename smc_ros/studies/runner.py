@@ -300,5 +300,6 @@ def describe_vocabulary(path) -> Optional[dict]:
     v = VocabularyFile.load(path)
     return {'file': os.path.abspath(path), 'words': vocabulary_fingerprint(v.words),
             'keypoint': v.keypoints.keypoint, 'max_span': v.keypoints.max_span,
+            'border': v.keypoints.border,
             'cooccurrence_frame_pairs': None if v.cooccurrence is None
             else v.cooccurrence.frames}

@@ -155,9 +155,54 @@ def test_a_vocabulary_file_carries_its_keypoint_placement_to_the_perception(tmp_
     old = {k: v for k, v in data.items() if not k.startswith('kp_')}
     bow.save_vocabulary(str(tmp_path / 'old.npz'), **old)
     assert AppearancePerception(str(tmp_path / 'old.npz')).keypoints == LEGACY_KEYPOINTS
-    assert LEGACY_KEYPOINTS == KeypointConfig('box_centre', 1.0)
+    assert LEGACY_KEYPOINTS == KeypointConfig('box_centre', 1.0, 'drop')
     old.update(kp_keypoint=np.array('middle'), kp_max_span=np.array(1.0))
     bow.save_vocabulary(str(tmp_path / 'bad.npz'), **old)
+    with pytest.raises(ValueError, match='bad.npz: bad keypoint record'):
+        AppearancePerception(str(tmp_path / 'bad.npz'))
+
+
+def _squares_to_the_edges():
+    """A grey image with dark squares in a row from the left edge to the right one."""
+    img = np.full((120, 160, 3), 210, np.uint8)
+    for x in range(2, 150, 16):
+        img[52:62, x:x + 8] = 30
+    return img
+
+
+def test_features_near_the_image_edge_are_described_on_the_mirrored_image():
+    from smc_ros.perception.appearance import AppearanceExtractor, KeypointConfig
+    img = _squares_to_the_edges()
+    padded, pdesc = AppearanceExtractor(keypoints=KeypointConfig(border='pad')).describe(img)
+    dropped, ddesc = AppearanceExtractor(keypoints=KeypointConfig(border='drop')).describe(img)
+    assert KeypointConfig().border == 'pad'
+    xs = sorted(k.pt[0] for k in padded)
+    # every square a feature, at its centre in the unpadded image's coordinates
+    for x in range(2, 150, 16):
+        assert [k for k in padded if abs(k.pt[0] - (x + 3.5)) < 1.5 and abs(k.pt[1] - 56.5) < 1.5]
+    assert xs[0] < 10 and xs[-1] > 145
+    # ORB's own compute drops what is within its 31 px patch of the edge
+    assert all(31 <= k.pt[0] <= 129 for k in dropped) and 0 < len(dropped) < len(padded)
+    same = {(k.pt, tuple(d)) for k, d in zip(padded, pdesc)}
+    assert all((k.pt, tuple(d)) in same for k, d in zip(dropped, ddesc))   # inside: identical
+    with pytest.raises(ValueError, match='border'):
+        KeypointConfig(border='wrap')
+
+
+def test_a_vocabulary_file_without_a_border_record_keeps_dropping_edge_features(tmp_path):
+    from smc_ros.perception import bag_of_words as bow
+    from smc_ros.perception.appearance import KeypointConfig
+    path = str(tmp_path / 'v.npz')
+    train_from_arena(path, n_images=3, n_words=8)
+    assert AppearancePerception(path).keypoints == KeypointConfig('centroid', 1.0, 'pad')
+    data = bow.load_vocabulary(path)
+    old = {k: v for k, v in data.items() if k != 'kp_border'}
+    bow.save_vocabulary(str(tmp_path / 'old.npz'), **old)
+    perc = AppearancePerception(str(tmp_path / 'old.npz'))
+    assert perc.keypoints == KeypointConfig('centroid', 1.0, 'drop')
+    seen = perc.observe(_squares_to_the_edges())
+    assert len(seen.words) and ((seen.u >= 31 / 160) & (seen.u <= 129 / 160)).all()
+    bow.save_vocabulary(str(tmp_path / 'bad.npz'), **old, kp_border=np.array('wrap'))
     with pytest.raises(ValueError, match='bad.npz: bad keypoint record'):
         AppearancePerception(str(tmp_path / 'bad.npz'))
 

@@ -172,6 +172,20 @@ def test_on_real_views_the_tracker_finds_a_known_shift_and_the_shift_alone_flips
     assert tracked >= 20 and 0 < changed < tracked / 2
 
 
+def test_the_common_shift_is_one_of_two_neighbouring_clusters_never_between_them():
+    """Features that stay put (regions cut by the image edge) beside as many that moved
+    0.025, one cell and a bit: both clusters fall in the winning three-cell neighbourhood,
+    and the median of its votes was halfway (0.0125), a shift nothing made."""
+    from smc_ros.perception.cooccurrence import _common_shift
+    grid = np.array([(x, y) for x in (0.1, 0.3, 0.5, 0.7) for y in (0.1, 0.3, 0.5, 0.7)])
+    moved, still = grid[::2], grid[1::2]            # 8 and 8, 0.2 apart: no cross votes
+    pa = np.vstack([moved, still])
+    pb = np.vstack([moved + [0.025, 0.0], still])
+    assert _common_shift(pa, pb, 0.15, 0.02)[0] in (pytest.approx(0.0), pytest.approx(0.025))
+    pb = np.vstack([moved + [0.025, 0.0], still[:-2] + [0.0, 0.0], still[-2:] + [0.025, 0]])
+    assert _common_shift(pa, pb, 0.15, 0.02) == pytest.approx([0.025, 0.0])   # 10 to 6
+
+
 @pytest.mark.timeout(300)
 def test_train_cooccurrence_counts_the_arenas_drives_into_the_vocabulary_file(tmp_path):
     from smc_ros.studies.vocabulary import train_from_arena
