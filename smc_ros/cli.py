@@ -408,9 +408,9 @@ def train_vocabulary(argv) -> int:
                     help='drop regions whose box spans more than this fraction of the '
                     f'image width or height (recorded in the file; {KeypointConfig.max_span})')
     ap.add_argument('--border', default=KeypointConfig.border, choices=BORDERS,
-                    help="keypoints within ORB's patch (31 px) of the image edge: described on "
-                    'the image mirrored out (pad) or dropped (drop; files made before the '
-                    f'choice was recorded) (recorded in the file; {KeypointConfig.border})')
+                    help="keypoints within ORB's patch (31 px) of the image edge: dropped "
+                    '(drop) or described on the image mirrored out (pad) (recorded in the '
+                    f'file; {KeypointConfig.border})')
     from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
                     help='short drives whose tracked features give the category '

@@ -76,9 +76,8 @@ class PerceptionNode(Node):
             kp = self.appearance.keypoints       # the vocabulary's, as its file records
             span = (f', regions spanning more than {kp.max_span:g} of the image dropped'
                     if kp.max_span < 1.0 else '')
-            if kp.border == 'drop':
-                span += ', none within 31 px of the image edge (a vocabulary made before ' \
-                    'the border was padded)'
+            if kp.border == 'pad':
+                span += ', described to the image edge (the border padded)'
             what = (f'appearance words ({self.appearance.vocabulary_size} words from '
                     f'{self.ncfg.vocabulary}, keypoints at the region {kp.keypoint}{span})'
                     + ('' if self.ncfg.mode == 'appearance' else f' and {what}'))

@@ -64,20 +64,22 @@ class KeypointConfig:
     (1.0 keeps all).
 
     ``border`` says what becomes of a keypoint nearer the image edge than ORB's patch
-    reaches (its ``edgeThreshold``, 31 px). ORB drops it (``drop``, what every file made
-    before this field did): at the camera's 160x120 that leaves features only in the middle
-    61% of the width and 48% of the height, a field of view of +-20 degrees for words
-    against the camera's +-30, so a marker 20 degrees off the axis has no words at all
-    (docs/studies.md, "The image border"). ``pad`` [choice] describes it on the image
-    extended by mirroring (OpenCV's BORDER_REFLECT_101, which ORB uses for its own
-    pyramid), so the whole image gives features; a keypoint at least 31 px inside gets the
-    same descriptor either way."""
+    reaches (its ``edgeThreshold``, 31 px). ORB drops it (``drop``, the default, and what
+    every file made before this field did): at the camera's 160x120 that leaves features
+    only in the middle 61% of the width and 48% of the height, a field of view of +-20
+    degrees for words against the camera's +-30, so a marker 25 degrees off the axis has
+    none in 84% of views. ``pad`` describes it on the image extended by mirroring
+    (OpenCV's BORDER_REFLECT_101, which ORB uses for its own pyramid), so the whole image
+    gives features; a keypoint further in gets the same descriptor bit for bit. It is not
+    the default because it made the learners no better: twice the features a frame, most
+    of them the walls', and the marker's words less its own (docs/studies.md, "The image
+    border")."""
 
     keypoint: str = spec('centroid', "where a region's keypoint goes", choices=KEYPOINTS)
     max_span: float = spec(1.0, 'drop regions whose bounding box spans more than this '
                            'fraction of the image width or height (1.0 keeps all)', 0.05, 1.0)
-    border: str = spec('pad', "keypoints within ORB's patch of the image edge: described "
-                       'on the image mirrored out (pad) or dropped (drop)', choices=BORDERS)
+    border: str = spec('drop', "keypoints within ORB's patch of the image edge: dropped "
+                       '(drop) or described on the image mirrored out (pad)', choices=BORDERS)
 
     def __post_init__(self):
         validate_fields(self)

@@ -175,7 +175,7 @@ def test_features_near_the_image_edge_are_described_on_the_mirrored_image():
     img = _squares_to_the_edges()
     padded, pdesc = AppearanceExtractor(keypoints=KeypointConfig(border='pad')).describe(img)
     dropped, ddesc = AppearanceExtractor(keypoints=KeypointConfig(border='drop')).describe(img)
-    assert KeypointConfig().border == 'pad'
+    assert KeypointConfig().border == 'drop'
     xs = sorted(k.pt[0] for k in padded)
     # every square a feature, at its centre in the unpadded image's coordinates
     for x in range(2, 150, 16):
@@ -189,11 +189,11 @@ def test_features_near_the_image_edge_are_described_on_the_mirrored_image():
         KeypointConfig(border='wrap')
 
 
-def test_a_vocabulary_file_without_a_border_record_keeps_dropping_edge_features(tmp_path):
+def test_a_vocabulary_file_without_a_border_record_drops_edge_features(tmp_path):
     from smc_ros.perception import bag_of_words as bow
     from smc_ros.perception.appearance import KeypointConfig
     path = str(tmp_path / 'v.npz')
-    train_from_arena(path, n_images=3, n_words=8)
+    train_from_arena(path, n_images=3, n_words=8, keypoints=KeypointConfig(border='pad'))
     assert AppearancePerception(path).keypoints == KeypointConfig('centroid', 1.0, 'pad')
     data = bow.load_vocabulary(path)
     old = {k: v for k, v in data.items() if k != 'kp_border'}
