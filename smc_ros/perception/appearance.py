@@ -71,9 +71,9 @@ class KeypointConfig:
     none in 84% of views. ``pad`` describes it on the image extended by mirroring
     (OpenCV's BORDER_REFLECT_101, which ORB uses for its own pyramid), so the whole image
     gives features; a keypoint further in gets the same descriptor bit for bit. It is not
-    the default because it made the learners no better: twice the features a frame, most
-    of them the walls', and the marker's words less its own (docs/studies.md, "The image
-    border")."""
+    the default: reading B reached the goal less often with it (twice the features a
+    frame, most of them the walls', and the marker's words less its own; docs/studies.md,
+    "what reading B learns from the close start, and the image border")."""
 
     keypoint: str = spec('centroid', "where a region's keypoint goes", choices=KEYPOINTS)
     max_span: float = spec(1.0, 'drop regions whose bounding box spans more than this '
