@@ -67,8 +67,8 @@ class KeypointConfig:
     reaches (its ``edgeThreshold``, 31 px). ORB drops it (``drop``, the default, and what
     every file made before this field did): at the camera's 160x120 that leaves features
     only in the middle 61% of the width and 48% of the height, a field of view of +-20
-    degrees for words against the camera's +-30, so a marker 25 degrees off the axis has
-    none in 84% of views. ``pad`` describes it on the image extended by mirroring
+    degrees for words against the camera's +-30, so a marker 25-30 degrees off the axis
+    has none in 84% of views. ``pad`` describes it on the image extended by mirroring
     (OpenCV's BORDER_REFLECT_101, which ORB uses for its own pyramid), so the whole image
     gives features; a keypoint further in gets the same descriptor bit for bit. It is not
     the default: reading B reached the goal less often with it (twice the features a

@@ -47,8 +47,8 @@ def _common_shift(pa: np.ndarray, pb: np.ndarray, search: float, cell: float):
     neighbourhood's fullest cell and moves to the median of the votes within half a cell
     of it until it stays (at most 5 times). A neighbourhood three cells wide can hold two
     clusters, the features that moved and those that stay where they are (regions cut by
-    the image edge, described since vocabularies pad the border), and the median of all
-    its votes, as before, fell between them. None if no pair is that close. Features at
+    the image edge, which a ``pad`` vocabulary describes), and the median of all its
+    votes, as before, fell between them. None if no pair is that close. Features at
     one place vote once: MSER regions whose box spans the image put several keypoints at
     its centre in every frame, whatever the motion, and their pairs alone would outvote
     the features that moved."""
@@ -75,7 +75,10 @@ def _common_shift(pa: np.ndarray, pb: np.ndarray, search: float, cell: float):
     cells, counts = np.unique(vkeys, return_counts=True)
     shift = np.median(votes[vkeys == cells[np.argmax(counts)]], axis=0)
     for _ in range(5):
-        moved = np.median(votes[np.abs(votes - shift).max(axis=1) <= cell / 2.0], axis=0)
+        close = votes[np.abs(votes - shift).max(axis=1) <= cell / 2.0]
+        if not len(close):             # (a median of x and of y apart can miss every vote)
+            break
+        moved = np.median(close, axis=0)
         if np.allclose(moved, shift):
             break
         shift = moved
