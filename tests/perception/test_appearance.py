@@ -214,6 +214,22 @@ def test_train_vocabulary_refuses_a_bad_span(tmp_path, capsys):
     assert 'max_span' in capsys.readouterr().err and not (tmp_path / 'v.npz').exists()
 
 
+def test_train_vocabulary_records_the_border_it_was_asked_for(tmp_path, capsys):
+    import json
+
+    from smc_ros.cli import main
+    from smc_ros.studies.runner import describe_vocabulary
+    out = str(tmp_path / 'v.npz')
+    assert main(['train-vocabulary', '--out', out, '--images', '2', '--words', '8',
+                 '--border', 'pad', '--cooccurrence-drives', '0']) == 0
+    assert json.loads(capsys.readouterr().out)['border'] == 'pad'
+    assert describe_vocabulary(out)['border'] == 'pad'
+    assert AppearancePerception(out).keypoints.border == 'pad'
+    with pytest.raises(SystemExit):
+        main(['train-vocabulary', '--out', str(tmp_path / 'w.npz'), '--border', 'wrap'])
+    assert 'wrap' in capsys.readouterr().err and not (tmp_path / 'w.npz').exists()
+
+
 def test_the_one_pass_centroids_equal_each_regions_own_mean():
     import cv2
 
