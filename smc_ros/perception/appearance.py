@@ -19,7 +19,7 @@ views of the ``natural`` arena that the experiments never use:
 ``smc_ros.studies.vocabulary``).
 """
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 import math
 
 import cv2
@@ -279,9 +279,7 @@ def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),
                         members=index.members, training_bows=bows, **tree.arrays(),
                         **keypoints.arrays())
     return {'images': len(descs), 'descriptors': int(len(all_desc)), 'words': n_words,
-            'mean_words_per_image': float(bows.sum(1).mean()),
-            'keypoint': keypoints.keypoint, 'max_span': keypoints.max_span,
-            'border': keypoints.border}
+            'mean_words_per_image': float(bows.sum(1).mean()), **asdict(keypoints)}
 
 
 def write_cooccurrence(path, cooccurrence) -> None:

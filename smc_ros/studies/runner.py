@@ -32,6 +32,7 @@ policy and settings are those asked for, and runs the rest. A file that does not
 holds a job with other settings, is reported and its job run again.
 """
 
+from dataclasses import asdict
 import os
 import pickle
 import sys
@@ -299,7 +300,6 @@ def describe_vocabulary(path) -> Optional[dict]:
     from ..perception.appearance import VocabularyFile
     v = VocabularyFile.load(path)
     return {'file': os.path.abspath(path), 'words': vocabulary_fingerprint(v.words),
-            'keypoint': v.keypoints.keypoint, 'max_span': v.keypoints.max_span,
-            'border': v.keypoints.border,
+            **asdict(v.keypoints),          # keypoint, max_span, border
             'cooccurrence_frame_pairs': None if v.cooccurrence is None
             else v.cooccurrence.frames}
