@@ -8,7 +8,7 @@
                                                   Dask cluster, or through the ROS nodes)
     smc-ros report DIR                            a study's summary and plots again, and
                                                   one self-contained DIR/report.html
-    smc-ros report --merge OUT DIR[:POLICY,...] DIR ...
+    smc-ros report --merge OUT DIR[:POLICY[=NAME],...] DIR ...
                                                   several studies' rows in one directory
     smc-ros bag record --out DIR [--duration S] [--topics T ...] [--storage mcap|sqlite3]
     smc-ros bag play DIR [--rate R] [--topics T ...] [--remap FROM:=TO ...]

@@ -16,12 +16,15 @@ The summary and plots of ``OUT`` are then computed from the merged rows as above
 
 import base64
 import csv
-from dataclasses import fields
+from dataclasses import fields, replace
 import html
 import json
 import os
+import re
 
 from .protocol import ARENAS, COLUMNS, RunRecord, StudyConfig
+
+POLICY_NAME = re.compile(r'[A-Za-z0-9_-]+')     # a policy's name in a merged study
 
 
 class ReportError(ValueError):
@@ -94,10 +97,21 @@ def regenerate(run_dir) -> dict:
 
 
 def _source(spec: str):
-    """'DIR' or 'DIR:POLICY,...' -> (DIR, set of policies or None)."""
+    """'DIR' or 'DIR:POLICY,...' -> (DIR, {policy: its name in the merge} or None); a policy
+    written ``POLICY=NAME`` is renamed, so that one policy run under two configurations (two
+    studies' ``categories``, say) can stand side by side in one merged study."""
     head, sep, tail = spec.rpartition(':')
     if sep and head and not os.path.isdir(spec) and os.path.isdir(head):
-        wanted = {p.strip() for p in tail.split(',') if p.strip()}
+        wanted = {}
+        for item in (p.strip() for p in tail.split(',')):
+            if not item:
+                continue
+            policy, eq, name = (x.strip() for x in item.partition('='))
+            name = name if eq else policy
+            if not policy or not POLICY_NAME.fullmatch(name):
+                raise ReportError(f'{spec}: {item!r} is not POLICY or POLICY=NAME (a name of '
+                                  f'letters, digits, _ and -)')
+            wanted[policy] = name
         if not wanted:
             raise ReportError(f'{spec}: no policy after the colon')
         return head, wanted
@@ -106,7 +120,8 @@ def _source(spec: str):
 
 def merge(out_dir, sources) -> dict:
     """The rows of several study directories in ``out_dir`` (each source ``DIR`` or
-    ``DIR:POLICY,...`` for only those policies), its summary and plots computed from them;
+    ``DIR:POLICY,...`` for only those policies, ``POLICY=NAME`` renaming one), its summary
+    and plots computed from them;
     returns the summary. The first source's study names the merged one. Refused with a
     :class:`ReportError`: fewer than two sources, ``out_dir`` among them, a source that is
     not a study directory or lacks a policy asked for, sources of other time limits,
@@ -143,9 +158,11 @@ def merge(out_dir, sources) -> dict:
                               f'vocabularies')
         got = [r for r in _rows(os.path.join(d, 'runs.csv'))
                if wanted is None or r.policy in wanted]
-        missing = sorted((wanted or set()) - {r.policy for r in got})
+        missing = sorted(set(wanted or ()) - {r.policy for r in got})
         if missing:
             raise ReportError(f'{d} has no runs of {missing}')
+        if wanted:
+            got = [replace(r, policy=wanted[r.policy]) for r in got]
         for r in got:
             key = (r.seed, r.policy, r.run)
             if key in seen:
@@ -153,17 +170,20 @@ def merge(out_dir, sources) -> dict:
                                   f'{r.policy}, run {r.run}')
             seen[key] = d
         rows.extend(got)
-        policies = {r.policy for r in got}
+        # the source's policy names -> their names here
+        rename = wanted or {p: p for p in {r.policy for r in got}}
         for name, into in (('components.csv', components), ('graph_stats.csv', stats)):
             if os.path.exists(os.path.join(d, name)):
                 with open(os.path.join(d, name), newline='') as f:
-                    into.extend(c for c in csv.DictReader(f) if c['policy'] in policies)
+                    into.extend(dict(c, policy=rename[c['policy']])
+                                for c in csv.DictReader(f) if c['policy'] in rename)
         gpath = os.path.join(d, 'graphs.json')
         if os.path.exists(gpath):
             with open(gpath) as f:
                 for k, v in json.load(f).items():
-                    if k.rsplit('_run', 1)[0] in policies:
-                        snapshots.setdefault(k, v)
+                    policy, sep, run = k.rpartition('_run')
+                    if sep and policy in rename:
+                        snapshots.setdefault(f'{rename[policy]}_run{run}', v)
         used.append(spec)
     study_name = first.get('study')
     os.makedirs(out_dir, exist_ok=True)
@@ -272,7 +292,8 @@ def main(argv) -> int:
                                  'and plots of a study directory and write report.html')
     ap.add_argument('run_dir', nargs='+', help='a study directory (smc-ros experiment --out) '
                     'or a demo run directory; with --merge, the study directories to merge, '
-                    'each DIR or DIR:POLICY,... for only those policies')
+                    'each DIR or DIR:POLICY,... for only those policies (POLICY=NAME: '
+                    'renamed NAME here, to set one policy run two ways side by side)')
     ap.add_argument('--merge', metavar='OUT', default=None,
                     help="put the directories' rows in OUT (a new directory) and report on it")
     args = ap.parse_args(argv)

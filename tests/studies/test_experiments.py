@@ -685,6 +685,22 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / 'p' / 'runs.csv')))
     assert {(r['seed'], r['policy']) for r in rows} == \
         {('0', 'smdp'), ('1', 'smdp'), ('1', 'random')}
+    # one policy run two ways, side by side: seed 0's smdp renamed, each with its own
+    # interval against random and its own graph snapshots
+    assert main(['report', '--merge', str(tmp_path / 'two'), str(tmp_path / 'both'),
+                 f'{tmp_path / "seed0"}:smdp=smdp_b']) == 0
+    rows = list(csv.DictReader(open(tmp_path / 'two' / 'runs.csv')))
+    assert sorted({(r['seed'], r['policy']) for r in rows}) == \
+        [('0', 'random'), ('0', 'smdp'), ('0', 'smdp_b'), ('1', 'random'), ('1', 'smdp')]
+    assert [r['time_to_goal_s'] for r in rows if r['policy'] == 'smdp_b'] == \
+        [r['time_to_goal_s'] for r in csv.DictReader(open(tmp_path / 'seed0' / 'runs.csv'))
+         if r['policy'] == 'smdp']
+    two = json.loads((tmp_path / 'two' / 'summary.json').read_text())
+    assert set(two['policies']) == {'smdp', 'smdp_b', 'random'}
+    assert two['reached_last5_minus_random']['smdp_b']['seeds'] == 1
+    graphs = json.loads((tmp_path / 'two' / 'graphs.json').read_text())
+    assert any(k.startswith('smdp_b_run') for k in graphs) and \
+        any(k.startswith('smdp_run') for k in graphs)
 
     run_study('ch4-study1', 1, str(tmp_path / 'longer'), StudyConfig(runs=3, time_limit=5.0),
               first_seed=2, policies=['random'])
@@ -723,7 +739,11 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                           ([tmp_path / 'voc_a', tmp_path / 'voc_b'],
                            'different vocabularies'),
                           ([tmp_path / 'seed0'], 'at least two'),
-                          ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of')):
+                          ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of'),
+                          ([f'{tmp_path / "seed0"}:smdp=a b', tmp_path / 'seed1'],
+                           'POLICY=NAME'),
+                          ([tmp_path / 'both', f'{tmp_path / "seed0"}:random=smdp'],
+                           'both have seed 0')):
         res = subprocess.run([sys.executable, '-m', 'smc_ros.cli', 'report', '--merge',
                               str(tmp_path / 'x'), *map(str, sources)],
                              capture_output=True, text=True, timeout=120)
