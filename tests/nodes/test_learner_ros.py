@@ -255,7 +255,13 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     window = [t for t in images if first <= t <= last]
     assert len(window) >= 15 * 5                          # 15 Hz for at least 5 s
     missed = [t for t in window if f'{t:.3f}' not in decided]
-    assert len(missed) <= len(window) // 100, f'{len(missed)} of {len(window)} not decided'
+    # a frame perception reports lost (between the sim and it, held to 5% below) never
+    # reached the learner; every frame that did must be decided on, to 1% (a fresh-clone
+    # CI run on 2026-12-23 missed 4 of 119 in one run of 0.2 s with the appearance learner)
+    p = _fields(perception[-1])
+    lost = int(p['lost']) - lost_at_start
+    assert len(missed) <= len(window) // 100 + lost, \
+        f'{len(missed)} of {len(window)} not decided, {lost} lost before perception'
     f = _fields(statuses[-1])
     assert f['dropped'] == '0' and int(f['unpaired']) == unpaired_at_start
     if model == 'posmdp':              # the MAP state and the belief, legible in the status
@@ -270,11 +276,9 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
         if model == 'posmdp':
             assert db.execute('SELECT COUNT(*) FROM posmdp_places').fetchone()[0] == \
                 db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
-    p = _fields(perception[-1])
     # a frame can be lost between the sim and perception when the two cores are busy with
     # all three nodes and the test (fresh-clone CI runs lost 1 of ~120, and once 4 of 115
     # with the categories learner, on a commit that passed this test 9 of 9 times alone and
     # the whole suite on a second run): held to 5%, so a perception node that falls behind
     # (one that keeps 12 of 15 frames a second loses 20%) still fails here
-    lost = int(p['lost']) - lost_at_start
     assert p['dropped'] == '0' and lost <= len(window) // 20, f'{lost} frames lost'
