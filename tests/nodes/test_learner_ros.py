@@ -230,7 +230,10 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
         Image, 'camera/image_raw',
         lambda m: images.append(stamp_seconds(m.header.stamp.sec, m.header.stamp.nanosec)),
         qos.image_sub('reliable', 5))
-    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append, qos.SENSOR_SUB)
+    # reliable, as the learner publishes it: a status the probe missed on a best-effort
+    # subscription would read as a frame not decided on
+    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append,
+                              qos.image_sub('reliable', 50))
     probe.create_subscription(
         DiagnosticArray, '/diagnostics',
         lambda a: perception.extend(s for s in a.status if 'perception' in s.name), 10)
