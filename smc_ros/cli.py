@@ -16,7 +16,7 @@
     smc-ros bag learn BAG --model FILE [--params-file YAML]
                                                   learn from a bag offline, no ROS graph
     smc-ros posmdp record --out BAG --vocabulary FILE [--seed S] [--duration S]
-                       [--policy random|smdp]     a bag of the natural arena with the
+                       [--policy random|smdp|sequence] a bag of the natural arena with the
                                                   ground-truth view label of every frame
     smc-ros posmdp evaluate BAG [BAG ...] --vocabulary FILE --out DIR
                                                   Ch.7: the state estimators on the bags,
@@ -315,8 +315,11 @@ def posmdp(argv) -> int:
                      help='vocabulary file (smc-ros train-vocabulary) the driving learner uses')
     rec.add_argument('--seed', type=int, default=0, help='start pose and learner seed (0)')
     rec.add_argument('--duration', type=float, default=300.0, help='simulated seconds (300)')
-    rec.add_argument('--policy', choices=('random', 'smdp'), default='random',
-                     help='random (exploring) or smdp (acting toward the beam) on the POSMDP')
+    from smc_ros.studies.posmdp_eval import POLICIES
+    rec.add_argument('--policy', choices=POLICIES, default='random',
+                     help='random (exploring) or smdp (acting toward the beam) on the POSMDP, '
+                     'or sequence (a fixed cycle: a full turn left, forward 2 s, a full turn '
+                     'right, backward 2 s; docs/bags.md)')
     rec.add_argument('--arena', default='natural', choices=natural_arenas(),
                      help='arena (natural)')
     rec.add_argument('--camera-rate', type=float, default=10.0, help='frames per second (10)')
@@ -408,9 +411,12 @@ def train_vocabulary(argv) -> int:
                     help='drop regions whose box spans more than this fraction of the '
                     f'image width or height (recorded in the file; {KeypointConfig.max_span})')
     ap.add_argument('--border', default=KeypointConfig.border, choices=BORDERS,
-                    help="keypoints within ORB's patch (31 px) of the image edge: dropped "
+                    help="keypoints within ORB's patch (--patch) of the image edge: dropped "
                     '(drop) or described on the image mirrored out (pad) (recorded in the '
                     f'file; {KeypointConfig.border})')
+    ap.add_argument('--patch', type=int, default=KeypointConfig.patch,
+                    help="ORB's patch size in px, which is also how near the image edge a "
+                    f'keypoint is described (recorded in the file; {KeypointConfig.patch})')
     from smc_ros.studies.vocabulary import COOCCURRENCE_DRIVES
     ap.add_argument('--cooccurrence-drives', type=int, default=COOCCURRENCE_DRIVES,
                     help='short drives whose tracked features give the category '
@@ -420,9 +426,9 @@ def train_vocabulary(argv) -> int:
         ap.error('need --images >= 1, --words >= 2 and --cooccurrence-drives >= 0')
     _check_camera_size(ap, args)
     try:
-        keypoints = KeypointConfig(args.keypoint, args.max_span, args.border)
+        keypoints = KeypointConfig(args.keypoint, args.max_span, args.border, args.patch)
     except ValueError as exc:
-        ap.error(f'--max-span: {exc}')
+        ap.error(str(exc))
     try:                    # the output's folder made (or refused) before the views are drawn
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     except OSError as exc:

@@ -78,6 +78,8 @@ class PerceptionNode(Node):
                     if kp.max_span < 1.0 else '')
             if kp.border == 'pad':
                 span += ', described to the image edge (the border padded)'
+            if kp.patch != 31:
+                span += f', ORB patch {kp.patch} px'
             what = (f'appearance words ({self.appearance.vocabulary_size} words from '
                     f'{self.ncfg.vocabulary}, keypoints at the region {kp.keypoint}{span})'
                     + ('' if self.ncfg.mode == 'appearance' else f' and {what}'))

@@ -80,29 +80,32 @@ class KeypointConfig:
                            'fraction of the image width or height (1.0 keeps all)', 0.05, 1.0)
     border: str = spec('drop', "keypoints within ORB's patch of the image edge: dropped "
                        '(drop) or described on the image mirrored out (pad)', choices=BORDERS)
+    patch: int = spec(31, "ORB's patch, the square (px) a descriptor compares pixels in, and "
+                      'so how near the image edge a keypoint can be described', 7, 63)
 
     def __post_init__(self):
         validate_fields(self)
 
     def arrays(self) -> dict:
         return {'kp_keypoint': np.array(self.keypoint), 'kp_max_span': np.array(self.max_span),
-                'kp_border': np.array(self.border)}
+                'kp_border': np.array(self.border), 'kp_patch': np.array(self.patch)}
 
     @classmethod
     def from_arrays(cls, data, path='vocabulary') -> 'KeypointConfig':
         """The placement a vocabulary file records; :data:`LEGACY_KEYPOINTS` for a file made
         before files recorded it (all of those used it); ``drop`` for one made before the
-        border was recorded."""
+        border was recorded, and ORB's own 31 px patch for one made before the patch was."""
         if 'kp_keypoint' not in data:
             return LEGACY_KEYPOINTS
         try:
             border = str(data['kp_border']) if 'kp_border' in data else 'drop'
-            return cls(str(data['kp_keypoint']), float(data['kp_max_span']), border)
+            patch = int(data['kp_patch']) if 'kp_patch' in data else 31
+            return cls(str(data['kp_keypoint']), float(data['kp_max_span']), border, patch)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f'{path}: bad keypoint record: {exc}') from None
 
 
-LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0, 'drop')
+LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0, 'drop', 31)
 
 
 class AppearanceExtractor:
@@ -112,7 +115,8 @@ class AppearanceExtractor:
         self.keypoints = keypoints
         self._mser = cv2.MSER_create(delta=config.mser_delta, min_area=config.mser_min_area,
                                      max_area=config.mser_max_area)
-        self._orb = cv2.ORB_create(nfeatures=config.max_features)
+        self._orb = cv2.ORB_create(nfeatures=config.max_features, edgeThreshold=keypoints.patch,
+                                   patchSize=keypoints.patch)
 
     def describe(self, rgb: np.ndarray):
         """(keypoints, descriptors uint8 K x 32) at MSER regions of an RGB image."""

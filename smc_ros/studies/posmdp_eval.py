@@ -1,7 +1,9 @@
 """Ch.7 offline: bags with ground truth, and the POSMDP's state estimators scored on them.
 
 ``smc-ros posmdp record``: the simulated robot in the ``natural`` arena driven by the POSMDP
-learner (``--policy random``, exploring, or ``smdp``, acting toward the beam), written as a
+learner (``--policy random``, exploring, or ``smdp``, acting toward the beam) or by a fixed
+cycle of actions (``sequence``, :func:`action_sequence`, the thesis's way of collecting its
+Ch.7 data), written as a
 rosbag2 (MCAP) with what the robot's topics carry: ``/camera/image_raw``, ``/ir_bump``,
 ``/odom``, ``/cmd_vel``, ``/clock``, and ``/sim/view_label`` (``std_msgs/Header``: the
 image's stamp and, in ``frame_id``, what is in front of the camera,
@@ -40,6 +42,40 @@ TOPICS = ('/camera/image_raw', '/ir_bump', '/odom', '/cmd_vel', '/clock', LABEL_
 
 # --- recording ---------------------------------------------------------------------------
 
+POLICIES = ('random', 'smdp', 'sequence')
+
+
+def action_sequence(primitives) -> list:
+    """The ``sequence`` policy's cycle, (primitive index, seconds held), repeated for the
+    whole bag: a full turn left, forward 2 s, a full turn right, backward 2 s.
+
+    The thesis collects its Ch.7 datasets by "a sequence of actions" (its Fig. 7.5, whose
+    content our excerpt does not give); this cycle is our reconstruction of such a
+    protocol. The robot turns on two spots 0.3 m apart, one each way, so every view comes
+    back once a cycle (36 s) under a known action from a known predecessor: the condition
+    in which motor information can predict the next view, which random exploration (the
+    other policies' bags) gives far less often (docs/studies.md, Ch.7). Needs the default
+    primitives' names."""
+    index = {p.name: i for i, p in enumerate(primitives)}
+    missing = {'forward', 'backward', 'rotate_left', 'rotate_right'} - set(index)
+    if missing:
+        raise ValueError(f'the sequence policy needs the primitives {sorted(missing)}')
+    turn = 2 * math.pi / abs(primitives[index['rotate_left']].omega)
+    return [(index['rotate_left'], turn), (index['forward'], 2.0),
+            (index['rotate_right'], 2 * math.pi / abs(primitives[index['rotate_right']].omega)),
+            (index['backward'], 2.0)]
+
+
+def sequence_action(cycle, t: float) -> int:
+    """The primitive ``cycle`` (:func:`action_sequence`) holds at time ``t``."""
+    period = sum(d for _, d in cycle)
+    t = t % period
+    for i, d in cycle:
+        if t < d:
+            return i
+        t -= d
+    return cycle[-1][0]
+
 def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='natural',
                camera_rate=10.0, storage='mcap', progress=None) -> dict:
     """Drive the simulated robot for ``duration`` simulated seconds and write the bag
@@ -67,13 +103,15 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
 
     if os.path.exists(out):
         raise BagError(f'{out} exists; a bag is never overwritten')
-    if policy not in ('random', 'smdp'):
-        raise ValueError(f'policy must be random or smdp, got {policy!r}')
+    if policy not in POLICIES:
+        raise ValueError(f'policy must be one of {list(POLICIES)}, got {policy!r}')
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f'duration must be a positive number of seconds, got {duration}')
     perception = AppearancePerception(vocabulary)
     primitives = default_primitives()
-    agent = posmdp_agent(primitives, LearnerConfig(policy=policy, seed=seed), Goal('beam'),
+    cycle = action_sequence(primitives) if policy == 'sequence' else None
+    agent = posmdp_agent(primitives, LearnerConfig(policy='random' if cycle else policy,
+                                                   seed=seed), Goal('beam'),
                          perception.tree, perception.training_bows)
     world = PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / camera_rate))
     typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -105,6 +143,8 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
             put('/odom', odometry_message(world.odometry, stamp), t)
             agent.resume_after(t, 2.0)
             prim = agent.step(t, perception.observe(obs['image'], t), obs['beam'])
+            if cycle is not None:       # the learner still sees every frame, the cycle drives
+                prim = primitives[sequence_action(cycle, t)]
             cmd = Twist()
             cmd.linear.x, cmd.angular.z = float(prim.v), float(prim.omega)
             put('/cmd_vel', cmd, t)

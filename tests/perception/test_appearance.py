@@ -189,6 +189,30 @@ def test_features_near_the_image_edge_are_described_on_the_mirrored_image():
         KeypointConfig(border='wrap')
 
 
+def test_a_smaller_orb_patch_describes_features_nearer_the_edge(tmp_path):
+    from smc_ros.perception import bag_of_words as bow
+    from smc_ros.perception.appearance import AppearanceExtractor, KeypointConfig
+    img = _squares_to_the_edges()
+    wide, _ = AppearanceExtractor().describe(img)
+    small, desc = AppearanceExtractor(keypoints=KeypointConfig(patch=15)).describe(img)
+    assert KeypointConfig().patch == 31 and len(desc) == len(small)
+    assert all(31 <= k.pt[0] <= 129 for k in wide)
+    assert all(15 <= k.pt[0] <= 145 for k in small) and len(small) > len(wide)
+    assert min(k.pt[0] for k in small) < 31 and max(k.pt[0] for k in small) > 129
+    with pytest.raises(ValueError, match='patch must be in'):
+        KeypointConfig(patch=3)
+    path = str(tmp_path / 'v.npz')              # the file records it, the perception uses it
+    train_from_arena(path, n_images=3, n_words=8, keypoints=KeypointConfig(patch=15))
+    perc = AppearancePerception(path)
+    assert perc.keypoints == KeypointConfig(patch=15)
+    seen = perc.observe(img)
+    assert (seen.u < 31 / 160).any() and ((seen.u >= 15 / 160) & (seen.u <= 145 / 160)).all()
+    data = bow.load_vocabulary(path)            # a file from before the patch was recorded
+    bow.save_vocabulary(str(tmp_path / 'old.npz'),
+                        **{k: v for k, v in data.items() if k != 'kp_patch'})
+    assert AppearancePerception(str(tmp_path / 'old.npz')).keypoints.patch == 31
+
+
 def test_a_vocabulary_file_without_a_border_record_drops_edge_features(tmp_path):
     from smc_ros.perception import bag_of_words as bow
     from smc_ros.perception.appearance import KeypointConfig

@@ -286,7 +286,7 @@ def test_the_ch6_study_learns_on_appearance_states_in_the_natural_arena(tmp_path
     from smc_ros.perception.appearance import VocabularyFile
     assert summary['vocabulary'] == {   # which words the states are made of
         'file': vocabulary, 'words': vocabulary_fingerprint(VocabularyFile.load(vocabulary).words),
-        'keypoint': 'centroid', 'max_span': 1.0, 'border': 'drop',
+        'keypoint': 'centroid', 'max_span': 1.0, 'border': 'drop', 'patch': 31,
         'cooccurrence_frame_pairs': None}
     assert (out / 'traversals_smdp_run2.png').stat().st_size > 5_000
     # reading B has a component per word seen: the graphs drawn are the 8 likeliest only

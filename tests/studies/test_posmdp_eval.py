@@ -41,6 +41,49 @@ def test_a_recorded_bag_carries_a_label_per_frame_and_the_robots_topics(tmp_path
                  '--duration', '1']) == 1
 
 
+def test_a_sequence_bag_turns_the_robot_full_circle_each_way_and_back(tmp_path, vocabulary):
+    import math
+
+    from nav_msgs.msg import Odometry
+    import numpy as np
+    from rclpy.serialization import deserialize_message
+
+    from smc_msg_bridge.bag import read
+    from smc_ros.models.exploration import default_primitives
+    from smc_ros.studies.posmdp_eval import action_sequence, read_frames
+    prims = default_primitives()
+    cycle = action_sequence(prims)
+    names = [prims[i].name for i, _ in cycle]
+    assert names == ['rotate_left', 'forward', 'rotate_right', 'backward']
+    period = sum(d for _, d in cycle)
+    bag = str(tmp_path / 'seq')
+    assert main(['posmdp', 'record', '--out', bag, '--vocabulary', vocabulary, '--seed', '4',
+                 '--duration', f'{period + 1.0:.1f}', '--policy', 'sequence']) == 0
+    frames = read_frames(bag, vocabulary)
+    held = [prims[a].name for a in frames.action[1:]]
+    # the commands follow the cycle, in its order, each for as long as it says
+    runs = [held[0]]
+    for name in held[1:]:
+        if name != runs[-1]:
+            runs.append(name)
+    assert runs == names + ['rotate_left']
+    assert abs(held.count('forward') / 10.0 - 2.0) <= 0.2
+    yaw, xy = [], []
+    for topic, _, _, data in read(bag, ['/odom']):
+        m = deserialize_message(data, Odometry)
+        q = m.pose.pose.orientation
+        yaw.append(2 * math.atan2(q.z, q.w))
+        xy.append((m.pose.pose.position.x, m.pose.pose.position.y))
+    turned = np.unwrap(yaw)
+    # a full turn one way, then the other, and back where it began (within the slip)
+    assert turned.max() - turned[0] > 1.8 * math.pi
+    assert abs(turned[int(period * 10) - 2] - turned[0]) < 0.5
+    assert math.dist(xy[0], xy[int(period * 10) - 2]) < 0.1
+    with pytest.raises(SystemExit):
+        main(['posmdp', 'record', '--out', str(tmp_path / 'x'), '--vocabulary', vocabulary,
+              '--policy', 'loop'])
+
+
 def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabulary, capsys):
     bags = []
     for seed in (1, 2):
