@@ -319,7 +319,7 @@ def posmdp(argv) -> int:
     rec.add_argument('--policy', choices=POLICIES, default='random',
                      help='random (exploring) or smdp (acting toward the beam) on the POSMDP, '
                      'or sequence (a fixed cycle: a full turn left, forward 2 s, a full turn '
-                     'right, backward 2 s; docs/bags.md)')
+                     'right, backward 2 s; docs/studies.md)')
     rec.add_argument('--arena', default='natural', choices=natural_arenas(),
                      help='arena (natural)')
     rec.add_argument('--camera-rate', type=float, default=10.0, help='frames per second (10)')

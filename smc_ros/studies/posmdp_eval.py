@@ -52,7 +52,7 @@ def action_sequence(primitives) -> list:
     The thesis collects its Ch.7 datasets by "a sequence of actions" (its Fig. 7.5, whose
     content our excerpt does not give); this cycle is our reconstruction of such a
     protocol. The robot turns on two spots 0.3 m apart, one each way, so every view comes
-    back once a cycle (36 s) under a known action from a known predecessor: the condition
+    back once a cycle (35.4 s) under a known action from a known predecessor: the condition
     in which motor information can predict the next view, which random exploration (the
     other policies' bags) gives far less often (docs/studies.md, Ch.7). Needs the default
     primitives' names."""
@@ -75,6 +75,7 @@ def sequence_action(cycle, t: float) -> int:
             return i
         t -= d
     return cycle[-1][0]
+
 
 def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='natural',
                camera_rate=10.0, storage='mcap', progress=None) -> dict:
@@ -110,9 +111,9 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
     perception = AppearancePerception(vocabulary)
     primitives = default_primitives()
     cycle = action_sequence(primitives) if policy == 'sequence' else None
-    agent = posmdp_agent(primitives, LearnerConfig(policy='random' if cycle else policy,
-                                                   seed=seed), Goal('beam'),
-                         perception.tree, perception.training_bows)
+    agent = None if cycle else posmdp_agent(primitives, LearnerConfig(policy=policy, seed=seed),
+                                            Goal('beam'), perception.tree,
+                                            perception.training_bows)
     world = PioneerWorld(WorldConfig(arena=arena, control_dt=1.0 / camera_rate))
     typestore = get_typestore(Stores.ROS2_JAZZY)
     writer = Writer(out, version=9, storage_plugin=StoragePlugin[storage.upper()])
@@ -141,10 +142,11 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
             labels[info['view_label']] = labels.get(info['view_label'], 0) + 1
             put('/ir_bump', beam_to_range(obs['beam'], stamp, 'ir_beam_link', length=0.2), t)
             put('/odom', odometry_message(world.odometry, stamp), t)
-            agent.resume_after(t, 2.0)
-            prim = agent.step(t, perception.observe(obs['image'], t), obs['beam'])
-            if cycle is not None:       # the learner still sees every frame, the cycle drives
+            if cycle is not None:           # no learner: the cycle drives
                 prim = primitives[sequence_action(cycle, t)]
+            else:
+                agent.resume_after(t, 2.0)
+                prim = agent.step(t, perception.observe(obs['image'], t), obs['beam'])
             cmd = Twist()
             cmd.linear.x, cmd.angular.z = float(prim.v), float(prim.omega)
             put('/cmd_vel', cmd, t)
@@ -156,8 +158,9 @@ def record_bag(out, vocabulary, seed=0, duration=300.0, policy='random', arena='
         writer.close()
         _mark_distro(out)
         world.close()
-    return {'counts': counts, 'labels': dict(sorted(labels.items())),
-            'states': agent.model_size()[0], 'goals': agent.goals_reached}
+    return {'counts': counts, 'labels': dict(sorted(labels.items())),   # no learner: None
+            'states': agent.model_size()[0] if agent else None,
+            'goals': agent.goals_reached if agent else None}
 
 
 # --- reading -----------------------------------------------------------------------------
