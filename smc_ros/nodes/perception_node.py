@@ -27,7 +27,7 @@ from smc_msg_bridge.observation import appearance_to_cloud, observation_to_cloud
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_ros.config import spec, validate_fields
-from smc_ros.perception.appearance import AppearanceConfig, AppearancePerception
+from smc_ros.perception.appearance import ORB_PATCH, AppearanceConfig, AppearancePerception
 from smc_ros.perception.colour import ColourConfig, find_components
 from smc_ros.perception.frame_gaps import FrameGaps
 from smc_ros.perception.observation import stamp_seconds
@@ -78,7 +78,7 @@ class PerceptionNode(Node):
                     if kp.max_span < 1.0 else '')
             if kp.border == 'pad':
                 span += ', described to the image edge (the border padded)'
-            if kp.patch != 31:
+            if kp.patch != ORB_PATCH:
                 span += f', ORB patch {kp.patch} px'
             what = (f'appearance words ({self.appearance.vocabulary_size} words from '
                     f'{self.ncfg.vocabulary}, keypoints at the region {kp.keypoint}{span})'

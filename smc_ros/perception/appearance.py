@@ -46,6 +46,7 @@ class AppearanceConfig:
 
 KEYPOINTS = ('centroid', 'box_centre')
 BORDERS = ('pad', 'drop')
+ORB_PATCH = 31          # ORB's own patch size and edge threshold (OpenCV's defaults)
 
 
 @dataclass(frozen=True)
@@ -80,8 +81,8 @@ class KeypointConfig:
                            'fraction of the image width or height (1.0 keeps all)', 0.05, 1.0)
     border: str = spec('drop', "keypoints within ORB's patch of the image edge: dropped "
                        '(drop) or described on the image mirrored out (pad)', choices=BORDERS)
-    patch: int = spec(31, "ORB's patch, the square (px) a descriptor compares pixels in, and "
-                      'so how near the image edge a keypoint can be described', 7, 63)
+    patch: int = spec(ORB_PATCH, "ORB's patch, the square (px) a descriptor compares pixels "
+                      'in, and so how near the image edge a keypoint can be described', 7, 63)
 
     def __post_init__(self):
         validate_fields(self)
@@ -99,13 +100,13 @@ class KeypointConfig:
             return LEGACY_KEYPOINTS
         try:
             border = str(data['kp_border']) if 'kp_border' in data else 'drop'
-            patch = int(data['kp_patch']) if 'kp_patch' in data else 31
+            patch = int(data['kp_patch']) if 'kp_patch' in data else ORB_PATCH
             return cls(str(data['kp_keypoint']), float(data['kp_max_span']), border, patch)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f'{path}: bad keypoint record: {exc}') from None
 
 
-LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0, 'drop', 31)
+LEGACY_KEYPOINTS = KeypointConfig('box_centre', 1.0, 'drop', ORB_PATCH)
 
 
 class AppearanceExtractor:

@@ -60,9 +60,9 @@ def action_sequence(primitives) -> list:
     missing = {'forward', 'backward', 'rotate_left', 'rotate_right'} - set(index)
     if missing:
         raise ValueError(f'the sequence policy needs the primitives {sorted(missing)}')
-    turn = 2 * math.pi / abs(primitives[index['rotate_left']].omega)
-    return [(index['rotate_left'], turn), (index['forward'], 2.0),
-            (index['rotate_right'], 2 * math.pi / abs(primitives[index['rotate_right']].omega)),
+    def full_turn(name):
+        return index[name], 2 * math.pi / abs(primitives[index[name]].omega)
+    return [full_turn('rotate_left'), (index['forward'], 2.0), full_turn('rotate_right'),
             (index['backward'], 2.0)]
 
 
