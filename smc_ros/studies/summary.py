@@ -137,6 +137,48 @@ def by_start_bearing(rows) -> list:
     return out
 
 
+# the figure docs/studies.md proposes for a learner from the close start (issue 13's note):
+# over at least PROPOSED_SEEDS seeds, runs 36-40 (the last five) above random with the seed
+# interval above zero, and the later half's starts within PROPOSED_BEARING_DEG degrees of
+# the camera's axis reached at least PROPOSED_MARGIN more often than random's
+PROPOSED_SEEDS = 9
+PROPOSED_BEARING_DEG = 10.0
+PROPOSED_MARGIN = 0.3
+
+
+def proposed_close_start(rows, policy, vs_random) -> dict:
+    """``policy`` against the figure proposed for the close start (the constants above;
+    docs/studies.md, "the figure we propose"), from the runs with a start bearing; {} when
+    the study has none or no random runs on the same seeds."""
+    def later_ahead(p):
+        rs = [r for r in rows if r.policy == p and math.isfinite(r.start_bearing_deg)]
+        if not rs:
+            return None
+        last = max(r.run for r in rs)
+        return [r for r in rs if r.run > last // 2
+                and abs(r.start_bearing_deg) < PROPOSED_BEARING_DEG]
+    mine, rnd = later_ahead(policy), later_ahead('random')
+    late = vs_random.get(policy)
+    if not mine or not rnd or late is None:
+        return {}
+    share = float(np.mean([r.reached for r in mine]))
+    share_random = float(np.mean([r.reached for r in rnd]))
+    out = {'seeds': late['seeds'], f'seeds_at_least_{PROPOSED_SEEDS}':
+           late['seeds'] >= PROPOSED_SEEDS,
+           'last5_minus_random': late, 'last5_interval_above_zero': late['ci95'][0] > 0,
+           'ahead_later_half': {'within_deg': PROPOSED_BEARING_DEG,
+                                'reached': int(sum(r.reached for r in mine)), 'of': len(mine),
+                                'random_reached': int(sum(r.reached for r in rnd)),
+                                'random_of': len(rnd),
+                                'minus_random': round(share - share_random, 4)},
+           f'ahead_at_least_{PROPOSED_MARGIN:g}_above_random':
+               share - share_random >= PROPOSED_MARGIN}
+    out['met'] = bool(out[f'seeds_at_least_{PROPOSED_SEEDS}'] and
+                      out['last5_interval_above_zero'] and
+                      out[f'ahead_at_least_{PROPOSED_MARGIN:g}_above_random'])
+    return out
+
+
 def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     by = {}
     for r in rows:
@@ -227,6 +269,11 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             out['criteria'] = ch6(out['policies']['smdp'])
         if 'categories' in out['policies']:
             out.setdefault('criteria', {})['categories'] = ch6(out['policies']['categories'])
+        proposed = {p: proposed_close_start(rows, p, vs_random) for p in out['policies']
+                    if p != 'random'}
+        proposed = {p: v for p, v in proposed.items() if v}
+        if proposed:       # the runs started with the marker ahead: the proposed figure
+            out.setdefault('criteria', {})['proposed_close_start'] = proposed
     if study_name == 'ch7-posmdp' and {'smdp', 'random'} <= set(out['policies']):
         sm, rnd = out['policies']['smdp'], out['policies']['random']
         out['criteria'] = {

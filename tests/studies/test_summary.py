@@ -64,3 +64,45 @@ def test_the_later_half_by_how_far_off_axis_the_marker_started():
     blind = [RunRecord(0, 'smdp', r, 60.0, 0, 0, 1.0, 3, 4) for r in range(1, 11)]
     assert 'by_start_bearing_later_half' not in summarise(
         'ch6-appearance', blind, StudyConfig(runs=10))['policies']['smdp']
+
+
+def _close(seeds, hits_ahead, hits_random, runs=10):
+    """``seeds`` seeds of ``runs`` runs of 'categories' and 'random' from the marker ahead:
+    odd runs start 4 degrees off the axis, even ones 25; the learner reaches the goal from
+    the later half's ahead starts when ``hits_ahead`` and random from them when
+    ``hits_random``; neither from the side or the first half."""
+    rows = []
+    for s in range(seeds):
+        for policy, hit in (('categories', hits_ahead), ('random', hits_random)):
+            for r in range(1, runs + 1):
+                ahead = r % 2 == 1
+                won = hit and ahead and r > runs // 2
+                rows.append(RunRecord(s, policy, r, 5.0 if won else 60.0, int(won), 0, 1.0,
+                                      3, 4, start_bearing_deg=4.0 if ahead else -25.0))
+    return rows
+
+
+def test_the_summary_checks_the_figure_proposed_for_the_close_start():
+    # nine seeds: the later half's ahead starts (runs 7 and 9, 4 degrees off) all reached,
+    # random's none, and the side starts (runs 6, 8, 10) not; so the last five runs are
+    # 2 of 5 above random on every seed
+    out = summarise('ch6-appearance', _close(9, True, False), StudyConfig(runs=10))
+    fig = out['criteria']['proposed_close_start']['categories']
+    assert fig['ahead_later_half'] == {'within_deg': 10.0, 'reached': 18, 'of': 18,
+                                       'random_reached': 0, 'random_of': 18,
+                                       'minus_random': 1.0}
+    assert fig['last5_minus_random']['mean'] == pytest.approx(0.4)
+    assert fig['last5_interval_above_zero'] and fig['seeds_at_least_9'] and fig['met']
+    # eight seeds are too few, whatever they show
+    few = summarise('ch6-appearance', _close(8, True, False), StudyConfig(runs=10))
+    assert not few['criteria']['proposed_close_start']['categories']['met']
+    # random as good from the ahead starts: no margin, no interval above zero
+    level = summarise('ch6-appearance', _close(9, True, True), StudyConfig(runs=10))
+    fig = level['criteria']['proposed_close_start']['categories']
+    assert fig['ahead_later_half']['minus_random'] == 0.0
+    assert not fig['ahead_at_least_0.3_above_random'] and not fig['met']
+    # runs without a start bearing (random starts) have no such figure
+    blind = [RunRecord(r.seed, r.policy, r.run, r.time_to_goal_s, r.reached, 0, 1.0, 3, 4)
+             for r in _close(9, True, False)]
+    assert 'proposed_close_start' not in summarise(
+        'ch6-appearance', blind, StudyConfig(runs=10)).get('criteria', {})
