@@ -148,14 +148,16 @@ PROPOSED_MARGIN = 0.3
 
 def proposed_close_start(rows, policy, vs_random) -> dict:
     """``policy`` against the figure proposed for the close start (the constants above;
-    docs/studies.md, "the figure we propose"), from the runs with a start bearing; {} when
-    the study has none or no random runs on the same seeds."""
+    docs/studies.md, "Ch.6: reading B's proposed figure on nine seeds no study had used"),
+    from the later half's runs (as ``by_start_bearing_later_half``) that started with the
+    marker within the bearing; {} when the study has none or no random runs on the same
+    seeds."""
     def later_ahead(p):
-        rs = [r for r in rows if r.policy == p and math.isfinite(r.start_bearing_deg)]
+        rs = [r for r in rows if r.policy == p]
         if not rs:
             return None
         last = max(r.run for r in rs)
-        return [r for r in rs if r.run > last // 2
+        return [r for r in rs if r.run > last // 2 and math.isfinite(r.start_bearing_deg)
                 and abs(r.start_bearing_deg) < PROPOSED_BEARING_DEG]
     mine, rnd = later_ahead(policy), later_ahead('random')
     late = vs_random.get(policy)
