@@ -144,34 +144,30 @@ def by_start_bearing(rows) -> list:
 PROPOSED_SEEDS = 9
 PROPOSED_BEARING_DEG = 10.0
 PROPOSED_MARGIN = 0.3
+assert PROPOSED_BEARING_DEG in START_BEARING_BINS     # read off the later half's table
 
 
-def proposed_close_start(rows, policy, vs_random) -> dict:
+def proposed_close_start(policies, policy, vs_random) -> dict:
     """``policy`` against the figure proposed for the close start (the constants above;
     docs/studies.md, "Ch.6: reading B's proposed figure on nine seeds no study had used"),
-    from the later half's runs (as ``by_start_bearing_later_half``) that started with the
-    marker within the bearing; {} when the study has none or no random runs on the same
-    seeds."""
-    def later_ahead(p):
-        rs = [r for r in rows if r.policy == p]
-        if not rs:
-            return None
-        last = max(r.run for r in rs)
-        return [r for r in rs if r.run > last // 2 and math.isfinite(r.start_bearing_deg)
-                and abs(r.start_bearing_deg) < PROPOSED_BEARING_DEG]
-    mine, rnd = later_ahead(policy), later_ahead('random')
+    read off the summary's ``by_start_bearing_later_half`` tables of ``policy`` and random
+    (their bins up to the bearing) and its interval against random; {} when the study has
+    no start bearings or no random runs on the same seeds."""
+    def ahead(p):
+        bins = [b for b in policies.get(p, {}).get('by_start_bearing_later_half', ())
+                if b['abs_bearing_deg'][1] <= PROPOSED_BEARING_DEG]
+        return sum(b['reached'] for b in bins), sum(b['of'] for b in bins)
+    (hit, of), (hit_random, of_random) = ahead(policy), ahead('random')
     late = vs_random.get(policy)
-    if not mine or not rnd or late is None:
+    if not of or not of_random or late is None:
         return {}
-    share = float(np.mean([r.reached for r in mine]))
-    share_random = float(np.mean([r.reached for r in rnd]))
+    share, share_random = hit / of, hit_random / of_random
     out = {'seeds': late['seeds'], f'seeds_at_least_{PROPOSED_SEEDS}':
            late['seeds'] >= PROPOSED_SEEDS,
            'last5_minus_random': late, 'last5_interval_above_zero': late['ci95'][0] > 0,
            'ahead_later_half': {'within_deg': PROPOSED_BEARING_DEG,
-                                'reached': int(sum(r.reached for r in mine)), 'of': len(mine),
-                                'random_reached': int(sum(r.reached for r in rnd)),
-                                'random_of': len(rnd),
+                                'reached': hit, 'of': of, 'random_reached': hit_random,
+                                'random_of': of_random,
                                 'minus_random': round(share - share_random, 4)},
            f'ahead_at_least_{PROPOSED_MARGIN:g}_above_random':
                share - share_random >= PROPOSED_MARGIN}
@@ -271,7 +267,8 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             out['criteria'] = ch6(out['policies']['smdp'])
         if 'categories' in out['policies']:
             out.setdefault('criteria', {})['categories'] = ch6(out['policies']['categories'])
-        proposed = {p: proposed_close_start(rows, p, vs_random) for p in out['policies']
+        proposed = {p: proposed_close_start(out['policies'], p, vs_random)
+                    for p in out['policies']
                     if p != 'random'}
         proposed = {p: v for p, v in proposed.items() if v}
         if proposed:       # the runs started with the marker ahead: the proposed figure
