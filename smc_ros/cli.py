@@ -23,6 +23,7 @@
                                                   precision/recall against the labels
     smc-ros posmdp compare --base DIR [DIR ...] --new DIR [DIR ...] [--out FILE]
                                                   two evaluations of the same bags, paired
+    smc-ros posmdp pool DIR [DIR ...] --out DIR   evaluations of different bags as one
     smc-ros train-vocabulary --out FILE [--images N] [--words V] [--width W --height H]
                              [--keypoint centroid|box_centre] [--max-span F]
                                                   vocabulary + Chow-Liu tree from the
@@ -335,8 +336,22 @@ def posmdp(argv) -> int:
     cmp_.add_argument('--base', nargs='+', required=True, help='evaluation folders (pooled)')
     cmp_.add_argument('--new', nargs='+', required=True, help='evaluation folders (pooled)')
     cmp_.add_argument('--out', default=None, help='also write the comparison to this .json')
+    pool = sub.add_parser('pool', help='evaluations of different bags scored as one (the '
+                          'means and every criterion over all their bags)')
+    pool.add_argument('dirs', nargs='+', help='evaluation folders of smc-ros posmdp evaluate')
+    pool.add_argument('--out', required=True, help='output folder (conditions.csv, '
+                      'summary.json, plots)')
     args = ap.parse_args(argv)
     from smc_ros.studies import posmdp_eval
+    if args.verb == 'pool':
+        try:
+            out = posmdp_eval.pool_evaluations(args.dirs, args.out)
+        except (ValueError, OSError) as exc:
+            print(f'smc-ros posmdp pool: {exc}', file=sys.stderr)
+            return 1
+        print(json.dumps({'conditions': out['conditions'], 'criteria': out['criteria'],
+                          'pooled_from': out['pooled_from']}, indent=2))
+        return 0
     if args.verb == 'compare':
         try:
             out = posmdp_eval.compare_evaluations(args.base, args.new)

@@ -587,6 +587,39 @@ def compare_evaluations(base_dirs, new_dirs, resamples=10_000, seed=0) -> dict:
     return out
 
 
+def pool_evaluations(dirs, out_dir, log=print) -> dict:
+    """Several evaluations of different bags as one: their ``conditions.csv`` rows scored
+    together (``write_results``: the means, every criterion with its interval over all the
+    bags, and the plots) into ``out_dir``, with ``pooled_from`` naming the folders. The bags
+    must have been perceived with one vocabulary, and no bag may be scored twice."""
+    out_abs = os.path.abspath(out_dir)
+    rows, sources, words = [], [], set()
+    for d in dirs:
+        if os.path.abspath(d) == out_abs:
+            raise ValueError(f'{d}: the output folder is one of the evaluations pooled')
+        mine = read_conditions(d)
+        vocab = _vocabulary_of(d) or {}
+        words.add(vocab.get('words'))
+        sources.append({'dir': os.path.abspath(d), 'bags': len({r['bag'] for r in mine}),
+                        'vocabulary': vocab.get('words')})
+        rows.extend(mine)
+    keys = [(r['bag'], r['condition']) for r in rows]
+    if len(set(keys)) != len(keys):
+        twice = sorted({k[0] for k in keys if keys.count(k) > 1})
+        raise ValueError(f'bag scored in more than one evaluation: {", ".join(twice)}')
+    known = words - {None}
+    if len(known) > 1:
+        raise ValueError('the evaluations were perceived with different vocabularies ('
+                         + ', '.join(sorted(known)) + '): pool like with like')
+    for src in sources:
+        if src['vocabulary'] is None:      # evaluations older than the record of it
+            log(f'{src["dir"]}: its vocabulary is not recorded; pooled as given')
+    vocabulary = next((_vocabulary_of(d) for d, src in zip(dirs, sources)
+                       if src['vocabulary'] is not None), None)
+    os.makedirs(out_dir, exist_ok=True)
+    return write_results(rows, out_dir, log, vocabulary=vocabulary, pooled_from=sources)
+
+
 FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall',
           'frame_precision', 'pairwise_precision', 'pairwise_recall')
 
@@ -600,6 +633,15 @@ def sweep_curve(means, belief, location) -> list:
                   n[len(head):].replace('.', '', 1).isdigit())
 
 
+def _precision_at(curve, recall):
+    """The precision of a sweep ``curve`` [(recall, precision)] in order of recall at
+    ``recall``: linear between its two nearest points, None outside its range."""
+    for (r0, p0), (r1, p1) in zip(curve, curve[1:]):
+        if r0 <= recall <= r1:
+            return p0 if r1 == r0 else p0 + (p1 - p0) * (recall - r0) / (r1 - r0)
+    return None
+
+
 def precision_at_equal_recall(means, location) -> list:
     """For each point of standard Bayes's p_new sweep, recursive Bayes's precision at the
     same recall, read off its own sweep (linear between its two nearest settings; None
@@ -607,14 +649,10 @@ def precision_at_equal_recall(means, location) -> list:
     recursive makes fewer at the same p_new (its prior puts the predicted state far above
     (1 - p_new) / |S|), so at one p_new the two sit at different points of the
     precision-recall trade-off; at one recall they do not."""
-    rec = sweep_curve(means, 'recursive', location)
+    rec = [(q[0], q[2]) for q in sweep_curve(means, 'recursive', location)]
     out = []
     for r, p_new, precision, states in sweep_curve(means, 'standard', location):
-        at = None
-        for (r0, _, p0, _), (r1, _, p1, _) in zip(rec, rec[1:]):
-            if r0 <= r <= r1:
-                at = p0 if r1 == r0 else p0 + (p1 - p0) * (r - r0) / (r1 - r0)
-                break
+        at = _precision_at(rec, r)
         out.append({'standard_p_new': p_new, 'recall': round(r, 4),
                     'standard_precision': round(precision, 4),
                     'recursive_precision': None if at is None else round(at, 4),
@@ -622,7 +660,58 @@ def precision_at_equal_recall(means, location) -> list:
     return out
 
 
-def write_results(rows, out_dir, log=print, vocabulary=None) -> dict:
+def equal_recall_by_bag(rows, location, resamples=10_000, seed=0) -> dict:
+    """:func:`precision_at_equal_recall` bag by bag: on each bag, recursive Bayes's
+    precision read off its own mean-field p_new sweep at each recall standard Bayes's sweep
+    reached there, minus standard's, and the bag's gain the mean over the points its
+    recursive sweep spans. Reported: the mean gain over bags with its 95% bootstrap interval
+    (bags resampled), how many bags gained, the same per point of standard's sweep, and how
+    many of the bags' points were spanned; ``met`` when the interval lies above zero.
+
+    Why bag by bag: the means' curves average bags whose recall differs by more than the
+    priors do, so a gain read off them has no interval; paired on each bag it has one, and
+    the bags are what varies from one recording to the next (docs/studies.md, "Ch.7:
+    precision at equal recall, bag by bag")."""
+    loc = '+loc' if location else ''
+    curves = {}
+    for r in rows:
+        for belief in ('standard', 'recursive'):
+            head = f'{belief}{loc}-mean_field-p'
+            tail = r['condition'][len(head):]
+            if r['condition'].startswith(head) and tail.replace('.', '', 1).isdigit():
+                curves.setdefault(r['bag'], {}).setdefault(belief, []).append(
+                    (r['recall'], float(tail), r['precision']))
+    gains, by_point, spanned, points = [], {}, 0, 0
+    for bag in sorted(curves):
+        c = curves[bag]
+        if 'standard' not in c or len(c.get('recursive', ())) < 2:
+            continue
+        rec = sorted((q[0], q[2]) for q in c['recursive'])
+        mine = []
+        for recall, p_new, precision in sorted(c['standard'], key=lambda q: q[1]):
+            points += 1
+            at = _precision_at(rec, recall)
+            if at is not None:
+                spanned += 1
+                mine.append(at - precision)
+                by_point.setdefault(p_new, []).append(at - precision)
+        if mine:
+            gains.append(float(np.mean(mine)))
+    if not gains:
+        return {}
+    mean, ci = mean_ci95(gains, resamples, seed)
+    per_point = {}
+    for p_new in sorted(by_point):
+        m, c = mean_ci95(by_point[p_new], resamples, seed)
+        per_point[f'{p_new:g}'] = {'mean': m, 'ci95': c, 'bags': len(by_point[p_new]),
+                                   'bags_gaining': int((np.array(by_point[p_new]) > 0).sum())}
+    return {'mean': mean, 'ci95': ci, 'bags': len(gains),
+            'bags_gaining': int((np.array(gains) > 0).sum()),
+            'points_spanned': [spanned, points], 'by_standard_p_new': per_point,
+            'met': bool(ci[0] > 0.0)}
+
+
+def write_results(rows, out_dir, log=print, vocabulary=None, pooled_from=None) -> dict:
     with open(os.path.join(out_dir, 'conditions.csv'), 'w', newline='') as f:
         w = csv.DictWriter(f, FIELDS, extrasaction='ignore')
         w.writeheader()
@@ -671,6 +760,10 @@ def write_results(rows, out_dir, log=print, vocabulary=None) -> dict:
         gains = [q['gain'] for q in points if q['gain'] is not None]
         criteria[f'recursive_precision_at_equal_recall{"_loc" if loc else ""}'] = {
             'points': points, 'met': bool(gains) and min(gains) >= 0.0}
+        by_bag = equal_recall_by_bag(rows, loc)
+        if by_bag:
+            criteria[f'recursive_precision_at_equal_recall_by_bag{"_loc" if loc else ""}'] \
+                = by_bag
     default = default_condition()
     per_bag = {}
     for r in rows:
@@ -684,7 +777,9 @@ def write_results(rows, out_dir, log=print, vocabulary=None) -> dict:
     summary = {'vocabulary': vocabulary,
                'conditions': means, 'criteria': criteria, 'default_condition': default,
                'per_label_recall': {r['bag']: r['per_label_recall'] for r in rows
-                                    if r['condition'] == default}}
+                                    if r['condition'] == default and 'per_label_recall' in r}}
+    if pooled_from is not None:
+        summary['pooled_from'] = pooled_from
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2)
     try:

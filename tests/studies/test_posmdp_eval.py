@@ -188,6 +188,77 @@ def test_precision_is_compared_at_equal_recall_along_each_priors_sweep():
     assert points[0.9]['recursive_precision'] is None and points[0.9]['gain'] is None
 
 
+def _sweep_rows(bag, standard, recursive, loc=''):
+    """conditions rows of one bag: {p_new: (recall, precision)} for each prior's sweep."""
+    rows = []
+    for belief, sweep in (('standard', standard), ('recursive', recursive)):
+        for p_new, (recall, precision) in sweep.items():
+            rows.append({'bag': bag, 'condition': f'{belief}{loc}-mean_field-p{p_new}',
+                         'frames': 100.0, 'states': 10.0, 'labels': 5.0,
+                         'precision': precision, 'recall': recall,
+                         'frame_precision': precision, 'pairwise_precision': precision,
+                         'pairwise_recall': recall})
+    return rows
+
+
+def test_precision_at_equal_recall_is_paired_bag_by_bag_with_an_interval():
+    """Each bag's recursive sweep read at that bag's standard recalls: the bag's gain is the
+    mean over the points its sweep spans, the interval is over bags, and a point outside
+    the sweep is counted as not spanned, not scored."""
+    from smc_ros.studies.posmdp_eval import equal_recall_by_bag
+    standard = {0.1: (0.55, 0.70), 0.9: (0.30, 0.95)}
+    # b1: +0.05 at recall 0.55 (0.75 between 0.60/0.70 and 0.50/0.80); 0.30 not spanned
+    rows = _sweep_rows('b1', standard, {0.1: (0.60, 0.70), 0.5: (0.50, 0.80)})
+    # b2: +0.10 and +0.02 -> +0.06
+    rows += _sweep_rows('b2', standard, {0.1: (0.60, 0.75), 0.5: (0.55, 0.80),
+                                         0.999: (0.30, 0.97)})
+    got = equal_recall_by_bag(rows, False)
+    assert got['mean'] == pytest.approx(0.055, abs=1e-4)
+    assert got['bags'] == 2 and got['bags_gaining'] == 2
+    assert got['points_spanned'] == [3, 4]
+    assert got['by_standard_p_new']['0.9'] == {'mean': 0.02, 'ci95': [0.02, 0.02], 'bags': 1,
+                                              'bags_gaining': 1}
+    assert got['met'] is True
+    # a third bag losing at both points takes the interval below zero
+    rows += _sweep_rows('b3', standard, {0.1: (0.60, 0.40), 0.999: (0.20, 0.60)})
+    got = equal_recall_by_bag(rows, False)
+    assert got['bags'] == 3 and got['bags_gaining'] == 2
+    assert got['ci95'][0] < 0 and got['met'] is False
+    # the location term's sweeps are their own: none here
+    assert equal_recall_by_bag(rows, True) == {}
+
+
+def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
+    """`posmdp pool`: two evaluations of different bags scored as one; a bag in both, or
+    two vocabularies, is refused with the reason."""
+    from smc_ros.studies.posmdp_eval import read_conditions, write_results
+    standard = {0.1: (0.55, 0.70), 0.9: (0.30, 0.95)}
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    for d, bags, gain in ((a, ('b1', 'b2'), 0.05), (b, ('b3',), -0.02)):
+        d.mkdir()
+        rows = [r for bag in bags for r in _sweep_rows(
+            bag, standard, {0.1: (0.60, 0.70 + gain), 0.5: (0.50, 0.70 + gain)})]
+        write_results(rows, str(d), vocabulary={'words': '96x32:abc'})
+    out = tmp_path / 'pooled'
+    assert main(['posmdp', 'pool', str(a), str(b), '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert [s['bags'] for s in summary['pooled_from']] == [2, 1]
+    assert summary['conditions']['recursive-mean_field-p0.1']['bags'] == 3
+    got = summary['criteria']['recursive_precision_at_equal_recall_by_bag']
+    assert got['bags'] == 3 and got['bags_gaining'] == 2
+    assert got['mean'] == pytest.approx((0.05 + 0.05 - 0.02) / 3, abs=1e-4)
+    assert len(read_conditions(str(out))) == 12
+    assert (out / 'pr_curve.png').stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(['posmdp', 'pool', str(a), str(a), '--out', str(tmp_path / 'x')]) == 1
+    assert 'b1' in capsys.readouterr().err
+    summary_b = json.loads((b / 'summary.json').read_text())
+    summary_b['vocabulary'] = {'words': '500x32:def'}
+    (b / 'summary.json').write_text(json.dumps(summary_b))
+    assert main(['posmdp', 'pool', str(a), str(b), '--out', str(tmp_path / 'y')]) == 1
+    assert 'different vocabularies' in capsys.readouterr().err
+
+
 def test_a_bag_without_labels_is_refused_with_the_reason(tmp_path, vocabulary):
     from smc_msg_bridge.bag import BagError
     from smc_ros.studies.posmdp_eval import read_frames
