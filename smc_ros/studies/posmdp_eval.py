@@ -25,6 +25,7 @@ the mean difference, its 95% bootstrap interval and the bags where recursive is 
 standard, since five bags' means move by more than the conditions differ.
 """
 
+from collections import Counter
 import csv
 from dataclasses import dataclass, replace
 import json
@@ -603,10 +604,21 @@ def pool_evaluations(dirs, out_dir, log=print) -> dict:
         sources.append({'dir': os.path.abspath(d), 'bags': len({r['bag'] for r in mine}),
                         'vocabulary': vocab.get('words')})
         rows.extend(mine)
-    keys = [(r['bag'], r['condition']) for r in rows]
-    if len(set(keys)) != len(keys):
-        twice = sorted({k[0] for k in keys if keys.count(k) > 1})
+    counts = Counter((r['bag'], r['condition']) for r in rows)
+    twice = sorted({bag for (bag, _), n in counts.items() if n > 1})
+    if twice:
         raise ValueError(f'bag scored in more than one evaluation: {", ".join(twice)}')
+    recall_per_label = {}
+    for d in dirs:                       # the default's recall per label, bag by bag
+        try:
+            with open(os.path.join(d, 'summary.json')) as f:
+                recall_per_label.update(json.load(f).get('per_label_recall') or {})
+        except (OSError, ValueError):
+            log(f'{d}: no readable summary.json; its recall per label is left out')
+    default = default_condition()
+    for r in rows:
+        if r['condition'] == default and r['bag'] in recall_per_label:
+            r['per_label_recall'] = recall_per_label[r['bag']]
     known = words - {None}
     if len(known) > 1:
         raise ValueError('the evaluations were perceived with different vocabularies ('

@@ -238,7 +238,9 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
         d.mkdir()
         rows = [r for bag in bags for r in _sweep_rows(
             bag, standard, {0.1: (0.60, 0.70 + gain), 0.5: (0.50, 0.70 + gain)})]
-        write_results(rows, str(d), vocabulary={'words': '96x32:abc'})
+        default = dict(rows[0], condition='recursive+loc-mean_field-p0.1',
+                       per_label_recall={'drum': 0.5 + gain})
+        write_results(rows + [default], str(d), vocabulary={'words': '96x32:abc'})
     out = tmp_path / 'pooled'
     assert main(['posmdp', 'pool', str(a), str(b), '--out', str(out)]) == 0
     summary = json.loads((out / 'summary.json').read_text())
@@ -247,7 +249,9 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
     got = summary['criteria']['recursive_precision_at_equal_recall_by_bag']
     assert got['bags'] == 3 and got['bags_gaining'] == 2
     assert got['mean'] == pytest.approx((0.05 + 0.05 - 0.02) / 3, abs=1e-4)
-    assert len(read_conditions(str(out))) == 12
+    assert len(read_conditions(str(out))) == 14
+    # the recall per label each evaluation kept for the default condition comes along
+    assert summary['per_label_recall'] == {'b1': {'drum': 0.55}, 'b3': {'drum': 0.48}}
     assert (out / 'pr_curve.png').stat().st_size > 10_000
     capsys.readouterr()
     assert main(['posmdp', 'pool', str(a), str(a), '--out', str(tmp_path / 'x')]) == 1
