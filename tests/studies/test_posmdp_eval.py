@@ -256,6 +256,10 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
     capsys.readouterr()
     assert main(['posmdp', 'pool', str(a), str(a), '--out', str(tmp_path / 'x')]) == 1
     assert 'b1' in capsys.readouterr().err
+    kept = (a / 'conditions.csv').read_text()
+    assert main(['posmdp', 'pool', str(a), str(b), '--out', str(a)]) == 1
+    assert 'output folder' in capsys.readouterr().err
+    assert (a / 'conditions.csv').read_text() == kept      # an evaluation is not overwritten
     summary_b = json.loads((b / 'summary.json').read_text())
     summary_b['vocabulary'] = {'words': '500x32:def'}
     (b / 'summary.json').write_text(json.dumps(summary_b))
