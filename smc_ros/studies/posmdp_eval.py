@@ -556,19 +556,24 @@ def _vocabulary_of(out_dir):
 COMPARED = ('precision', 'recall', 'states')
 
 
+def _rows_of(dirs) -> list:
+    """The ``conditions.csv`` rows of several evaluation folders, refused when one bag is
+    scored under one condition more than once among them."""
+    rows = [r for d in dirs for r in read_conditions(d)]
+    counts = Counter((r['bag'], r['condition']) for r in rows)
+    twice = sorted({bag for (bag, _), n in counts.items() if n > 1})
+    if twice:
+        raise ValueError(f'{", ".join(dirs)}: bag scored more than once: {", ".join(twice)}')
+    return rows
+
+
 def compare_evaluations(base_dirs, new_dirs, resamples=10_000, seed=0) -> dict:
     """Two evaluations of the same bags (say, perceived with two vocabularies): per
     condition and metric, ``new`` minus ``base`` bag by bag, with the mean, a 95% bootstrap
     interval over bags and how many bags have ``new`` at least ``base`` (:func:`paired`).
     Each side may pool several evaluation folders; bags are matched by path, and only bags
     both sides scored are compared."""
-    sides = []
-    for dirs in (base_dirs, new_dirs):
-        rows = [r for d in dirs for r in read_conditions(d)]
-        keys = [(r['bag'], r['condition']) for r in rows]
-        if len(set(keys)) != len(keys):
-            raise ValueError(f'{", ".join(dirs)}: a bag is scored twice on one side')
-        sides.append(rows)
+    sides = [_rows_of(dirs) for dirs in (base_dirs, new_dirs)]
     bags = sorted({r['bag'] for r in sides[0]} & {r['bag'] for r in sides[1]})
     if not bags:
         raise ValueError('the two sides share no bag: compare evaluations of the same bags')
@@ -594,20 +599,16 @@ def pool_evaluations(dirs, out_dir, log=print) -> dict:
     bags, and the plots) into ``out_dir``, with ``pooled_from`` naming the folders. The bags
     must have been perceived with one vocabulary, and no bag may be scored twice."""
     out_abs = os.path.abspath(out_dir)
-    rows, sources, words = [], [], set()
+    if out_abs in (os.path.abspath(d) for d in dirs):
+        raise ValueError(f'{out_dir}: the output folder is one of the evaluations pooled')
+    rows = _rows_of(dirs)
+    sources, words = [], set()
     for d in dirs:
-        if os.path.abspath(d) == out_abs:
-            raise ValueError(f'{d}: the output folder is one of the evaluations pooled')
-        mine = read_conditions(d)
         vocab = _vocabulary_of(d) or {}
         words.add(vocab.get('words'))
-        sources.append({'dir': os.path.abspath(d), 'bags': len({r['bag'] for r in mine}),
+        sources.append({'dir': os.path.abspath(d),
+                        'bags': len({r['bag'] for r in read_conditions(d)}),
                         'vocabulary': vocab.get('words')})
-        rows.extend(mine)
-    counts = Counter((r['bag'], r['condition']) for r in rows)
-    twice = sorted({bag for (bag, _), n in counts.items() if n > 1})
-    if twice:
-        raise ValueError(f'bag scored in more than one evaluation: {", ".join(twice)}')
     recall_per_label = {}
     for d in dirs:                       # the default's recall per label, bag by bag
         try:
