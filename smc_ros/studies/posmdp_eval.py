@@ -545,26 +545,31 @@ def read_conditions(out_dir) -> list:
             for r in rows]
 
 
-def _vocabulary_of(out_dir):
+def _summary_of(out_dir) -> dict:
+    """An evaluation's ``summary.json``, or {} where it has none readable."""
     try:
         with open(os.path.join(out_dir, 'summary.json')) as f:
-            return json.load(f).get('vocabulary')
+            return json.load(f)
     except (OSError, ValueError):
-        return None
+        return {}
+
+
+def _vocabulary_of(out_dir):
+    return _summary_of(out_dir).get('vocabulary')
 
 
 COMPARED = ('precision', 'recall', 'states')
 
 
-def _rows_of(dirs) -> list:
-    """The ``conditions.csv`` rows of several evaluation folders, refused when one bag is
-    scored under one condition more than once among them."""
-    rows = [r for d in dirs for r in read_conditions(d)]
-    counts = Counter((r['bag'], r['condition']) for r in rows)
+def _evaluations(dirs) -> list:
+    """The ``conditions.csv`` rows of each of several evaluation folders (a list per
+    folder), refused when one bag is scored under one condition more than once among them."""
+    per_dir = [read_conditions(d) for d in dirs]
+    counts = Counter((r['bag'], r['condition']) for rows in per_dir for r in rows)
     twice = sorted({bag for (bag, _), n in counts.items() if n > 1})
     if twice:
         raise ValueError(f'{", ".join(dirs)}: bag scored more than once: {", ".join(twice)}')
-    return rows
+    return per_dir
 
 
 def compare_evaluations(base_dirs, new_dirs, resamples=10_000, seed=0) -> dict:
@@ -573,7 +578,8 @@ def compare_evaluations(base_dirs, new_dirs, resamples=10_000, seed=0) -> dict:
     interval over bags and how many bags have ``new`` at least ``base`` (:func:`paired`).
     Each side may pool several evaluation folders; bags are matched by path, and only bags
     both sides scored are compared."""
-    sides = [_rows_of(dirs) for dirs in (base_dirs, new_dirs)]
+    sides = [[r for rows in _evaluations(dirs) for r in rows]
+             for dirs in (base_dirs, new_dirs)]
     bags = sorted({r['bag'] for r in sides[0]} & {r['bag'] for r in sides[1]})
     if not bags:
         raise ValueError('the two sides share no bag: compare evaluations of the same bags')
@@ -601,34 +607,26 @@ def pool_evaluations(dirs, out_dir, log=print) -> dict:
     out_abs = os.path.abspath(out_dir)
     if out_abs in (os.path.abspath(d) for d in dirs):
         raise ValueError(f'{out_dir}: the output folder is one of the evaluations pooled')
-    rows = _rows_of(dirs)
-    sources, words = [], set()
-    for d in dirs:
-        vocab = _vocabulary_of(d) or {}
-        words.add(vocab.get('words'))
-        sources.append({'dir': os.path.abspath(d),
-                        'bags': len({r['bag'] for r in read_conditions(d)}),
-                        'vocabulary': vocab.get('words')})
-    recall_per_label = {}
-    for d in dirs:                       # the default's recall per label, bag by bag
-        try:
-            with open(os.path.join(d, 'summary.json')) as f:
-                recall_per_label.update(json.load(f).get('per_label_recall') or {})
-        except (OSError, ValueError):
-            log(f'{d}: no readable summary.json; its recall per label is left out')
-    default = default_condition()
-    for r in rows:
-        if r['condition'] == default and r['bag'] in recall_per_label:
-            r['per_label_recall'] = recall_per_label[r['bag']]
-    known = words - {None}
+    per_dir = _evaluations(dirs)
+    summaries = [_summary_of(d) for d in dirs]
+    vocabularies = [s.get('vocabulary') or {} for s in summaries]
+    known = {v['words'] for v in vocabularies if v.get('words')}
     if len(known) > 1:
         raise ValueError('the evaluations were perceived with different vocabularies ('
                          + ', '.join(sorted(known)) + '): pool like with like')
-    for src in sources:
-        if src['vocabulary'] is None:      # evaluations older than the record of it
-            log(f'{src["dir"]}: its vocabulary is not recorded; pooled as given')
-    vocabulary = next((_vocabulary_of(d) for d, src in zip(dirs, sources)
-                       if src['vocabulary'] is not None), None)
+    sources, recall_per_label = [], {}
+    for d, mine, summary, vocab in zip(dirs, per_dir, summaries, vocabularies):
+        sources.append({'dir': os.path.abspath(d), 'bags': len({r['bag'] for r in mine}),
+                        'vocabulary': vocab.get('words')})
+        if not vocab.get('words'):         # evaluations older than the record of it
+            log(f'{d}: its vocabulary is not recorded; pooled as given')
+        recall_per_label.update(summary.get('per_label_recall') or {})
+    rows = [r for mine in per_dir for r in mine]
+    default = default_condition()
+    for r in rows:                        # the default's recall per label, bag by bag
+        if r['condition'] == default and r['bag'] in recall_per_label:
+            r['per_label_recall'] = recall_per_label[r['bag']]
+    vocabulary = next((v for v in vocabularies if v.get('words')), None)
     os.makedirs(out_dir, exist_ok=True)
     return write_results(rows, out_dir, log, vocabulary=vocabulary, pooled_from=sources)
 
@@ -715,8 +713,8 @@ def equal_recall_by_bag(rows, location, resamples=10_000, seed=0) -> dict:
     mean, ci = mean_ci95(gains, resamples, seed)
     per_point = {}
     for p_new in sorted(by_point):
-        m, c = mean_ci95(by_point[p_new], resamples, seed)
-        per_point[f'{p_new:g}'] = {'mean': m, 'ci95': c, 'bags': len(by_point[p_new]),
+        m, interval = mean_ci95(by_point[p_new], resamples, seed)
+        per_point[f'{p_new:g}'] = {'mean': m, 'ci95': interval, 'bags': len(by_point[p_new]),
                                    'bags_gaining': int((np.array(by_point[p_new]) > 0).sum())}
     return {'mean': mean, 'ci95': ci, 'bags': len(gains),
             'bags_gaining': int((np.array(gains) > 0).sum()),
