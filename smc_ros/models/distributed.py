@@ -709,7 +709,7 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         if vocabulary is None:
             raise ValueError('learner.model posmdp needs the vocabulary (its Chow-Liu tree)')
         pcfg = PosmdpConfig(belief=config.belief, p_new=config.p_new,
-                            location=config.location_term)
+                            location=config.location_term, pzgne=config.pzgne)
         return posmdp_agent(primitives, config, goal, vocabulary.tree,
                             vocabulary.training_bows, pcfg, store=store, words=words,
                             graph=graph)

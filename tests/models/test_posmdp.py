@@ -1,6 +1,7 @@
 """The POSMDP with FAB-MAP (thesis Ch.7, docs/algorithms.md section 11): states made in open
 set from appearance, the belief by standard and recursive Bayes, and the scores."""
 
+from dataclasses import replace
 import sqlite3
 from types import SimpleNamespace
 
@@ -246,6 +247,29 @@ def _frames(rng, n):
     return out
 
 
+def test_a_higher_learner_pzgne_makes_coarser_view_states(tree):
+    """``learner.pzgne``, the detector's chance of a word the state does not hold, is the
+    learner's grain: on the same stream of views (five objects, clutter words in every
+    frame) the learner at 0.1 makes fewer states than at the default."""
+    made = {}
+    for pz in (LearnerConfig().pzgne, 0.1):
+        rng = np.random.default_rng(5)
+        vocab = SimpleNamespace(tree=tree, training_bows=None,
+                                words=rng.integers(0, 256, (V, 32), dtype=np.uint8))
+        agent, _ = open_learner(default_primitives(),
+                                LearnerConfig(model='posmdp', seed=1, pzgne=pz),
+                                Goal('beam'), None, vocabulary=vocab)
+        assert agent.graph.estimator.cfg.pzgne == pz
+        t = 0.0
+        for obj in np.repeat(rng.integers(0, 5, 60), 5):
+            w = sample(rng, int(obj), keep=0.6, noise=3)
+            agent.step(t, AppearanceObservation(t, w.astype(np.int32), *where(rng, w),
+                                                np.full(len(w), 0.05)), False)
+            t += 0.1
+        made[pz] = agent.graph.num_states
+    assert made[0.1] < made[LearnerConfig().pzgne] >= 5, made
+
+
 def test_the_posmdp_kept_in_rows_comes_back_as_the_same_estimator(tree):
     """What the model file keeps (the rows of every epoch, later rows over earlier ones, as
     SQLite's INSERT OR REPLACE has it) rebuilds the estimator exactly: fed the same frames
@@ -335,6 +359,9 @@ def test_a_posmdp_learner_goes_on_from_its_model_file(tmp_path, tree):
                      posmdp_config=PosmdpConfig(pzgne=0.01), store=store, words=words,
                      graph=graph)
     store.close()
+    with pytest.raises(ModelFileError, match='detector'):     # the parameter a user sets
+        open_learner(default_primitives(), replace(cfg, pzgne=0.1), Goal('beam'), path,
+                     vocabulary=vocab)
     assert learned() == kept
     with sqlite3.connect(path) as db:          # a generator cut short: refused, not guessed
         db.execute("UPDATE posmdp_places SET gen = x'00' WHERE gen IS NOT NULL")
