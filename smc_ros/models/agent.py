@@ -116,7 +116,8 @@ class LearnerConfig:
     location_term: bool = spec(True, "posmdp: the words' image positions in the likelihood")
     pzgne: float = spec(0.02, 'posmdp: FAB-MAP detector P(z = 1 | e = 0), the chance a '
                         'state shows a word it does not hold; higher makes fewer, coarser '
-                        'view states (docs/studies.md, Ch.7 learner)', 0.0, 1.0 - 1e-6)
+                        'view states (docs/studies.md, "Ch.7: the learner\'s first '
+                        'decisions")', 0.0, 1.0 - 1e-6)
     action_choice: str = spec('map', 'posmdp: act on the MAP state (map) or by QMDP, '
                               'argmax_a sum_s b(s) Q(s, a) (qmdp)', choices=('map', 'qmdp'))
     bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '
