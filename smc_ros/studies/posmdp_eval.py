@@ -635,13 +635,21 @@ FIELDS = ('bag', 'condition', 'frames', 'states', 'labels', 'precision', 'recall
           'frame_precision', 'pairwise_precision', 'pairwise_recall')
 
 
+def sweep_p_new(condition, belief, location):
+    """The p_new of ``condition`` when it is a point of ``belief``'s mean-field p_new sweep
+    with the location term on or off (a name of :func:`condition_name` without a tag), else
+    None."""
+    head = f'{belief}{"+loc" if location else ""}-mean_field-p'
+    tail = condition[len(head):]
+    return float(tail) if condition.startswith(head) and tail.replace('.', '', 1).isdigit() \
+        else None
+
+
 def sweep_curve(means, belief, location) -> list:
     """[(mean recall, p_new, mean precision, states)] of the mean-field p_new sweep of one
     prior, in order of recall."""
-    head = f'{belief}{"+loc" if location else ""}-mean_field-p'
-    return sorted((m['recall'], float(n[len(head):]), m['precision'], m['states'])
-                  for n, m in means.items() if n.startswith(head) and
-                  n[len(head):].replace('.', '', 1).isdigit())
+    return sorted((m['recall'], p, m['precision'], m['states']) for n, m in means.items()
+                  if (p := sweep_p_new(n, belief, location)) is not None)
 
 
 def _precision_at(curve, recall):
@@ -683,15 +691,13 @@ def equal_recall_by_bag(rows, location, resamples=10_000, seed=0) -> dict:
     priors do, so a gain read off them has no interval; paired on each bag it has one, and
     the bags are what varies from one recording to the next (docs/studies.md, "Ch.7:
     precision at equal recall, bag by bag")."""
-    loc = '+loc' if location else ''
     curves = {}
     for r in rows:
         for belief in ('standard', 'recursive'):
-            head = f'{belief}{loc}-mean_field-p'
-            tail = r['condition'][len(head):]
-            if r['condition'].startswith(head) and tail.replace('.', '', 1).isdigit():
+            p_new = sweep_p_new(r['condition'], belief, location)
+            if p_new is not None:
                 curves.setdefault(r['bag'], {}).setdefault(belief, []).append(
-                    (r['recall'], float(tail), r['precision']))
+                    (r['recall'], p_new, r['precision']))
     gains, by_point, spanned, points = [], {}, 0, 0
     for bag in sorted(curves):
         c = curves[bag]
@@ -824,15 +830,16 @@ def plot_results(rows, means, out_dir):
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, 'precision_recall.png'), dpi=110)
     plt.close(fig)
-    curves = [(b + loc, style, colour)
-              for loc, colour in (('', 'tab:blue'), ('+loc', 'tab:green'))
+    curves = [(b, loc, style, colour)
+              for loc, colour in ((False, 'tab:blue'), (True, 'tab:green'))
               for b, style in (('standard', 'o--'), ('recursive', 's-'))]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
-    for curve, style, colour in curves:
+    for belief, loc, style, colour in curves:
+        curve = belief + ('+loc' if loc else '')
         ps, keys = [], []
         for n in means:
-            if n.startswith(f'{curve}-mean_field-p'):
-                ps.append(float(n.rsplit('-p', 1)[1]))
+            if (p := sweep_p_new(n, belief, loc)) is not None:
+                ps.append(p)
                 keys.append(n)
         order = np.argsort(ps)
         for ax, metric in zip(axes, ('precision', 'recall', 'states')):
@@ -853,9 +860,10 @@ def plot_results(rows, means, out_dir):
     # the trade-off p_new sets, one curve per prior: a curve above and right of another
     # is better at every setting, whatever the number of states
     fig, ax = plt.subplots(figsize=(6, 4.8))
-    for curve, style, colour in curves:
-        pts = sweep_curve(means, curve.split('+')[0], '+loc' in curve)
-        ax.plot([q[0] for q in pts], [q[2] for q in pts], style, color=colour, label=curve)
+    for belief, loc, style, colour in curves:
+        pts = sweep_curve(means, belief, loc)
+        ax.plot([q[0] for q in pts], [q[2] for q in pts], style, color=colour,
+                label=belief + ('+loc' if loc else ''))
         for recall, p_new, precision, states in pts:
             ax.annotate(f'{p_new:g} ({states:.0f})', (recall, precision),
                         fontsize=7, xytext=(3, 3), textcoords='offset points')
