@@ -14,6 +14,7 @@ from ..models.distributed import open_learner
 from ..models.exploration import default_primitives
 from ..perception.colour import ColourConfig, find_components
 from ..perception.observation import ros_time, stamp_seconds
+from .label_control import label_agent
 from .protocol import DEEP_POLICIES, Job, JobResult, Stage, run_job, world_config
 
 
@@ -26,6 +27,7 @@ class FastPath:
         self.colour = ColourConfig()
         self.primitives = default_primitives()
         self.agent = self._store = self._appearance = None
+        self._view_label = False
         self._obs = self._info = self._prim = None
 
     def _world(self, arena):
@@ -38,6 +40,11 @@ class FastPath:
             self.world.close()
             self.world = self._world(arena)
         self._appearance = None
+        self._view_label = stage.view_label
+        if stage.view_label:       # the control: no perception, no model file
+            self.agent, self._store = label_agent(self.primitives, stage.learner,
+                                                  stage.goal), None
+            return
         if stage.learner.model in WORD_MODELS:
             from ..perception.appearance import AppearancePerception
             if not job.vocabulary:
@@ -59,7 +66,9 @@ class FastPath:
         self.agent.reset_episode()
 
     def decide(self, t: float) -> None:
-        if self._appearance is not None:
+        if self._view_label:
+            observation = self.world.view_label()
+        elif self._appearance is not None:
             observation = self._appearance.observe(self._obs['image'], t)
         else:
             observation = find_components(self._obs['image'], self.colour, stamp=t)

@@ -26,6 +26,7 @@ import numpy as np
 from ..config import spec, validate_fields
 from ..models.agent import LearnerConfig
 from ..models.planner import Goal
+from .label_control import LABEL_POLICIES
 
 STUDIES = ('ch4-study1', 'ch4-study2', 'ch4-study3', 'ch4-qsweep', 'ch5-distributed',
            'ch5-bootstrap', 'ch6-appearance', 'ch6-sweep', 'ch7-posmdp')
@@ -63,7 +64,10 @@ QLAMBDA = {'alpha': 0.5, 'trace_lambda': 0.9, 'epsilon': 0.2}
 DEEP_POLICIES = {'ch4-study1': ('dqn', 'dqn_image')}
 EXTRA_POLICIES = {**DEEP_POLICIES,
                   'ch4-qsweep': ('a0.9-l0.9-e0.2', 'a0.5-l0.97-e0.2', 'a0.5-l0.9-e0.4',
-                                 'a0.9-l0.97-e0.4')}
+                                 'a0.9-l0.97-e0.4'),
+                  # a control: the SMDP and random on the simulator's view label as the
+                  # state, the partition the POSMDP's states aim at (studies/label_control.py)
+                  'ch7-posmdp': ('label_smdp', 'label_random')}
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
@@ -195,6 +199,7 @@ class Stage:
     copy_from: Optional[str] = None
     arena: Optional[str] = None     # the study's arena unless given
     runs: Optional[int] = None      # the study's runs unless given
+    view_label: bool = False        # states from the simulator's view label (a control)
 
     @property
     def scored(self) -> bool:
@@ -253,6 +258,9 @@ def stages_of(job: Job, prefix: str = '') -> list:
             if job.policy == 'categories' else \
             replace(base, policy=job.policy, model='appearance')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]
+    if k == 'ch7-posmdp' and job.policy in LABEL_POLICIES:     # the view-label control
+        cfg = replace(base, policy=LABEL_POLICIES[job.policy], model='single')
+        return [Stage(job.policy, GOAL_STUDY1, cfg, view_label=True)]
     if k == 'ch7-posmdp':          # the POSMDP's MAP states in the natural arena, beam goal
         cfg = replace(base, policy=job.policy, model='posmdp')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]

@@ -41,6 +41,7 @@ from typing import Optional
 
 from .protocol import (
     DEEP_POLICIES,
+    LABEL_POLICIES,
     SCENE_FAST_ONLY,
     STUDIES,
     Job,
@@ -235,10 +236,15 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
         raise ValueError(SCENE_FAST_ONLY)
     if ros and scheduler:
         raise ValueError('the ROS path runs in this process; --scheduler is for the fast path')
+    if ros and set(policies or ()) & set(LABEL_POLICIES):
+        raise ValueError("the view-label control reads the simulator's view label, which "
+                         'the learner node does not: run it on the fast path')
+    # the view-label control perceives nothing: it needs no vocabulary
+    words = not policies or not set(policies) <= set(LABEL_POLICIES)
     os.makedirs(out_dir, exist_ok=True)
     overrides = tuple(sorted((learner or {}).items()))
     check_pretrained(study_name, pretrained, seeds, first_seed)
-    if study_name.startswith(('ch6', 'ch7')) and not vocabulary:
+    if study_name.startswith(('ch6', 'ch7')) and not vocabulary and words:
         vocabulary = os.path.join(out_dir, 'vocabulary.npz')
         if not os.path.exists(vocabulary):        # views of the arena no study run uses
             from .vocabulary import COOCCURRENCE_DRIVES, train_from_arena

@@ -17,6 +17,16 @@ from .efficiency import sample_efficiency
 from .protocol import COLUMNS, StudyConfig, policies_of
 
 
+def random_for(policy, policies):
+    """The random baseline ``policy`` is paired with: random on its own states when the
+    study ran it (``label_smdp`` with ``label_random``), else ``random``; None for a random
+    baseline itself."""
+    if policy == 'random' or policy.endswith('_random'):
+        return None
+    own = policy.rsplit('_', 1)[0] + '_random'
+    return own if '_' in policy and own in policies else 'random'
+
+
 def against_random(rows, k) -> dict:
     """Per learning policy, its share of the last ``k`` runs reaching the goal minus
     random's, seed by seed (the same starts): the mean over seeds, its 95% bootstrap interval
@@ -28,14 +38,13 @@ def against_random(rows, k) -> dict:
     for r in rows:
         if r.run > last[r.policy] - k:
             late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r.reached)
-    if 'random' not in late:
-        return {}
     out = {}
     for policy, by_seed in sorted(late.items()):
-        seeds = sorted(set(by_seed) & set(late['random']))
-        if policy == 'random' or not seeds:
+        base = random_for(policy, late)
+        seeds = sorted(set(by_seed) & set(late.get(base, ())))
+        if not seeds:
             continue
-        mean, ci = mean_ci95([np.mean(by_seed[s]) - np.mean(late['random'][s]) for s in seeds])
+        mean, ci = mean_ci95([np.mean(by_seed[s]) - np.mean(late[base][s]) for s in seeds])
         out[policy] = {'mean': mean, 'ci95': ci, 'seeds': len(seeds)}
     return out
 
