@@ -76,9 +76,6 @@ class RosPath:
 
     def begin_stage(self, job: Job, stage: Stage, model_path: Optional[str]) -> None:
         from ..nodes.learner_node import LearnerNode
-        if stage.view_label:
-            raise ValueError(f"{stage.label} is a control on the simulator's view label, "
-                             f'which the learner node does not read: run it on the fast path')
         if (stage.arena or job.study.arena) != self.study.arena:
             raise ValueError(f'stage {stage.label} runs in {stage.arena}, the sim node in '
                              f'{self.study.arena}: run this study on the fast path')

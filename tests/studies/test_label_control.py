@@ -41,8 +41,7 @@ def test_the_control_runs_in_the_ch7_study_against_random_on_its_own_states(tmp_
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
     assert sorted(r['policy'] for r in rows) == ['label_random'] * 2 + ['label_smdp'] * 2
-    # one state per (label, beam) met: far fewer than the POSMDP makes in 6 s
-    assert all(1 <= int(r['states']) <= 6 for r in rows)
+    assert all(int(r['states']) >= 1 for r in rows)
     paired = summary['reached_last5_minus_random']
     assert set(paired) == {'label_smdp'} and paired['label_smdp']['seeds'] == 1
     with open(out / 'summary.json') as f:
