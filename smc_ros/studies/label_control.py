@@ -28,7 +28,6 @@ class LabelGraph(ExperienceGraph):
     def __init__(self, actions):
         super().__init__(actions, 0.05)
         self._ids = {}
-        self.labels = []
 
     def state_for(self, label, h) -> tuple:
         if not isinstance(label, str) or not label:
@@ -39,8 +38,12 @@ class LabelGraph(ExperienceGraph):
             return s, False
         s = self.add_state(Prototype(1, math.nan, math.nan, key[1]))
         self._ids[key] = s
-        self.labels.append(key)
         return s, True
+
+    @property
+    def labels(self) -> list:
+        """The (label, beam) of each state, in state order."""
+        return list(self._ids)
 
 
 class LabelAgent(SMDPAgent):
