@@ -9,7 +9,7 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test test-baselines bench faults experiments experiments-appearance \
+.PHONY: all demo test test-baselines bench faults experiments experiments-appearance experiments-ch7-close \
 	experiments-baselines venv clean
 
 all: test
@@ -32,8 +32,6 @@ $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 
 venv: $(VENV)/.installed
 
-# The ROS loop (three nodes, one process) with the SMDP learner for 30 s, then Ch.4 study 1
-# on the fast path for one seed (20 runs each of smdp, qlearning, random): ~4.5 minutes.
 # learn on the fast path (study 1, one seed: 20 runs), then act on that model live through
 # the ROS nodes: the robot finds the marker and breaks the beam (docs/demo.md)
 demo: $(VENV)/.installed
@@ -97,6 +95,19 @@ experiments-appearance: $(VENV)/.installed
 	    --vocabulary results/vocabulary.npz --out results/ch7-eval
 	$(VENV)/bin/smc-ros posmdp evaluate results/ch7-bags/bag2[0-2][0-9] \
 	    --vocabulary results/vocabulary.npz --out results/ch7-eval-20
+
+# Ch.7 online from the close start (the marker 0.45-0.75 m ahead, 60 s runs): the POSMDP
+# learner and random on its states, and the control on the simulator's view label
+# (label_smdp, label_random; docs/studies.md, "what a perfect view partition is worth");
+# ~2 h on 2 cores.
+experiments-ch7-close: $(VENV)/.installed
+	mkdir -p results
+	test -f results/vocabulary.npz || $(VENV)/bin/smc-ros train-vocabulary \
+	    --out results/vocabulary.npz --images 150 --words 500
+	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --start marker_ahead \
+	    --start-distance 0.45,0.75 --time-limit 60 \
+	    --policies smdp,random,label_smdp,label_random \
+	    --vocabulary results/vocabulary.npz --out results/ch7-close
 
 clean:
 	rm -rf $(VENV) build *.egg-info
