@@ -9,8 +9,8 @@ SOURCES := $(shell find smc_ros sim msg_bridge scripts config launch -type f \
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test test-baselines bench faults experiments experiments-appearance experiments-ch7-close \
-	experiments-baselines venv clean
+.PHONY: all demo test test-baselines bench faults experiments experiments-appearance \
+	experiments-ch7-close experiments-baselines venv clean
 
 all: test
 
@@ -75,13 +75,15 @@ experiments-baselines: $(VENV)/.installed
 	$(VENV)/bin/smc-ros experiment ch4-study1 --seeds 3 --runs 200 --policies smdp,qlambda \
 	    --out results/study1-200
 
+# The Ch.6/7 vocabulary, trained on views no run uses: made once, kept between targets.
+results/vocabulary.npz: | $(VENV)/.installed
+	mkdir -p results
+	$(VENV)/bin/smc-ros train-vocabulary --out $@ --images 150 --words 500
+
 # Ch.6 and Ch.7 in the natural arena (one vocabulary for all, trained on views no run
 # uses): the Table 6.1 sweep, the appearance study, the POSMDP study, and five bags with
 # ground truth scored by every estimator (~4 h on 2 cores).
-experiments-appearance: $(VENV)/.installed
-	mkdir -p results
-	test -f results/vocabulary.npz || $(VENV)/bin/smc-ros train-vocabulary \
-	    --out results/vocabulary.npz --images 150 --words 500
+experiments-appearance: $(VENV)/.installed results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch6-sweep --seeds 1 --runs 10 --out results/ch6-sweep \
 	    --vocabulary results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch6-appearance --seeds 10 --out results/ch6-appearance \
@@ -98,12 +100,9 @@ experiments-appearance: $(VENV)/.installed
 
 # Ch.7 online from the close start (the marker 0.45-0.75 m ahead, 60 s runs): the POSMDP
 # learner and random on its states, and the control on the simulator's view label
-# (label_smdp, label_random; docs/studies.md, "what a perfect view partition is worth");
-# ~2 h on 2 cores.
-experiments-ch7-close: $(VENV)/.installed
-	mkdir -p results
-	test -f results/vocabulary.npz || $(VENV)/bin/smc-ros train-vocabulary \
-	    --out results/vocabulary.npz --images 150 --words 500
+# (label_smdp, label_random; docs/studies.md, "Ch.7: the proposed online figure on held-out
+# seeds"); ~2 h on 2 cores.
+experiments-ch7-close: $(VENV)/.installed results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --start marker_ahead \
 	    --start-distance 0.45,0.75 --time-limit 60 \
 	    --policies smdp,random,label_smdp,label_random \
