@@ -377,7 +377,8 @@ def posmdp(argv) -> int:
         else:
             out = posmdp_eval.evaluate_bags(args.bags, args.vocabulary, args.out,
                                             args.workers)
-            out = {'conditions': out['conditions'], 'criteria': out['criteria']}
+            out = {'conditions': out['conditions'], 'criteria': out['criteria'],
+                   'objects': out['objects']}
     except (BagError, ValueError, OSError) as exc:
         print(f'smc-ros posmdp: {exc}', file=sys.stderr)
         return 1

@@ -270,7 +270,27 @@ def scores(states, labels) -> dict:
             'frame_precision': float(table.max(axis=1).sum() / table.sum()),
             'pairwise_precision': float(same_both / same_state) if same_state else 1.0,
             'pairwise_recall': float(same_both / same_label) if same_label else 1.0,
-            'per_label_recall': dict(zip(names.tolist(), np.round(per_label, 4).tolist()))}
+            'per_label_recall': dict(zip(names.tolist(), np.round(per_label, 4).tolist())),
+            'per_label': per_label_scores(ids, names, table)}
+
+
+def per_label_scores(ids, names, table) -> dict:
+    """Per label, how the states hold its frames (an object small in the image can be
+    recalled by a state that is mostly the view behind it; these tell): ``frames``;
+    ``recall`` (the most of them one state holds); ``in_own_state``, the share of them in a
+    state whose commonest label is this one; ``share_of_states``, their share of all the
+    frames of the states that hold any of them."""
+    own = np.zeros(len(names))
+    commonest = table.argmax(axis=1)
+    np.add.at(own, commonest, table[np.arange(len(ids)), commonest])
+    of = table.sum(axis=0)
+    out = {}
+    for k, name in enumerate(names.tolist()):
+        holding = table[:, k] > 0
+        out[name] = {'frames': int(of[k]), 'recall': round(float(table[:, k].max() / of[k]), 4),
+                     'in_own_state': round(float(own[k] / of[k]), 4),
+                     'share_of_states': round(float(of[k] / table[holding].sum()), 4)}
+    return out
 
 
 def estimate(frames: Frames, tree, config, training_bows=None) -> np.ndarray:
@@ -614,18 +634,22 @@ def pool_evaluations(dirs, out_dir, log=print) -> dict:
     if len(known) > 1:
         raise ValueError('the evaluations were perceived with different vocabularies ('
                          + ', '.join(sorted(known)) + '): pool like with like')
-    sources, recall_per_label = [], {}
+    sources, recall_per_label, per_label = [], {}, {}
     for d, mine, summary, vocab in zip(dirs, per_dir, summaries, vocabularies):
         sources.append({'dir': os.path.abspath(d), 'bags': len({r['bag'] for r in mine}),
                         'vocabulary': vocab.get('words')})
         if not vocab.get('words'):         # evaluations older than the record of it
             log(f'{d}: its vocabulary is not recorded; pooled as given')
         recall_per_label.update(summary.get('per_label_recall') or {})
+        for c, by_bag in (summary.get('per_label') or {}).items():
+            per_label.setdefault(c, {}).update(by_bag)
     rows = [r for mine in per_dir for r in mine]
     default = default_condition()
     for r in rows:                        # the default's recall per label, bag by bag
         if r['condition'] == default and r['bag'] in recall_per_label:
             r['per_label_recall'] = recall_per_label[r['bag']]
+        if r['bag'] in per_label.get(r['condition'], {}):
+            r['per_label'] = per_label[r['condition']][r['bag']]
     vocabulary = next((v for v in vocabularies if v.get('words')), None)
     os.makedirs(out_dir, exist_ok=True)
     return write_results(rows, out_dir, log, vocabulary=vocabulary, pooled_from=sources)
@@ -791,19 +815,83 @@ def write_results(rows, out_dir, log=print, vocabulary=None, pooled_from=None) -
         'condition': default,
         'per_bag': per_bag, 'met': bool(per_bag) and all(v['within_twice']
                                                         for v in per_bag.values())}
+    per_label = {c: {r['bag']: r['per_label'] for r in rows
+                     if r['condition'] == c and 'per_label' in r}
+                 for c in per_state_conditions()}
     summary = {'vocabulary': vocabulary,
                'conditions': means, 'criteria': criteria, 'default_condition': default,
                'per_label_recall': {r['bag']: r['per_label_recall'] for r in rows
-                                    if r['condition'] == default and 'per_label_recall' in r}}
+                                    if r['condition'] == default and 'per_label_recall' in r},
+               'objects': {c: label_figures(by_bag) for c, by_bag in per_label.items()
+                           if by_bag},
+               'per_label': per_label}
     if pooled_from is not None:
         summary['pooled_from'] = pooled_from
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2)
     try:
         plot_results(rows, means, out_dir)
+        if summary['objects']:
+            plot_objects(summary['objects'], out_dir)
     except Exception as exc:            # a plot failing must not lose the numbers
         log(f'plots not written: {exc!r}')
     return summary
+
+
+def plot_objects(objects, out_dir, most=16):
+    """objects.png: per label (the ``most`` with the most frames), the share of its frames
+    in a state mostly its own (bars) and its share of the frames of the states holding
+    them (dots), one colour per kept condition."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    conds = list(objects)
+    labels = list(dict.fromkeys(lab for c in conds for lab in objects[c]))
+    labels = sorted(labels, key=lambda lab: -max(objects[c].get(lab, {}).get('frames', 0)
+                                                 for c in conds))[:most]
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    x = np.arange(len(labels))
+    width = 0.8 / len(conds)
+    for k, (c, colour) in enumerate(zip(conds, ('tab:blue', 'tab:green', 'tab:red'))):
+        off = x + (k - (len(conds) - 1) / 2) * width
+        own = [objects[c].get(lab, {}).get('in_own_state', np.nan) for lab in labels]
+        share = [objects[c].get(lab, {}).get('share_of_states', np.nan) for lab in labels]
+        ax.bar(off, own, width, color=colour, alpha=0.75, label=f'{c}: in a state mostly its own')
+        ax.plot(off, share, 'o', color=colour, mec='k', ms=5,
+                label=f'{c}: its share of the states holding it')
+    frames = [max(objects[c].get(lab, {}).get('frames', 0) for c in conds) for lab in labels]
+    ax.set_xticks(x, [f'{lab}\n({n})' for lab, n in zip(labels, frames)], rotation=45,
+                  ha='right', fontsize=7)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("share of the label's frames")
+    ax.set_title('how the states hold each label (frames in brackets)')
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, 'objects.png'), dpi=110)
+    plt.close(fig)
+
+
+LABEL_MIN_FRAMES = 5      # a label with fewer frames in a bag is left out of its figures
+
+
+def label_figures(by_bag, min_frames=LABEL_MIN_FRAMES) -> dict:
+    """Per label, over the bags with at least ``min_frames`` of it ({bag: the per_label of
+    :func:`scores`}): the bags, the frames, and ``in_own_state`` and ``share_of_states``
+    weighted by the frames (the share of all its frames in a state mostly its own; its
+    share of the frames of the states holding it), sorted by frames, most first."""
+    acc = {}
+    for figures in by_bag.values():
+        for label, f in figures.items():
+            if f['frames'] < min_frames:
+                continue
+            a = acc.setdefault(label, [0, 0, 0.0, 0.0])
+            a[0] += 1
+            a[1] += f['frames']
+            a[2] += f['in_own_state'] * f['frames']
+            a[3] += f['share_of_states'] * f['frames']
+    return {label: {'bags': b, 'frames': n, 'in_own_state': round(own / n, 4),
+                    'share_of_states': round(share / n, 4)}
+            for label, (b, n, own, share) in sorted(acc.items(), key=lambda kv: -kv[1][1])}
 
 
 def plot_results(rows, means, out_dir):

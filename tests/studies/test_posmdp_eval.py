@@ -92,6 +92,7 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
                      '--seed', str(seed), '--duration', '8']) == 0
         bags.append(bag)
     out = tmp_path / 'eval'
+    capsys.readouterr()
     assert main(['posmdp', 'evaluate', *bags, '--vocabulary', vocabulary, '--out', str(out),
                  '--workers', '2']) == 0
     with open(out / 'conditions.csv') as f:
@@ -137,6 +138,17 @@ def test_the_evaluation_reports_every_condition_side_by_side(tmp_path, vocabular
             assert got['states'] == int(row['states'])
     for seed in (1, 2):
         assert (out / f'states_bag{seed}.png').stat().st_size > 10_000
+    # how the states hold each label, bag by bag, as the frames' states say
+    for cond in kept:
+        for bag in {r['bag'] for r in frames}:
+            mine = [r for r in frames if r['bag'] == bag]
+            assert summary['per_label'][cond][bag] == scores(
+                [int(r[cond]) for r in mine], [r['label'] for r in mine])['per_label']
+        pooled = summary['objects'][cond]
+        assert pooled and all(0.0 <= f['in_own_state'] <= 1.0 and f['frames'] >= 5
+                              for f in pooled.values())
+    assert (out / 'objects.png').stat().st_size > 10_000
+    assert json.loads(capsys.readouterr().out)['objects'] == summary['objects']
     _compare_pairs_bags(tmp_path, out, rows, capsys)
 
 
@@ -170,6 +182,27 @@ def _compare_pairs_bags(tmp_path, out, rows, capsys):
     capsys.readouterr()
     assert main(['posmdp', 'compare', '--base', str(tmp_path), '--new', str(out)]) == 1
     assert 'no evaluation here' in capsys.readouterr().err
+
+
+def test_an_object_recalled_whole_by_the_state_of_the_wall_behind_it_has_no_state_of_its_own():
+    """The per-label figures tell what recall hides: the marker's three frames all in one
+    state (recall 1) that is mostly the wall (in a state of its own: none of them)."""
+    states = [0] * 8 + [1] * 2 + [2] * 3
+    labels = ['wall'] * 5 + ['marker'] * 3 + ['drum'] * 2 + ['marker'] * 1 + ['drum'] * 2
+    got = scores(states, labels)['per_label']
+    assert got['marker'] == {'frames': 4, 'recall': 0.75, 'in_own_state': 0.0,
+                             'share_of_states': round(4 / 11, 4)}
+    assert got['wall'] == {'frames': 5, 'recall': 1.0, 'in_own_state': 1.0,
+                           'share_of_states': round(5 / 8, 4)}
+    assert got['drum']['in_own_state'] == 1.0 and got['drum']['share_of_states'] == 0.8
+    # over bags, weighted by frames; a bag with fewer than 5 frames of a label is left out
+    from smc_ros.studies.posmdp_eval import label_figures
+    pooled = label_figures({
+        'b1': {'marker': {'frames': 10, 'in_own_state': 0.2, 'share_of_states': 0.1}},
+        'b2': {'marker': {'frames': 30, 'in_own_state': 0.6, 'share_of_states': 0.5},
+               'drum': {'frames': 4, 'in_own_state': 1.0, 'share_of_states': 1.0}}})
+    assert pooled == {'marker': {'bags': 2, 'frames': 40, 'in_own_state': 0.5,
+                                 'share_of_states': 0.4}}
 
 
 def test_precision_is_compared_at_equal_recall_along_each_priors_sweep():
@@ -239,7 +272,10 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
         rows = [r for bag in bags for r in _sweep_rows(
             bag, standard, {0.1: (0.60, 0.70 + gain), 0.5: (0.50, 0.70 + gain)})]
         default = dict(rows[0], condition='recursive+loc-mean_field-p0.1',
-                       per_label_recall={'drum': 0.5 + gain})
+                       per_label_recall={'drum': 0.5 + gain},
+                       per_label={'drum': {'frames': 10, 'recall': 0.5 + gain,
+                                           'in_own_state': 0.5 + gain,
+                                           'share_of_states': 0.5}})
         write_results(rows + [default], str(d), vocabulary={'words': '96x32:abc'})
     out = tmp_path / 'pooled'
     assert main(['posmdp', 'pool', str(a), str(b), '--out', str(out)]) == 0
@@ -252,6 +288,9 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
     assert len(read_conditions(str(out))) == 14
     # the recall per label each evaluation kept for the default condition comes along
     assert summary['per_label_recall'] == {'b1': {'drum': 0.55}, 'b3': {'drum': 0.48}}
+    # and how its states held each label, pooled over the bags of both
+    assert summary['objects']['recursive+loc-mean_field-p0.1'] == {
+        'drum': {'bags': 2, 'frames': 20, 'in_own_state': 0.515, 'share_of_states': 0.5}}
     assert (out / 'pr_curve.png').stat().st_size > 10_000
     capsys.readouterr()
     assert main(['posmdp', 'pool', str(a), str(a), '--out', str(tmp_path / 'x')]) == 1
