@@ -255,10 +255,12 @@ def contingency(states, labels) -> tuple:
 
 
 def scores(states, labels) -> dict:
-    """Precision per state, recall per label, pairwise P/R (module doc)."""
+    """Precision per state, recall per label, pairwise P/R (module doc), and per label how
+    the states hold its frames (:func:`per_label_scores`)."""
     ids, names, table = contingency(states, labels)
     per_state = table.max(axis=1) / table.sum(axis=1)
     per_label = table.max(axis=0) / table.sum(axis=0)
+    figures = per_label_scores(ids, names, table)
     pairs = lambda x: (x * (x - 1) / 2.0).sum()                 # noqa: E731
     same_both = pairs(table.astype(np.float64))
     same_state = pairs(table.sum(axis=1).astype(np.float64))
@@ -270,8 +272,8 @@ def scores(states, labels) -> dict:
             'frame_precision': float(table.max(axis=1).sum() / table.sum()),
             'pairwise_precision': float(same_both / same_state) if same_state else 1.0,
             'pairwise_recall': float(same_both / same_label) if same_label else 1.0,
-            'per_label_recall': dict(zip(names.tolist(), np.round(per_label, 4).tolist())),
-            'per_label': per_label_scores(ids, names, table)}
+            'per_label_recall': {k: f['recall'] for k, f in figures.items()},
+            'per_label': figures}
 
 
 def per_label_scores(ids, names, table) -> dict:

@@ -185,8 +185,9 @@ def _compare_pairs_bags(tmp_path, out, rows, capsys):
 
 
 def test_an_object_recalled_whole_by_the_state_of_the_wall_behind_it_has_no_state_of_its_own():
-    """The per-label figures tell what recall hides: the marker's three frames all in one
-    state (recall 1) that is mostly the wall (in a state of its own: none of them)."""
+    """The per-label figures tell what recall hides: three of the marker's four frames in
+    one state (recall 0.75) that is mostly the wall, the fourth in the drum's: none in a
+    state of its own."""
     states = [0] * 8 + [1] * 2 + [2] * 3
     labels = ['wall'] * 5 + ['marker'] * 3 + ['drum'] * 2 + ['marker'] * 1 + ['drum'] * 2
     got = scores(states, labels)['per_label']
