@@ -878,9 +878,10 @@ LABEL_MIN_FRAMES = 5      # a label with fewer frames in a bag is left out of it
 
 def label_figures(by_bag, min_frames=LABEL_MIN_FRAMES) -> dict:
     """Per label, over the bags with at least ``min_frames`` of it ({bag: the per_label of
-    :func:`scores`}): the bags, the frames, and ``in_own_state`` and ``share_of_states``
-    weighted by the frames (the share of all its frames in a state mostly its own; its
-    share of the frames of the states holding it), sorted by frames, most first."""
+    :func:`scores`}): the bags, the frames, and the means over those bags of
+    ``in_own_state`` and ``share_of_states`` (each bag weighs the same, as the means of
+    precision and recall do: one bag full of an object does not speak for the rest),
+    sorted by frames, most first."""
     acc = {}
     for figures in by_bag.values():
         for label, f in figures.items():
@@ -889,10 +890,10 @@ def label_figures(by_bag, min_frames=LABEL_MIN_FRAMES) -> dict:
             a = acc.setdefault(label, [0, 0, 0.0, 0.0])
             a[0] += 1
             a[1] += f['frames']
-            a[2] += f['in_own_state'] * f['frames']
-            a[3] += f['share_of_states'] * f['frames']
-    return {label: {'bags': b, 'frames': n, 'in_own_state': round(own / n, 4),
-                    'share_of_states': round(share / n, 4)}
+            a[2] += f['in_own_state']
+            a[3] += f['share_of_states']
+    return {label: {'bags': b, 'frames': n, 'in_own_state': round(own / b, 4),
+                    'share_of_states': round(share / b, 4)}
             for label, (b, n, own, share) in sorted(acc.items(), key=lambda kv: -kv[1][1])}
 
 

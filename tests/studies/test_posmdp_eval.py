@@ -196,14 +196,15 @@ def test_an_object_recalled_whole_by_the_state_of_the_wall_behind_it_has_no_stat
     assert got['wall'] == {'frames': 5, 'recall': 1.0, 'in_own_state': 1.0,
                            'share_of_states': round(5 / 8, 4)}
     assert got['drum']['in_own_state'] == 1.0 and got['drum']['share_of_states'] == 0.8
-    # over bags, weighted by frames; a bag with fewer than 5 frames of a label is left out
+    # over bags, each bag weighing the same; a bag with fewer than 5 frames of a label is
+    # left out
     from smc_ros.studies.posmdp_eval import label_figures
     pooled = label_figures({
         'b1': {'marker': {'frames': 10, 'in_own_state': 0.2, 'share_of_states': 0.1}},
         'b2': {'marker': {'frames': 30, 'in_own_state': 0.6, 'share_of_states': 0.5},
                'drum': {'frames': 4, 'in_own_state': 1.0, 'share_of_states': 1.0}}})
-    assert pooled == {'marker': {'bags': 2, 'frames': 40, 'in_own_state': 0.5,
-                                 'share_of_states': 0.4}}
+    assert pooled == {'marker': {'bags': 2, 'frames': 40, 'in_own_state': 0.4,
+                                 'share_of_states': 0.3}}
 
 
 def test_precision_is_compared_at_equal_recall_along_each_priors_sweep():

@@ -7,13 +7,19 @@ held-out seeds"): how the estimators' states hold each object's frames, from the
 For each bag, object and kept condition (recursive and standard Bayes with the location
 term, mean-field, p_new 0.1): the object's frames, the share of them whose state's
 commonest label is that object, and the object's share of all the frames of the states that
-hold any of them. Objects with fewer than 5 frames in a bag are left out.
+hold any of them (``posmdp evaluate`` now reports these itself, per label, as ``per_label``
+and ``objects`` in its ``summary.json``; this reads them from older evaluations' frames).
+Objects with fewer than 5 frames in a bag are left out.
 """
 
 import collections
 import csv
 import os
 import sys
+
+sys.path.insert(0, '.')
+
+from smc_ros.studies.posmdp_eval import LABEL_MIN_FRAMES, scores  # noqa: E402
 
 OBJECTS = ('marker', 'drum', 'crate', 'panel')
 CONDITIONS = ('recursive+loc-mean_field-p0.1', 'standard+loc-mean_field-p0.1')
@@ -25,19 +31,15 @@ def rows_of(eval_dir):
         for r in csv.DictReader(f):
             by_bag[r['bag']].append(r)
     for bag, frames in by_bag.items():
+        labels = [r['label'] for r in frames]
         for cond in CONDITIONS:
-            held = collections.defaultdict(collections.Counter)
-            for r in frames:
-                held[int(r[cond])][r['label']] += 1
-            commonest = {s: c.most_common(1)[0][0] for s, c in held.items()}
+            figures = scores([int(r[cond]) for r in frames], labels)['per_label']
             for obj in OBJECTS:
-                states = [int(r[cond]) for r in frames if r['label'] == obj]
-                if len(states) < 5:
+                f = figures.get(obj)
+                if f is None or f['frames'] < LABEL_MIN_FRAMES:
                     continue
-                own = sum(commonest[s] == obj for s in states) / len(states)
-                total = sum(sum(held[s].values()) for s in set(states))
-                yield os.path.basename(bag), cond, obj, len(states), round(own, 4), \
-                    round(len(states) / total, 4)
+                yield (os.path.basename(bag), cond, obj, f['frames'], f['in_own_state'],
+                       f['share_of_states'])
 
 
 def main(out, eval_dirs):

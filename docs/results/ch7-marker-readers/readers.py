@@ -36,7 +36,8 @@ import numpy as np
 
 sys.path.insert(0, '.')
 
-BASE_RATE_PRIOR = 0.076      # marker frames among the clear-beam frames of the recordings
+BASE_RATE_PRIOR = 0.076      # the marker's share of the natural recordings' clear-beam frames,
+#                              one constant for every scene (it only places unseen states)
 
 
 def record(seed, out, vocabulary, arena='natural', scene='random'):
