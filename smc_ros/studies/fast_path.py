@@ -86,6 +86,9 @@ class FastPath:
             return None
         return self.world.bearing_to('marker')
 
+    def view_label(self) -> str:
+        return self._info['view_label']
+
     def beam_broken_by(self) -> str:
         return self._info.get('beam_broken_by') or ''
 

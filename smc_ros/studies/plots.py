@@ -1,6 +1,7 @@
 """Plots of the Ch.4 studies, in the manner of the thesis's Figures 4.9-4.19: learning curves
 from the :class:`~smc_ros.studies.protocol.RunRecord` rows and the learned graphs."""
 
+import math
 import os
 
 import matplotlib
@@ -103,6 +104,9 @@ def plot_study(study_name, rows, snapshots, out_dir, study):
         efficiency_figure(rows, os.path.join(out_dir, 'sample_efficiency.png'))
     if any(r.bearing_scored for r in rows):
         bearing_figure(rows, os.path.join(out_dir, 'bearing.png'), study_name, colours)
+    if any(math.isfinite(r.marker_state_auc) for r in rows):
+        marker_state_figure(rows, os.path.join(out_dir, 'marker_states.png'), study_name,
+                            colours)
     for name, snap in snapshots.items():
         title = f'{study_name} seed 0: {name.replace("_run", " after run ")}'
         if 'components' in snap:                 # the distributed model: one per component
@@ -134,6 +138,33 @@ def bearing_figure(rows, path, study_name, colours):
     ax.set_ylim(0, 1.02)
     ax.set_title(f"{study_name}: the marker's bearing told from earlier runs (mean over "
                  f'seeds)', fontsize=10)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def marker_state_figure(rows, path, study_name, colours):
+    """Per policy and run, the mean over seeds of ``marker_state_auc``: how well what the
+    earlier runs saw in each state tells the frames with the marker in front (0.5, dashed:
+    the states carry nothing of it from run to run); docs/studies.md, "What a study
+    writes"."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for p in dict.fromkeys(r.policy for r in rows):
+        scored = [r for r in rows if r.policy == p and math.isfinite(r.marker_state_auc)]
+        if not scored:
+            continue
+        runs = sorted({r.run for r in scored})
+        ax.plot(runs, [np.mean([r.marker_state_auc for r in scored if r.run == k])
+                       for k in runs], '-o', ms=3, color=colours.get(p), label=p)
+    ax.axhline(0.5, color='grey', ls='--', lw=1, label='chance')
+    ax.set_xlabel('run')
+    ax.set_ylabel('AUC: marker in front, from earlier runs')
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f'{study_name}: what the states carry of the marker from run to run '
+                 f'(mean over seeds)', fontsize=10)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)

@@ -138,6 +138,10 @@ class RunRecord:
     start_bearing_deg: float = float('nan')   # the marker's bearing from the camera at the
     #                       run's start, degrees, left positive (simulator truth, for
     #                       scoring; nan: the marker out of view at the start)
+    marker_state_auc: float = float('nan')    # does the state say the marker is in front,
+    #                       from the earlier runs alone? AUC over the run's frames
+    #                       (:class:`MarkerStateTally`; nan: not measured, or the run's
+    #                       frames all of one kind, or no earlier frames)
 
     @property
     def bearing_scored(self) -> bool:
@@ -320,6 +324,10 @@ class RunPath(Protocol):
         in view now, else None: simulator truth (``PioneerWorld.bearing_to``), for scoring
         only."""
 
+    def view_label(self) -> str:
+        """What is in front of the camera now (``PioneerWorld.view_label``: simulator
+        truth, for scoring only)."""
+
     def beam_broken_by(self) -> str:
         """The simulator's name of what is across the beam now ('' when clear), for
         scoring only."""
@@ -385,6 +393,64 @@ class BearingTally:
         return out
 
 
+
+def auc(score, positive) -> float:
+    """The area under the ROC curve of ``score`` for telling ``positive`` frames from the
+    rest (Mann-Whitney; tied scores share their rank): 0.5 when the score says nothing,
+    1 when every positive scores above every other; nan without both kinds."""
+    score, positive = np.asarray(score, float), np.asarray(positive, bool)
+    n1, n = int(positive.sum()), len(score)
+    if n1 == 0 or n1 == n:
+        return float('nan')
+    _, inverse, counts = np.unique(score, return_inverse=True, return_counts=True)
+    mid = np.cumsum(counts) - (counts - 1) / 2.0          # each distinct score's mean rank
+    return float((mid[inverse][positive].sum() - n1 * (n1 + 1) / 2.0) / (n1 * (n - n1)))
+
+
+class MarkerStateTally:
+    """Does the learner's state say the marker is in front, from what earlier runs saw in
+    it? Over one learner's runs (a stage); the check docs/studies.md proposes before an
+    online figure for states learned from appearance ("Ch.7: what the states know of the
+    marker from one run to the next").
+
+    Each frame the learner decides on is tallied as (its state, whether the simulator's
+    view label is the marker). At the end of a run each of its frames is scored by the
+    marker's share of the frames its state held in the earlier runs, with the earlier
+    runs' share over every state as one pseudo-frame (a state the earlier runs never saw
+    scores that share); ``end_run`` gives the AUC of that score against the marker being in
+    front over the run's frames. 0.5: the states carry nothing from run to run about the
+    marker (what a state made anew each run scores); 1: a state held only marker frames
+    before. Only what the learner could have known before the run is counted: a state's
+    frames in this run join its tally after the run is scored."""
+
+    def __init__(self):
+        self.by_state = {}                 # state -> [marker frames, frames], earlier runs
+        self.marker = self.frames = 0
+        self._run = []
+
+    def frame(self, state: int, marker_in_front: bool) -> None:
+        self._run.append((int(state), bool(marker_in_front)))
+
+    def end_run(self) -> float:
+        """The AUC of the run just ended (nan without earlier frames or without frames of
+        both kinds); its frames then join the earlier runs'."""
+        frames, self._run = self._run, []
+        out = float('nan')
+        if frames and self.frames:
+            base = self.marker / self.frames
+            score = [(self.by_state[s][0] + base) / (self.by_state[s][1] + 1.0)
+                     if s in self.by_state else base for s, _ in frames]
+            out = auc(score, [m for _, m in frames])
+            out = round(out, 4) if math.isfinite(out) else out
+        for s, m in frames:
+            c = self.by_state.setdefault(s, [0, 0])
+            c[0] += m
+            c[1] += 1
+            self.marker += m
+            self.frames += 1
+        return out
+
+
 class Scorer:
     """The in-view time and the collisions of a run, from ground truth sampled once per
     ``period`` of simulated time (the camera period). A sample credits one period of
@@ -410,10 +476,12 @@ class Scorer:
 
 def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal: bool,
                 scene_seed: Optional[int] = None,
-                bearings: Optional[BearingTally] = None) -> dict:
+                bearings: Optional[BearingTally] = None,
+                marker_states: Optional[MarkerStateTally] = None) -> dict:
     """One run: reset, decide and advance until the goal or the time limit; the scored
     fields of a :class:`RunRecord`. ``scene_seed``: the objects' places (``scene`` 'fixed');
-    ``bearings``: the stage's tally of state against the marker's bearing."""
+    ``bearings``: the stage's tally of state against the marker's bearing;
+    ``marker_states``: its tally of state against the marker in front."""
     path.reset(world_seed, scene_seed)
     b0 = path.marker_bearing()
     scorer = Scorer(1.0 / study.camera_rate)
@@ -434,18 +502,22 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
         if stop_at_goal and path.agent.at_goal:
             reached = True
             break
+        if known is not None and isinstance(s, (int, np.integer)) and \
+                marker_states is not None:          # the goal's frame itself not counted
+            marker_states.frame(s, path.view_label() == 'marker')
         t = path.advance()
         scorer.sample(t, *path.truth())
     states, links = path.agent.model_size()
     steered = getattr(path.agent, 'steered', {})
     told, base = bearings.end_run() if bearings is not None else (float('nan'),) * 2
+    marker_auc = marker_states.end_run() if marker_states is not None else float('nan')
     return {'time_to_goal_s': round(min(t, study.time_limit), 3), 'reached': int(reached),
             'collisions': scorer.collisions, 'time_in_view_s': round(scorer.in_view_s, 3),
             'states': states, 'links': links,
             'steered': max(sorted(steered), key=steered.get) if steered else '',
             'beam_by': path.beam_broken_by() if reached else '',
             'recurrent': round(old / frames, 4) if frames else float('nan'),
-            'bearing_state': told, 'bearing_base': base,
+            'bearing_state': told, 'bearing_base': base, 'marker_state_auc': marker_auc,
             'start_bearing_deg': float('nan') if b0 is None else round(math.degrees(b0), 2)}
 
 
@@ -523,10 +595,12 @@ def run_job(job: Job, path: RunPath, prefix: str = '', progress=None) -> JobResu
         runs = stage.runs or job.study.runs
         path.begin_stage(job, stage, prepare_model_file(job, stage))
         bearings = BearingTally()
+        marker_states = MarkerStateTally()
         try:
             for r in range(1, runs + 1):
                 m = run_episode(path, 1000 * job.seed + r - 1, job.study, stage.goal.terminal,
-                                job.seed if job.study.scene == 'fixed' else None, bearings)
+                                job.seed if job.study.scene == 'fixed' else None, bearings,
+                                marker_states)
                 path.after_run()
                 rec = RunRecord(job.seed, stage.label, r, **m)
                 (result.rows if stage.scored else result.pretrain_rows).append(rec)

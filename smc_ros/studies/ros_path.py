@@ -116,6 +116,9 @@ class RosPath:
             return None
         return world.bearing_to('marker')
 
+    def view_label(self) -> str:
+        return self.sim.world.view_label()
+
     def beam_broken_by(self) -> str:
         return self.sim.world.beam_broken_by() or ''
 

@@ -156,6 +156,13 @@ PROPOSED_MARGIN = 0.3
 assert PROPOSED_BEARING_DEG in START_BEARING_BINS     # read off the later half's table
 
 
+# Ch.7: before an online figure, the states must say the goal object is in front from what
+# earlier runs saw in them: the mean over seeds of runs 16-20's ``marker_state_auc`` at least
+# this (near the 0.79 of a reader given the labels; docs/studies.md, "Ch.7: what the states
+# know of the marker from one run to the next")
+PROPOSED_STATE_AUC = 0.75
+
+
 def proposed_close_start(policies, policy, vs_random) -> dict:
     """``policy`` against the figure proposed for the close start (the constants above;
     docs/studies.md, "Ch.6: reading B's proposed figure on nine seeds no study had used"),
@@ -226,6 +233,14 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
             mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
             p['bearing_state_minus_base_last5'] = {'mean': mean, 'ci95': ci,
                                                    'seeds': len(by_seed)}
+        aucs = [r for r in late if math.isfinite(r.marker_state_auc)]
+        if aucs:           # do the late runs' states say the marker is in front?
+            by_seed = {}
+            for r in aucs:
+                by_seed.setdefault(r.seed, []).append(r.marker_state_auc)
+            mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
+            p['marker_state_auc_last5'] = {'mean': mean, 'ci95': ci, 'seeds': len(by_seed),
+                                           'runs': len(aucs)}
         by_bearing = by_start_bearing([r for r in rs if r.run > last // 2])
         if by_bearing:     # which starts does the later half reach the goal from?
             p['by_start_bearing_later_half'] = by_bearing
@@ -296,6 +311,12 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
                          if r.policy == 'smdp' and r.run > study.runs - 5]) <
                 np.mean([r.time_to_goal_s for r in rows
                          if r.policy == 'random' and r.run > study.runs - 5]))}
+    check = out['policies'].get('smdp', {}).get('marker_state_auc_last5')
+    if study_name == 'ch7-posmdp' and check:
+        # the check proposed before an online figure (docs/studies.md), random or not
+        out.setdefault('criteria', {})['proposed_state_check'] = {
+            'marker_state_auc_last5': check,
+            f'at_least_{PROPOSED_STATE_AUC:g}': check['mean'] >= PROPOSED_STATE_AUC}
     if study_name == 'ch4-study1' and 'smdp' in out['policies']:
         out['sample_efficiency'] = sample_efficiency(rows)
     if study_name == 'ch4-qsweep':

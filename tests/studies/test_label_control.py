@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import os
 
 import pytest
@@ -52,3 +53,20 @@ def test_the_control_is_refused_on_the_ros_path(tmp_path):
     with pytest.raises(ValueError, match='fast path'):
         run_study('ch7-posmdp', 1, str(tmp_path), StudyConfig(runs=1, time_limit=2.0),
                   policies=('label_smdp',), ros_real_time_factor=1.0)
+
+
+def test_the_controls_states_say_from_earlier_runs_when_the_marker_is_in_front(tmp_path):
+    """The view label is the truth ``marker_state_auc`` is scored against, so the control's
+    states tell it perfectly once a run has seen the marker: the top of the scale on which
+    the POSMDP's states are read (docs/studies.md)."""
+    out = tmp_path / 'control'
+    run_study('ch7-posmdp', 1, str(out),
+              StudyConfig(runs=3, time_limit=8.0, arena='natural', start='marker_ahead',
+                          start_distance=(0.6, 0.9)),
+              workers=1, policies=('label_random',))
+    with open(out / 'runs.csv') as f:
+        aucs = [float(r['marker_state_auc']) for r in csv.DictReader(f)]
+    assert math.isnan(aucs[0])                      # nothing earlier to tell from
+    scored = [a for a in aucs[1:] if not math.isnan(a)]
+    assert scored and all(a == 1.0 for a in scored)
+    assert (out / 'marker_states.png').stat().st_size > 10_000
