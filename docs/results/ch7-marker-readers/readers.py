@@ -4,7 +4,8 @@ marker from one run to the next"). Run from the repository root.
     python docs/results/ch7-marker-readers/readers.py record SEED OUT_DIR VOCABULARY
         [ARENA [SCENE]]
     python docs/results/ch7-marker-readers/readers.py states OUT_DIR VOCABULARY [JSON]
-    python docs/results/ch7-marker-readers/readers.py words OUT_DIR
+    python docs/results/ch7-marker-readers/readers.py words OUT_DIR [LOWER [READERS]]
+    python docs/results/ch7-marker-readers/readers.py beam OUT_DIR [SECONDS [LOWER]]
 
 ``record``: one job of ``ch7-posmdp --policies smdp`` from the close start (``--start
 marker_ahead --start-distance 0.45,0.75 --time-limit 60``), every default, writing
@@ -22,6 +23,17 @@ control's state: 1), and the within-run version (every earlier frame, this run's
 scenes it has not seen: seed by seed held out, a logistic regression and a one-layer
 network on the frame's binary bag of words, and the 25 nearest frames by Jaccard
 similarity of the words (what a view state's matching amounts to).
+
+With LOWER (a row, 0-1 from the top; ``{"lower": 0.5}`` in ``states``' JSON) each reads
+only the words below that row.
+
+``beam``: the same logistic reader, seed by seed held out, taught not by the labels but by
+the robot's own beam: a clear-beam frame is a positive if the beam broke within SECONDS
+(3) after it in its run, and the reader is scored against the label as before; then the
+learner's own case, each seed's runs 1-15 teaching and its runs 16-20 read. LOWER as
+above (the near floor: the camera is 0.30 m up and pitched 12 degrees down, so the row 0.5
+meets the floor about 1.4 m ahead). Prints also the share of the beam's positives the label
+calls the marker.
 """
 
 import collections
@@ -95,6 +107,7 @@ def states(out, vocabulary, overrides='{}'):
     from smc_ros.perception import bag_of_words as bow
     from smc_ros.perception.fabmap import ChowLiuTree
     over = json.loads(overrides)
+    lower = over.pop('lower', None)          # not a setting: read only the words below it
     data = bow.load_vocabulary(vocabulary)
     tree = ChowLiuTree.from_arrays(data)
     for seed, rec in recordings(out):
@@ -108,6 +121,8 @@ def states(out, vocabulary, overrides='{}'):
                 before = {s: tuple(c) for s, c in count.items()}
                 continue
             _, w, u, v, h, a, t, label, recorded = r
+            if lower is not None:
+                w, u, v = w[v > lower], u[v > lower], v[v > lower]
             s = est.update(w, u, v, h, a, t).state
             same += s == recorded
             frames += 1
@@ -122,7 +137,8 @@ def states(out, vocabulary, overrides='{}'):
             c[1] += 1
         y, score = np.array(y, float), np.array(score)
         chosen = score >= np.quantile(score[y > 0], 0.5)      # half the marker frames
-        print(json.dumps({'seed': seed, 'overrides': over, 'states': est.num_states,
+        print(json.dumps({'seed': seed, 'overrides': over, 'lower': lower,
+                          'states': est.num_states,
                           'same_as_recorded': round(same / frames, 4),
                           'marker_share': round(float(y.mean()), 4),
                           'auc_from_earlier_runs': round(auc(score, y), 4),
@@ -130,13 +146,13 @@ def states(out, vocabulary, overrides='{}'):
                           'auc_within_run': round(auc(np.array(within), y), 4)}), flush=True)
 
 
-def bags_of_words(out, v=500):
+def bags_of_words(out, lower=None, v=500):
     x, y, g = [], [], []
     for seed, rec in recordings(out):
         for r in rec:
             if r[0] == 'f' and not r[4]:
                 row = np.zeros(v, np.float32)
-                row[r[1]] = 1.0
+                row[r[1] if lower is None else r[1][r[3] > lower]] = 1.0
                 x.append(row)
                 y.append(r[7] == 'marker')
                 g.append(seed)
@@ -186,18 +202,67 @@ def nearest(xtr, ytr, xte, k=25):
     return out
 
 
-def words(out):
-    x, y, g = bags_of_words(out)
-    for name, reader in (('logistic', logistic), ('network', network), ('nearest25', nearest)):
+def words(out, lower=None, readers='logistic,network,nearest25'):
+    lower = None if lower is None else float(lower)
+    x, y, g = bags_of_words(out, lower)
+    known = {'logistic': logistic, 'network': network, 'nearest25': nearest}
+    for name, reader in ((n, known[n]) for n in readers.split(',')):
         for seed in np.unique(g).tolist():
             test = g == seed
             score = reader(x[~test], y[~test], x[test])
             yt = y[test]
             chosen = score >= np.quantile(score[yt > 0], 0.5)       # half the marker frames
-            print(json.dumps({'reader': name, 'held_out_seed': seed,
+            print(json.dumps({'reader': name, 'lower': lower, 'held_out_seed': seed,
                               'auc': round(auc(score, yt), 4),
                               'precision_at_recall_0.5': round(float(yt[chosen].mean()), 4),
                               'marker_share': round(float(yt.mean()), 4)}), flush=True)
+
+
+def beam(out, seconds='3', lower=None, v=500):
+    seconds, lower = float(seconds), None if lower is None else float(lower)
+    x, y, p, g, k = [], [], [], [], []
+    for seed, rec in recordings(out):
+        runs = [[]]
+        for r in rec:
+            if r[0] == 'r':
+                runs.append([])
+            else:
+                runs[-1].append(r)
+        for n, run in enumerate(runs):
+            broke = [r[6] for r in run if r[4]]
+            first = min(broke) if broke else None
+            for r in run:
+                if r[4]:
+                    continue
+                row = np.zeros(v, np.float32)
+                row[r[1] if lower is None else r[1][r[3] > lower]] = 1.0
+                x.append(row)
+                y.append(r[7] == 'marker')
+                p.append(first is not None and first - seconds <= r[6] < first)
+                g.append(seed)
+                k.append(n)
+    x, y, p, g, k = (np.array(x), np.array(y, float), np.array(p, float), np.array(g),
+                     np.array(k))
+    print(json.dumps({'seconds': seconds, 'lower': lower, 'beam_positives': int(p.sum()),
+                      'marker_share_of_beam_positives': round(float(y[p > 0].mean()), 4),
+                      'marker_share': round(float(y.mean()), 4)}), flush=True)
+    for seed in np.unique(g).tolist():
+        test = g == seed
+        score = logistic(x[~test], p[~test], x[test])
+        yt = y[test]
+        chosen = score >= np.quantile(score[yt > 0], 0.5)
+        print(json.dumps({'reader': 'logistic_beam', 'seconds': seconds, 'lower': lower,
+                          'held_out_seed': seed, 'auc': round(auc(score, yt), 4),
+                          'precision_at_recall_0.5': round(float(yt[chosen].mean()), 4)}),
+              flush=True)
+    for seed in np.unique(g).tolist():      # the learner's own case: its runs 1-15 teach
+        mine, late = g == seed, k > 15      # (k counts from 1: a reset opens each run)
+        train, test = mine & ~late, mine & late
+        score = logistic(x[train], p[train], x[test])
+        print(json.dumps({'reader': 'logistic_beam_runs_1_15', 'seconds': seconds,
+                          'lower': lower, 'seed': seed, 'beam_positives':
+                          int(p[train].sum()), 'auc_runs_16_20': round(auc(score, y[test]),
+                                                                      4)}), flush=True)
 
 
 if __name__ == '__main__':
@@ -206,5 +271,7 @@ if __name__ == '__main__':
         record(int(args[0]), *args[1:])
     elif cmd == 'states':
         states(*args)
+    elif cmd == 'beam':
+        beam(*args)
     else:
         words(*args)
