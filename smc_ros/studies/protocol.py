@@ -393,7 +393,6 @@ class BearingTally:
         return out
 
 
-
 def auc(score, positive) -> float:
     """The area under the ROC curve of ``score`` for telling ``positive`` frames from the
     rest (Mann-Whitney; tied scores share their rank): 0.5 when the score says nothing,

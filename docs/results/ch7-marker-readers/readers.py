@@ -47,6 +47,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, '.')
+from smc_ros.studies.protocol import auc  # noqa: E402  (the study's own, ties sharing a rank)
 
 BASE_RATE_PRIOR = 0.076      # the marker's share of the natural recordings' clear-beam frames,
 #                              one constant for every scene (it only places unseen states)
@@ -84,16 +85,6 @@ def record(seed, out, vocabulary, arena='natural', scene='random'):
     print(seed, ''.join(str(int(r.reached)) for r in rows), rows[-1].states, flush=True)
     with open(os.path.join(out, f'rec_{seed}.pkl'), 'wb') as f:
         pickle.dump({'rec': rec, 'reached': [r.reached for r in rows]}, f)
-
-
-def auc(score, y):
-    order = np.argsort(score, kind='stable')
-    rank = np.empty(len(score))
-    rank[order] = np.arange(1, len(score) + 1)
-    _, inv = np.unique(score, return_inverse=True)
-    rank = (np.bincount(inv, rank) / np.bincount(inv))[inv]          # ties share a rank
-    n1 = y.sum()
-    return float((rank[y > 0].sum() - n1 * (n1 + 1) / 2) / (n1 * (len(y) - n1)))
 
 
 def recordings(out):
