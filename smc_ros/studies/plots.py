@@ -133,17 +133,9 @@ def bearing_figure(rows, path, study_name, colours):
             ax.plot(runs, [np.mean([getattr(r, key) for r in scored if r.run == k])
                            for k in runs], style, ms=3, color=colours.get(p),
                     label=f'{p}: {what}')
-    ax.set_xlabel('run')
-    ax.set_ylabel('share of marker-in-view frames')
-    ax.set_ylim(0, 1.02)
-    ax.set_title(f"{study_name}: the marker's bearing told from earlier runs (mean over "
-                 f'seeds)', fontsize=10)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save_per_run(fig, ax, path, 'share of marker-in-view frames',
+                  f"{study_name}: the marker's bearing told from earlier runs (mean over "
+                  f'seeds)')
 
 
 def marker_state_figure(rows, path, study_name, colours):
@@ -160,11 +152,17 @@ def marker_state_figure(rows, path, study_name, colours):
         ax.plot(runs, [np.mean([r.marker_state_auc for r in scored if r.run == k])
                        for k in runs], '-o', ms=3, color=colours.get(p), label=p)
     ax.axhline(0.5, color='grey', ls='--', lw=1, label='chance')
+    _save_per_run(fig, ax, path, 'AUC: marker in front, from earlier runs',
+                  f'{study_name}: what the states carry of the marker from run to run '
+                  f'(mean over seeds)')
+
+
+def _save_per_run(fig, ax, path, ylabel, title):
+    """What the per-run figures share: runs along x, a 0-1 scale, the legend, the file."""
     ax.set_xlabel('run')
-    ax.set_ylabel('AUC: marker in front, from earlier runs')
+    ax.set_ylabel(ylabel)
     ax.set_ylim(0, 1.02)
-    ax.set_title(f'{study_name}: what the states carry of the marker from run to run '
-                 f'(mean over seeds)', fontsize=10)
+    ax.set_title(title, fontsize=10)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
