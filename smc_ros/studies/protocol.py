@@ -491,7 +491,8 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
     while t < study.time_limit - 1e-9 and not path.expired():
         path.decide(t)
         s = getattr(path.agent, 'current_state', None)
-        if known is not None and isinstance(s, (int, np.integer)):
+        tallied = known is not None and isinstance(s, (int, np.integer))   # one graph's
+        if tallied:
             frames += 1
             old += int(s < known)
             if bearings is not None:
@@ -501,8 +502,7 @@ def run_episode(path: RunPath, world_seed: int, study: StudyConfig, stop_at_goal
         if stop_at_goal and path.agent.at_goal:
             reached = True
             break
-        if known is not None and isinstance(s, (int, np.integer)) and \
-                marker_states is not None:          # the goal's frame itself not counted
+        if tallied and marker_states is not None:     # the goal's frame itself not counted
             marker_states.frame(s, path.view_label() == 'marker')
         t = path.advance()
         scorer.sample(t, *path.truth())
