@@ -193,6 +193,16 @@ def proposed_close_start(policies, policy, vs_random) -> dict:
     return out
 
 
+def seed_means(rows, value) -> dict:
+    """``value`` of the rows averaged seed by seed: the mean over seeds, its 95% bootstrap
+    interval over seeds and the number of seeds."""
+    by_seed = {}
+    for r in rows:
+        by_seed.setdefault(r.seed, []).append(value(r))
+    mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
+    return {'mean': mean, 'ci95': ci, 'seeds': len(by_seed)}
+
+
 def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     by = {}
     for r in rows:
@@ -227,20 +237,12 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
                                                                  for r in told])), 4)
             p['bearing_base_runs_last5'] = round(float(np.mean([r.bearing_base
                                                                 for r in told])), 4)
-            by_seed = {}
-            for r in told:
-                by_seed.setdefault(r.seed, []).append(r.bearing_state - r.bearing_base)
-            mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
-            p['bearing_state_minus_base_last5'] = {'mean': mean, 'ci95': ci,
-                                                   'seeds': len(by_seed)}
+            p['bearing_state_minus_base_last5'] = seed_means(
+                told, lambda r: r.bearing_state - r.bearing_base)
         aucs = [r for r in late if math.isfinite(r.marker_state_auc)]
         if aucs:           # do the late runs' states say the marker is in front?
-            by_seed = {}
-            for r in aucs:
-                by_seed.setdefault(r.seed, []).append(r.marker_state_auc)
-            mean, ci = mean_ci95([np.mean(v) for _, v in sorted(by_seed.items())])
-            p['marker_state_auc_last5'] = {'mean': mean, 'ci95': ci, 'seeds': len(by_seed),
-                                           'runs': len(aucs)}
+            p['marker_state_auc_last5'] = dict(seed_means(aucs, lambda r: r.marker_state_auc),
+                                               runs=len(aucs))
         by_bearing = by_start_bearing([r for r in rs if r.run > last // 2])
         if by_bearing:     # which starts does the later half reach the goal from?
             p['by_start_bearing_later_half'] = by_bearing
