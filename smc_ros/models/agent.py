@@ -120,6 +120,18 @@ class LearnerConfig:
                         'decisions")', 0.0, 1.0 - 1e-6)
     action_choice: str = spec('map', 'posmdp: act on the MAP state (map) or by QMDP, '
                               'argmax_a sum_s b(s) Q(s, a) (qmdp)', choices=('map', 'qmdp'))
+    goal_evidence: str = spec('off', 'posmdp: override gives a clear-beam frame whose '
+                              'near-floor words predict the beam (a reader the beam teaches '
+                              'online) one shared state in place of its view state '
+                              '(smc_ros/models/goal_evidence.py; docs/studies.md, "Ch.7: '
+                              'goal evidence")', choices=('off', 'override'))
+    evidence_threshold: float = spec(0.5, 'goal_evidence: the evidence at which a frame '
+                                     "takes the shared state (0.5: the balanced reader's "
+                                     'boundary)', 0.0, 1.0)
+    evidence_lower: float = spec(0.5, 'goal_evidence: only words below this image row '
+                                 '(0 top, 1 bottom) are read', 0.0, 0.99)
+    evidence_horizon: float = spec(3.0, 'goal_evidence: a frame is a positive if the beam '
+                                   'breaks within this many seconds after it', 0.1, 60.0)
     bootstrap_scale: float = spec(0.1, 'distributed: link counts of a bootstrapped copy are '
                                   'scaled by this (at least 1)', 0.0, 1.0)
     stall_retry: bool = spec(True, 'toward a terminal goal, an action held in one state for '

@@ -710,9 +710,14 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
             raise ValueError('learner.model posmdp needs the vocabulary (its Chow-Liu tree)')
         pcfg = PosmdpConfig(belief=config.belief, p_new=config.p_new,
                             location=config.location_term, pzgne=config.pzgne)
+        evidence = None
+        if config.goal_evidence != 'off':
+            from .goal_evidence import GoalEvidence
+            evidence = GoalEvidence(len(vocabulary.words), config.evidence_lower,
+                                    config.evidence_horizon)
         return posmdp_agent(primitives, config, goal, vocabulary.tree,
                             vocabulary.training_bows, pcfg, store=store, words=words,
-                            graph=graph)
+                            graph=graph, evidence=evidence)
     if config.model == 'distributed':
         return DistributedAgent(primitives, config, goal, components=components, store=store)
     if config.model == 'categories':

@@ -521,11 +521,22 @@ class PosmdpState:
 
 class PosmdpGraph(ExperienceGraph):
     """The Ch.4 graph's links between MAP states of a :class:`PosmdpEstimator`: what the
-    SMDP plans on; ``state_for`` is one frame of the estimator."""
+    SMDP plans on; ``state_for`` is one frame of the estimator.
 
-    def __init__(self, actions, estimator: PosmdpEstimator):
+    With ``evidence`` (a :class:`~smc_ros.models.goal_evidence.GoalEvidence`, the learner's
+    ``goal_evidence: override``), a clear-beam frame whose goal evidence is at least
+    ``threshold`` takes one shared planner state instead of its MAP view state (made the
+    first time it is needed); ``view_ids[s]`` is the planner state of the estimator's state
+    s, ``evident`` the shared state (None until made)."""
+
+    def __init__(self, actions, estimator: PosmdpEstimator, evidence=None,
+                 threshold: float = 0.5):
         super().__init__(actions, 0.05)
         self.estimator = estimator
+        self.evidence = evidence
+        self.threshold = float(threshold)
+        self.view_ids = []
+        self.evident = None
 
     def state_for(self, observation, h, action=None, t=None) -> tuple:
         if observation is None:
@@ -533,9 +544,27 @@ class PosmdpGraph(ExperienceGraph):
         else:
             words, u, v = observation.words, observation.u, observation.v
         est = self.estimator.update(words, u, v, h, action, t)
-        while self.num_states < self.estimator.num_states:
-            self.add_state(PosmdpState(self.estimator.h[self.num_states]))
-        return est.state, est.created
+        while len(self.view_ids) < self.estimator.num_states:
+            self.view_ids.append(
+                self.add_state(PosmdpState(self.estimator.h[len(self.view_ids)])))
+        s, created = self.view_ids[est.state], est.created
+        if self.evidence is not None:
+            if t is None:
+                raise ValueError("goal evidence needs each frame's time")
+            p = self.evidence.observe(t, words, v, h)
+            if not h and p >= self.threshold and self.evidence.ready:
+                if self.evident is None:
+                    self.evident = self.add_state(PosmdpState(0))
+                    created = True
+                s = self.evident
+        return s, created
+
+    def end_run(self):
+        """The robot was moved: the estimator forgets its belief, the evidence its pending
+        frames."""
+        self.estimator.reset()
+        if self.evidence is not None:
+            self.evidence.end_run()
 
     def add_state(self, proto) -> int:
         s = len(self.prototypes)
@@ -570,7 +599,7 @@ class PosmdpGraph(ExperienceGraph):
             if int(p.h) != estimator.h[s]:
                 raise ValueError(f'state {s} has beam {p.h} in the graph and '
                                  f'{estimator.h[s]} in the POSMDP')
-            g.add_state(PosmdpState(int(p.h)))
+            g.view_ids.append(g.add_state(PosmdpState(int(p.h))))
         src, act, dst, n, y = graph.links()
         for row in zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()):
             g.set_link(*row)
@@ -578,17 +607,22 @@ class PosmdpGraph(ExperienceGraph):
 
 
 def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_config=None,
-                 store=None, words=None, graph=None):
+                 store=None, words=None, graph=None, evidence=None):
     """The Ch.4 learner (``config.policy``: smdp, random or qlearning) acting on the MAP
     state of the POSMDP; ``config.action_choice`` ``qmdp`` chooses
     argmax_a sum_s b(s) Q(s, a) instead (smdp only). With a ``store`` (and the ``graph``
     it opened) the model continues from its file, bound to the vocabulary (``words``) and
-    the FAB-MAP detector model its generators were learned under."""
+    the FAB-MAP detector model its generators were learned under. ``evidence`` (a
+    GoalEvidence) adds the shared goal-evidence state (:class:`PosmdpGraph`); it is not
+    stored, so it is refused with a model file."""
     from .agent import QLearningAgent, SMDPAgent
     pcfg = posmdp_config or PosmdpConfig()
     base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
     actions = tuple(p.name for p in primitives)
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
+    if evidence is not None and store is not None:
+        raise ValueError('learner.goal_evidence is not stored in a model file yet: run it '
+                         'without learner.model_path (or with goal_evidence off)')
     if store is not None:
         from .appearance_states import bind_vocabulary
         bind_vocabulary(store, words, 'posmdp')
@@ -600,7 +634,8 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
         except ValueError as exc:
             raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
-        graph = PosmdpGraph(actions, estimator)
+        graph = PosmdpGraph(actions, estimator, evidence,
+                            getattr(config, 'evidence_threshold', 0.5))
 
     class PosmdpAgent(base):
         def step(self, t, observation, beam):
@@ -612,7 +647,7 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
 
         def reset_episode(self):
             super().reset_episode()
-            graph.estimator.reset()
+            graph.end_run()
 
         def _choose(self, s):
             if getattr(self.cfg, 'action_choice', 'map') != 'qmdp' or \
@@ -621,8 +656,11 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
             if self.rng.random() < self.cfg.epsilon:
                 return self._random_action()
             plan = self.replan()
-            b = graph.estimator.belief[:plan.Q.shape[0]]
-            return self._greedy(b @ plan.Q)
+            if s == graph.evident:
+                return self._greedy(plan.Q[s])
+            b = graph.estimator.belief
+            ids = np.asarray(graph.view_ids[:len(b)], int)
+            return self._greedy(b[:len(ids)] @ plan.Q[ids])
 
     PosmdpAgent.__name__ = f'Posmdp{base.__name__}'
     return PosmdpAgent(primitives, config, goal, graph=graph, store=store)

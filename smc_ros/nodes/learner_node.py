@@ -227,6 +227,9 @@ class LearnerNode(Node):
                 fields.update(map_belief=f'{est.belief[est.map_state]:.3f}',
                               belief_top=' '.join(f'{int(k)}:{est.belief[k]:.3f}'
                                                   for k in top))
+            ev = getattr(getattr(a, 'graph', None), 'evidence', None)
+            if ev is not None:                          # posmdp goal_evidence: the reader
+                fields.update(goal_evidence=f'{ev.p:.3f}', evidence_fits=ev.fits)
             fields.update(state=s if s is not None else '-', states=n_states,
                           links=n_links, epochs=a.epochs,
                           value=f'{value:.4f}' if value is not None else '-',

@@ -1,0 +1,129 @@
+"""Goal evidence: what the robot's own goal sensor teaches it about the near floor's words.
+
+docs/studies.md ("Ch.7: the state check made by the study; what the robot's own beam
+teaches", and "Ch.7: goal evidence") measured that the POSMDP's view states say nothing,
+from one run to the next, of whether the marker is in front (the study's
+``marker_state_auc`` 0.51 on seeds no study had used), while a logistic reader of the words
+below the image's middle row, taught only by the beam, told it at 0.68-0.71 from one robot's
+own runs. This module is that reader, learned online, and the one state it adds to the
+POSMDP learner's planner (``learner.goal_evidence: override``; our addition, not the
+thesis's).
+
+**Teacher.** A clear-beam frame at time t is a positive if the beam breaks within
+``horizon`` seconds after it (in the same run), a negative if it does not. So a frame is
+labelled ``horizon`` seconds after it was seen, or at the break; the frames still pending
+when a run ends without a break are dropped (their future is unknown: the robot was moved).
+No object, label or simulator fact is used: only the IR beam the learner already has.
+
+**Reader.** The features are the frame's binary bag of words restricted to the words
+whose image row ``v`` is below ``lower`` (0 top, 1 bottom; 0.5 meets the floor about 1.4 m
+ahead of the Pioneer's camera). A logistic regression with L2 penalty, class-balanced
+(each class weighs half, whatever the goal's base rate), fitted by full-batch gradient
+descent on every example kept, warm-started from the last fit; refitted when the beam
+breaks (new positives) and at the end of a run. Until it has at least one example of each
+class the reader says nothing (``p`` 0). At most ``keep`` examples of each class are kept,
+the oldest dropped.
+
+**State.** With ``override`` the planner's state of a clear-beam frame whose evidence p is
+at least ``threshold`` is one shared state, "the goal is near", instead of the POSMDP's
+MAP view state; every other frame keeps its view state, and the POSMDP estimator runs and
+learns on every frame as before. The balanced reader's 0.5 is its decision boundary.
+"""
+
+from collections import deque
+
+import numpy as np
+
+
+class GoalEvidence:
+    """The online beam-taught reader. :meth:`observe` each frame, :meth:`end_run` at a
+    reset; ``p`` is the last frame's evidence."""
+
+    def __init__(self, n_words: int, lower: float = 0.5, horizon: float = 3.0,
+                 l2: float = 1e-2, lr: float = 0.5, iters: int = 100, keep: int = 20000):
+        if n_words < 1:
+            raise ValueError(f'goal evidence needs a vocabulary, got {n_words} words')
+        if not 0.0 <= lower < 1.0:
+            raise ValueError(f'goal evidence lower row must be in [0, 1), got {lower}')
+        if not horizon > 0:
+            raise ValueError(f'goal evidence horizon must be positive, got {horizon}')
+        self.n_words, self.lower, self.horizon = int(n_words), float(lower), float(horizon)
+        self.l2, self.lr, self.iters, self.keep = float(l2), float(lr), int(iters), int(keep)
+        self.w = np.zeros(self.n_words)
+        self.b = 0.0
+        self.examples = (deque(maxlen=self.keep), deque(maxlen=self.keep))   # neg, pos
+        self._pending = deque()
+        self._beam = False
+        self.fits = 0
+        self.p = 0.0
+
+    @property
+    def ready(self) -> bool:
+        """True once the reader has been fitted on both classes."""
+        return self.fits > 0
+
+    def features(self, words, v) -> np.ndarray:
+        """The distinct word ids seen below the ``lower`` row (ids outside the vocabulary
+        are dropped)."""
+        words = np.asarray(words, np.int64)
+        v = np.asarray(v, float)
+        if words.shape != v.shape:
+            raise ValueError(f'words {words.shape} and rows v {v.shape} differ in shape')
+        q = words[(v > self.lower) & (words >= 0) & (words < self.n_words)]
+        return np.unique(q)
+
+    def score(self, idx) -> float:
+        """p(the beam breaks within the horizon | these near-floor words)."""
+        if not self.ready:
+            return 0.0
+        z = self.b + float(self.w[idx].sum())
+        return float(1.0 / (1.0 + np.exp(-np.clip(z, -50.0, 50.0))))
+
+    def observe(self, t: float, words, v, beam: bool) -> float:
+        """Teach with the frame at ``t`` (s) and return its evidence ``p``."""
+        beam = bool(beam)
+        while self._pending and self._pending[0][0] < t - self.horizon:
+            self.examples[0].append(self._pending.popleft()[1])      # no break followed
+        if beam:
+            broke = not self._beam
+            self._beam = True
+            if broke and self._pending:
+                for _, idx in self._pending:
+                    self.examples[1].append(idx)
+                self._pending.clear()
+                self.fit()
+            self.p = 0.0
+            return self.p
+        self._beam = False
+        idx = self.features(words, v)
+        self._pending.append((float(t), idx))
+        self.p = self.score(idx)
+        return self.p
+
+    def end_run(self):
+        """The robot was moved: pending frames are dropped, the reader refitted."""
+        self._pending.clear()
+        self._beam = False
+        self.fit()
+
+    def fit(self) -> bool:
+        """Refit on the examples kept (needs both classes); True when it did."""
+        neg, pos = self.examples
+        if not neg or not pos:
+            return False
+        rows = list(neg) + list(pos)
+        x = np.zeros((len(rows), self.n_words), np.float32)
+        for i, idx in enumerate(rows):
+            x[i, idx] = 1.0
+        y = np.zeros(len(rows))
+        y[len(neg):] = 1.0
+        weight = np.where(y > 0, 0.5 / len(pos), 0.5 / len(neg))    # balanced, sums to 1
+        w, b = self.w.copy(), self.b
+        for _ in range(self.iters if self.fits else 3 * self.iters):
+            z = np.clip(x @ w + b, -50.0, 50.0)
+            grad = (1.0 / (1.0 + np.exp(-z)) - y) * weight
+            w -= self.lr * (x.T @ grad + self.l2 * w)
+            b -= self.lr * float(grad.sum())
+        self.w, self.b = w, b
+        self.fits += 1
+        return True

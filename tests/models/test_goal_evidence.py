@@ -1,0 +1,141 @@
+"""Goal evidence (smc_ros/models/goal_evidence.py): the beam-taught reader of the near
+floor's words, and the shared state it gives the POSMDP learner."""
+
+import numpy as np
+import pytest
+from test_posmdp import OBJECTS, sample, tree, where  # noqa: F401  (tree: a fixture)
+
+from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.exploration import default_primitives
+from smc_ros.models.goal_evidence import GoalEvidence
+from smc_ros.models.model_store import ModelStore
+from smc_ros.models.planner import Goal
+from smc_ros.models.posmdp import posmdp_agent
+from smc_ros.perception.observation import AppearanceObservation
+
+FLOOR, WALL = 0.8, 0.2          # image rows below and above the reader's 0.5
+
+
+def frame(words, row):
+    words = np.asarray(words, np.int64)
+    return words, np.full(len(words), row)
+
+
+def test_the_beam_labels_the_frames_before_it_and_a_run_without_one_teaches_none():
+    ev = GoalEvidence(50, horizon=3.0)
+    for t in np.arange(0.0, 10.0, 1.0):        # frames at 0..9 s, the beam breaks at 10 s
+        ev.observe(t, *frame([int(t)], FLOOR), False)
+    ev.observe(10.0, *frame([], FLOOR), True)
+    neg, pos = ev.examples
+    assert sorted(int(i[0]) for i in pos) == [7, 8, 9]          # within 3 s before the break
+    assert sorted(int(i[0]) for i in neg) == [0, 1, 2, 3, 4, 5, 6]
+    assert ev.ready                                               # fitted at the break
+    for t in np.arange(20.0, 22.0, 1.0):                          # a run cut short
+        ev.observe(t, *frame([40], FLOOR), False)
+    ev.end_run()
+    assert len(ev.examples[0]) == 7 and len(ev.examples[1]) == 3  # its frames dropped
+
+
+def teach(ev, rng, runs=15, t=0.0):
+    """Runs of clutter or bare floor for 6 s, then the goal's words (object 0) on the
+    floor with a wall's (object 2) above them for 2 s, then the beam; the time after."""
+    for _ in range(runs):
+        for k in range(30):
+            w = rng.choice(OBJECTS[1], 8, replace=False) if k % 2 else []
+            ev.observe(t, *frame(w, FLOOR), False)
+            t += 0.2
+        for _ in range(10):
+            goal = rng.choice(OBJECTS[0], 8, replace=False)
+            wall = rng.choice(OBJECTS[2], 8, replace=False)
+            ev.observe(t, np.r_[goal, wall], np.r_[np.full(8, FLOOR), np.full(8, WALL)],
+                       False)
+            t += 0.2
+        ev.observe(t, *frame([], FLOOR), True)
+        t += 5.0
+        ev.end_run()
+    return t
+
+
+def test_the_reader_learns_the_near_floor_words_the_beam_follows_and_nothing_above():
+    """Taught by :func:`teach`, the reader rates the goal's floor words high, the clutter
+    and the bare floor below its boundary, and the wall's words not at all: they were
+    above the row."""
+    ev = GoalEvidence(120, lower=0.5, horizon=3.0)
+    assert ev.observe(0.0, *frame(OBJECTS[0], FLOOR), False) == 0.0   # nothing taught yet
+    t = teach(ev, np.random.default_rng(3))
+    assert ev.observe(t, *frame(OBJECTS[0][:8], FLOOR), False) > 0.8
+    # the last second of clutter before each goal was taught as a positive too
+    assert ev.observe(t + 0.1, *frame(OBJECTS[1][:8], FLOOR), False) < 0.4
+    on_wall = ev.observe(t + 0.2, *frame(OBJECTS[2][:8], WALL), False)
+    assert on_wall == ev.observe(t + 0.3, *frame([], FLOOR), False) < 0.5
+
+
+def test_bad_input_is_refused_or_dropped():
+    with pytest.raises(ValueError, match='horizon'):
+        GoalEvidence(10, horizon=0.0)
+    with pytest.raises(ValueError, match='lower'):
+        GoalEvidence(10, lower=1.0)
+    ev = GoalEvidence(10)
+    with pytest.raises(ValueError, match='shape'):
+        ev.observe(0.0, [1, 2], [0.9], False)
+    assert ev.features([3, 99, -1, 3], [0.9, 0.9, 0.9, 0.9]).tolist() == [3]
+
+
+@pytest.mark.parametrize('choice', ['map', 'qmdp'])
+def test_the_posmdp_learner_acts_on_the_shared_goal_evidence_state(tree, choice):  # noqa: F811
+    """The view in front of the goal is a different object each run (1, 2 or 3, on the
+    wall), the goal's own words (object 0) on the floor: forward breaks the beam, anything
+    else turns away to 5 s of another view. With a reader that has seen the goal's floor
+    words before the beam (:func:`teach`), those frames share one state whichever wall
+    is behind, and the learner, still teaching the reader, learns to go forward from it."""
+    rng = np.random.default_rng(6)
+    cfg = LearnerConfig(policy='smdp', epsilon=0.3, seed=1, q_untried=0.0,
+                        action_choice=choice, goal_evidence='override')
+    evidence = GoalEvidence(120)
+    t = teach(evidence, rng)
+    agent = posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, evidence=evidence)
+    graph = agent.graph
+
+    def view(objs_rows):
+        w = [sample(rng, o) for o, _ in objs_rows]
+        rows = np.concatenate([np.full(len(x), r) for x, (_, r) in zip(w, objs_rows)])
+        w = np.concatenate(w)
+        return AppearanceObservation(0.0, w.astype(np.int32), where(rng, w)[0], rows,
+                                     np.full(len(w), 0.05))
+    states = set()
+    for _ in range(40):
+        agent.reset_episode()
+        behind = int(rng.integers(1, 4))
+        agent.step(t, view([(0, FLOOR), (behind, WALL)]), False)
+        states.add(agent.current_state)
+        if agent.a_k == 0:
+            agent.step(t + 1.0, view([(4, FLOOR)]), True)
+        else:
+            for k in range(1, 6):
+                agent.step(t + k, view([(1 + behind % 3, WALL)]), False)
+        t += 10.0
+    assert graph.evident in states
+    agent.cfg = LearnerConfig(policy='smdp', epsilon=0.0, q_untried=0.0, action_choice=choice,
+                              goal_evidence='override')
+    for behind in (1, 2, 3):
+        agent.reset_episode()
+        a = agent.step(t, view([(0, FLOOR), (behind, WALL)]), False)
+        assert agent.current_state == graph.evident and a.name == 'forward'
+        t += 10.0
+    agent.reset_episode()
+    agent.step(t, view([(2, WALL)]), False)                 # no goal words: a view state
+    assert agent.current_state != graph.evident
+    assert agent.current_state in graph.view_ids
+
+
+def test_goal_evidence_with_a_model_file_is_refused(tmp_path, tree):  # noqa: F811
+    cfg = LearnerConfig(policy='smdp', goal_evidence='override')
+    store, _ = ModelStore.open(str(tmp_path / 'm.sqlite'),
+                               [p.name for p in default_primitives()], cfg.r_state,
+                               model='posmdp')
+    try:
+        with pytest.raises(ValueError, match='not stored in a model file'):
+            posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, store=store,
+                         words=np.zeros((120, 32), np.uint8), evidence=GoalEvidence(120))
+    finally:
+        store.close()
