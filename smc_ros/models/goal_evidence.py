@@ -54,6 +54,8 @@ class GoalEvidence:
         self.examples = (deque(maxlen=self.keep), deque(maxlen=self.keep))   # neg, pos
         self._pending = deque()
         self._beam = False
+        self._new = []                     # examples labelled since the last store
+        self._k = 0
         self.fits = 0
         self.p = 0.0
 
@@ -83,13 +85,13 @@ class GoalEvidence:
         """Teach with the frame at ``t`` (s) and return its evidence ``p``."""
         beam = bool(beam)
         while self._pending and self._pending[0][0] < t - self.horizon:
-            self.examples[0].append(self._pending.popleft()[1])      # no break followed
+            self._label(self._pending.popleft()[1], 0)                # no break followed
         if beam:
             broke = not self._beam
             self._beam = True
             if broke and self._pending:
                 for _, idx in self._pending:
-                    self.examples[1].append(idx)
+                    self._label(idx, 1)
                 self._pending.clear()
                 self.fit()
             self.p = 0.0
@@ -99,6 +101,34 @@ class GoalEvidence:
         self._pending.append((float(t), idx))
         self.p = self.score(idx)
         return self.p
+
+    def _label(self, idx, y):
+        self.examples[y].append(idx)
+        self._new.append((self._k, y, idx))
+        self._k += 1
+
+    def store_rows(self) -> list:
+        """The examples labelled since :meth:`stored`, as rows of the model file's
+        ``posmdp_evidence`` table: (k, y, the words as int32 bytes)."""
+        return [(k, y, np.asarray(idx, '<i4').tobytes()) for k, y, idx in self._new]
+
+    def stored(self):
+        self._new.clear()
+
+    def restore(self, rows):
+        """The examples of a model file (rows of ``posmdp_evidence`` in order of k), the
+        reader refitted on them (from zero: the weights are not kept, they follow from the
+        examples)."""
+        for k, y, words in rows:
+            if y not in (0, 1):
+                raise ValueError(f'goal evidence example {k} has label {y}')
+            idx = np.frombuffer(words, '<i4').astype(np.int64)
+            if len(idx) and (idx.min() < 0 or idx.max() >= self.n_words):
+                raise ValueError(f'goal evidence example {k} holds words outside the '
+                                 f'{self.n_words}-word vocabulary')
+            self.examples[y].append(idx)
+            self._k = k + 1
+        self.fit()
 
     def end_run(self):
         """The robot was moved: pending frames are dropped, the reader refitted."""

@@ -76,8 +76,21 @@ MODEL_TABLES = {
                         'NULL, PRIMARY KEY (src, action))',
     },
 }
+# tables a model adds to its file when it is opened, made if missing (so files written before
+# them open as they were): the POSMDP's goal evidence (smc_ros/models/goal_evidence.py),
+# its examples (k in order of labelling; y 1 when the beam followed; the near-floor words as
+# int32 bytes) and the planner state shared by the frames it rates (one row, once made)
+ADDED_TABLES = {
+    'posmdp': {
+        'posmdp_evidence': 'CREATE TABLE IF NOT EXISTS posmdp_evidence(k INTEGER PRIMARY '
+                           'KEY, y INTEGER NOT NULL, words BLOB NOT NULL)',
+        'posmdp_evident': 'CREATE TABLE IF NOT EXISTS posmdp_evident(state INTEGER '
+                          'PRIMARY KEY)',
+    },
+}
 SINGLE_GRAPH = ('single', 'appearance', 'posmdp')   # one graph, component ''
-_OWN_TABLES = {t for tables in MODEL_TABLES.values() for t in tables}
+_OWN_TABLES = {t for tables in (*MODEL_TABLES.values(), *ADDED_TABLES.values())
+               for t in tables}
 KIND = 'smc_ros.generative_smdp'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
 
@@ -148,6 +161,12 @@ class ModelStore:
             # off the decision path by checkpoint(); this is only the backstop
             conn.execute('PRAGMA wal_autocheckpoint=20000')
             cls._touch(path, conn)
+            added = ADDED_TABLES.get(model, {}).values()
+            if added:
+                conn.execute('BEGIN IMMEDIATE')
+                for sql in added:
+                    conn.execute(sql)
+                conn.execute('COMMIT')
         except sqlite3.DatabaseError as exc:
             raise ModelFileError(f'{path} cannot be read as an smc_ros model: {exc}') from None
         return cls(path, conn), graph

@@ -578,27 +578,55 @@ class PosmdpGraph(ExperienceGraph):
         return np.ones(m, int), np.full(m, math.nan), np.full(m, math.nan), h
 
     def store_rows(self) -> dict:
-        return self.estimator.store_rows()
+        rows = self.estimator.store_rows()
+        if self.evidence is not None:
+            rows['posmdp_evidence'] = self.evidence.store_rows()
+            if self.evident is not None and not self._evident_stored:
+                rows['posmdp_evident'] = [(self.evident,)]
+        return rows
 
     def stored(self):
         self.estimator.stored()
+        if self.evidence is not None:
+            self.evidence.stored()
+            self._evident_stored = self.evident is not None
+
+    _evident_stored = False
 
     @classmethod
-    def from_store(cls, actions, estimator, graph, store):
+    def from_store(cls, actions, estimator, graph, store, evidence=None, threshold=0.5):
         """The graph and estimator a model file held: ``graph`` its states and links (an
-        ExperienceGraph from ModelStore.open), the estimator's rows from ``store``."""
+        ExperienceGraph from ModelStore.open), the estimator's rows (and the goal
+        evidence's, with ``evidence``) from ``store``."""
         estimator.restore(store.read_table('posmdp_places', 'state'),
                           store.read_table('posmdp_positions', 'word, state'),
                           store.read_table('posmdp_transitions', 'src, action, dst'),
                           store.read_table('posmdp_dwell', 'src, action'))
-        if graph.num_states != estimator.num_states:
+        evident = [r[0] for r in store.read_table('posmdp_evident', 'state')]
+        if evident and evidence is None:
+            raise ValueError('the model file was learned with learner.goal_evidence '
+                             'override (its shared state is planner state '
+                             f'{evident[0]}); open it with the same setting')
+        if len(evident) > 1 or (evident and not 0 <= evident[0] < graph.num_states):
+            raise ValueError(f'the goal-evidence state {evident} is not one of the '
+                             f'{graph.num_states} planner states')
+        if graph.num_states - len(evident) != estimator.num_states:
             raise ValueError(f'the model file holds {graph.num_states} planner states and '
                              f'{estimator.num_states} POSMDP states')
-        g = cls(actions, estimator)
+        if evidence is not None:
+            evidence.restore(store.read_table('posmdp_evidence', 'k'))
+        g = cls(actions, estimator, evidence, threshold)
         for s, p in enumerate(graph.prototypes):
-            if int(p.h) != estimator.h[s]:
+            if evident and s == evident[0]:
+                if int(p.h) != 0:
+                    raise ValueError(f'the goal-evidence state {s} has the beam broken')
+                g.evident = g.add_state(PosmdpState(0))
+                g._evident_stored = True
+                continue
+            e = len(g.view_ids)
+            if int(p.h) != estimator.h[e]:
                 raise ValueError(f'state {s} has beam {p.h} in the graph and '
-                                 f'{estimator.h[s]} in the POSMDP')
+                                 f'{estimator.h[e]} in the POSMDP')
             g.view_ids.append(g.add_state(PosmdpState(int(p.h))))
         src, act, dst, n, y = graph.links()
         for row in zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()):
@@ -613,29 +641,31 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
     argmax_a sum_s b(s) Q(s, a) instead (smdp only). With a ``store`` (and the ``graph``
     it opened) the model continues from its file, bound to the vocabulary (``words``) and
     the FAB-MAP detector model its generators were learned under. ``evidence`` (a
-    GoalEvidence) adds the shared goal-evidence state (:class:`PosmdpGraph`); it is not
-    stored, so it is refused with a model file."""
+    GoalEvidence) adds the shared goal-evidence state (:class:`PosmdpGraph`), kept in the
+    file with its examples and bound to its ``lower`` and ``horizon``."""
     from .agent import QLearningAgent, SMDPAgent
     pcfg = posmdp_config or PosmdpConfig()
     base = QLearningAgent if config.policy == 'qlearning' else SMDPAgent
     actions = tuple(p.name for p in primitives)
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
-    if evidence is not None and store is not None:
-        raise ValueError('learner.goal_evidence is not stored in a model file yet: run it '
-                         'without learner.model_path (or with goal_evidence off)')
+    threshold = getattr(config, 'evidence_threshold', 0.5)
     if store is not None:
         from .appearance_states import bind_vocabulary
         bind_vocabulary(store, words, 'posmdp')
         store.bind('posmdp_detector', f'pzge={pcfg.pzge!r} pzgne={pcfg.pzgne!r}',
                    'FAB-MAP detector model (posmdp pzge, pzgne)')
+        if evidence is not None:
+            store.bind('posmdp_goal_evidence',
+                       f'lower={evidence.lower!r} horizon={evidence.horizon!r}',
+                       'goal evidence (learner.evidence_lower, evidence_horizon)')
         try:
             graph = PosmdpGraph.from_store(actions, estimator,
-                                           graph or ExperienceGraph(actions), store)
+                                           graph or ExperienceGraph(actions), store,
+                                           evidence, threshold)
         except ValueError as exc:
             raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
-        graph = PosmdpGraph(actions, estimator, evidence,
-                            getattr(config, 'evidence_threshold', 0.5))
+        graph = PosmdpGraph(actions, estimator, evidence, threshold)
 
     class PosmdpAgent(base):
         def step(self, t, observation, beam):

@@ -1,14 +1,19 @@
 """Goal evidence (smc_ros/models/goal_evidence.py): the beam-taught reader of the near
 floor's words, and the shared state it gives the POSMDP learner."""
 
+from dataclasses import replace
+import sqlite3
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from test_posmdp import OBJECTS, sample, tree, where  # noqa: F401  (tree: a fixture)
 
 from smc_ros.models.agent import LearnerConfig
+from smc_ros.models.distributed import open_learner
 from smc_ros.models.exploration import default_primitives
 from smc_ros.models.goal_evidence import GoalEvidence
-from smc_ros.models.model_store import ModelStore
+from smc_ros.models.model_store import ModelFileError
 from smc_ros.models.planner import Goal
 from smc_ros.models.posmdp import posmdp_agent
 from smc_ros.perception.observation import AppearanceObservation
@@ -128,14 +133,80 @@ def test_the_posmdp_learner_acts_on_the_shared_goal_evidence_state(tree, choice)
     assert agent.current_state in graph.view_ids
 
 
-def test_goal_evidence_with_a_model_file_is_refused(tmp_path, tree):  # noqa: F811
-    cfg = LearnerConfig(policy='smdp', goal_evidence='override')
-    store, _ = ModelStore.open(str(tmp_path / 'm.sqlite'),
-                               [p.name for p in default_primitives()], cfg.r_state,
-                               model='posmdp')
-    try:
-        with pytest.raises(ValueError, match='not stored in a model file'):
-            posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, store=store,
-                         words=np.zeros((120, 32), np.uint8), evidence=GoalEvidence(120))
-    finally:
-        store.close()
+def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree):  # noqa: F811
+    """Stopped after the shared state was made and acted on, the learner opened on its
+    file has the same examples, the same shared state and the same choice there; a file
+    with the shared state opened without goal evidence, or with another near-floor row,
+    is refused and left as it was."""
+    rng = np.random.default_rng(8)
+    vocab = SimpleNamespace(tree=tree, training_bows=None,
+                            words=rng.integers(0, 256, (120, 32), dtype=np.uint8))
+    cfg = LearnerConfig(model='posmdp', policy='smdp', seed=3, epsilon=0.0, q_untried=0.0,
+                        goal_evidence='override')
+    path = str(tmp_path / 'posmdp.sqlite')
+    agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
+                                vocabulary=vocab)
+    t = teach(agent.graph.evidence, rng)           # taught before the file's first epoch
+
+    def goal_view():
+        w = np.r_[sample(rng, 0), sample(rng, 2)]
+        rows = np.where(np.isin(w, OBJECTS[0]), FLOOR, WALL)
+        return AppearanceObservation(0.0, w.astype(np.int32), where(rng, w)[0], rows,
+                                     np.full(len(w), 0.05))
+    for _ in range(5):
+        agent.reset_episode()
+        agent.step(t, goal_view(), False)
+        agent.step(t + 1.0, goal_view(), agent.a_k == 0)      # forward breaks the beam
+        agent.step(t + 5.0, goal_view(), False)
+        t += 10.0
+    g = agent.graph
+    assert g.evident is not None and agent.epochs >= 5
+    agent.reset_episode()
+    choice = agent.step(t, goal_view(), False).name
+    assert agent.current_state == g.evident
+    store.close()
+
+    again, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
+                                vocabulary=vocab)
+    h = again.graph
+    assert h.evident == g.evident and h.view_ids == g.view_ids
+    for y in (0, 1):
+        assert [e.tolist() for e in h.evidence.examples[y]] == \
+            [e.tolist() for e in g.evidence.examples[y]]
+    assert h.evidence.ready and h.num_links == g.num_links
+    assert again.step(t + 10.0, goal_view(), False).name == choice
+    assert again.current_state == h.evident
+    store.close()
+
+    with sqlite3.connect(path) as db:
+        kept = db.execute('SELECT COUNT(*) FROM posmdp_evidence').fetchone()[0]
+    assert kept == sum(len(e) for e in h.evidence.examples)
+    with pytest.raises(ModelFileError, match='goal_evidence override'):
+        open_learner(default_primitives(), replace(cfg, goal_evidence='off'), Goal('beam'),
+                     path, vocabulary=vocab)
+    with pytest.raises(ModelFileError, match='goal evidence'):
+        open_learner(default_primitives(), replace(cfg, evidence_lower=0.3), Goal('beam'),
+                     path, vocabulary=vocab)
+    with sqlite3.connect(path) as db:
+        assert db.execute('SELECT COUNT(*) FROM posmdp_evidence').fetchone()[0] == kept
+
+
+def test_a_posmdp_file_from_before_goal_evidence_opens_with_it(tmp_path, tree):  # noqa: F811
+    """A POSMDP model file written before the goal-evidence tables existed opens with
+    goal evidence on, and the tables are added to it."""
+    vocab = SimpleNamespace(tree=tree, training_bows=None,
+                            words=np.zeros((120, 32), np.uint8))
+    path = str(tmp_path / 'old.sqlite')
+    cfg = LearnerConfig(model='posmdp', policy='smdp')
+    _, store = open_learner(default_primitives(), cfg, Goal('beam'), path, vocabulary=vocab)
+    store.close()
+    with sqlite3.connect(path) as db:
+        db.execute('DROP TABLE posmdp_evidence')
+        db.execute('DROP TABLE posmdp_evident')
+    agent, store = open_learner(default_primitives(), replace(cfg, goal_evidence='override'),
+                                Goal('beam'), path, vocabulary=vocab)
+    store.close()
+    assert agent.graph.evidence is not None and not agent.graph.evidence.ready
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT COUNT(*) FROM sqlite_master WHERE name IN "
+                          "('posmdp_evidence', 'posmdp_evident')").fetchone()[0] == 2

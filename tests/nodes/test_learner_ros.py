@@ -242,9 +242,12 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     start_node('smc_ros.nodes.perception_node', '-p', 'perception_node:mode:=appearance',
                '-p', f'perception_node:vocabulary:={vocabulary}')
     model_path = str(tmp_path / f'{model}.sqlite')
+    # the POSMDP with its goal evidence on: the same as without until the beam first breaks
+    extra = ['-p', 'learner_node:learner.goal_evidence:=override'] if model == 'posmdp' \
+        else []
     start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:learner.model:={model}',
                '-p', f'learner_node:vocabulary:={vocabulary}',
-               '-p', f'learner_node:model_path:={model_path}')
+               '-p', f'learner_node:model_path:={model_path}', *extra)
     probe.spin_until(lambda: len(statuses) >= 15, 60, 'the learner deciding')
     # images that came before the first beam reading are 'unpaired' at start-up; from
     # here on none may be
@@ -270,6 +273,7 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     if model == 'posmdp':              # the MAP state and the belief, legible in the status
         top = f['belief_top'].split()
         assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
+        assert 0.0 <= float(f['goal_evidence']) <= 1.0 and int(f['evidence_fits']) >= 0
     # while committing every epoch to its model file (read here as any reader would)
     with sqlite3.connect(model_path) as db:
         assert db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
@@ -277,8 +281,9 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
         assert db.execute('SELECT COUNT(DISTINCT k) FROM epochs').fetchone()[0] >= \
             int(f['epochs'])
         if model == 'posmdp':
-            assert db.execute('SELECT COUNT(*) FROM posmdp_places').fetchone()[0] == \
-                db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
+            evident = db.execute('SELECT COUNT(*) FROM posmdp_evident').fetchone()[0]
+            assert db.execute('SELECT COUNT(*) FROM posmdp_places').fetchone()[0] + \
+                evident == db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
     # a frame can be lost between the sim and perception when the two cores are busy with
     # all three nodes and the test (fresh-clone CI runs lost 1 of ~120, and once 4 of 115
     # with the categories learner, on a commit that passed this test 9 of 9 times alone and
