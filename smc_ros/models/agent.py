@@ -128,6 +128,8 @@ class LearnerConfig:
     evidence_threshold: float = spec(0.5, 'goal_evidence: the evidence at which a frame '
                                      "takes the shared state (0.5: the balanced reader's "
                                      'boundary)', 0.0, 1.0)
+    evidence_levels: int = spec(1, 'goal_evidence: shared states, one per level of '
+                                '[evidence_threshold, 1) split evenly', 1, 10)
     evidence_lower: float = spec(0.5, 'goal_evidence: only words below this image row '
                                  '(0 top, 1 bottom) are read', 0.0, 0.99)
     evidence_horizon: float = spec(3.0, 'goal_evidence: a frame is a positive if the beam '

@@ -28,6 +28,8 @@ the oldest dropped.
 at least ``threshold`` is one shared state, "the goal is near", instead of the POSMDP's
 MAP view state; every other frame keeps its view state, and the POSMDP estimator runs and
 learns on every frame as before. The balanced reader's 0.5 is its decision boundary.
+With ``evidence_levels`` K > 1 there are K shared states, one per level of [threshold, 1)
+split evenly, so the planner can tell strong evidence from weak.
 """
 
 from collections import deque

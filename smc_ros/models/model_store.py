@@ -79,13 +79,13 @@ MODEL_TABLES = {
 # tables a model adds to its file when it is opened, made if missing (so files written before
 # them open as they were): the POSMDP's goal evidence (smc_ros/models/goal_evidence.py),
 # its examples (k in order of labelling; y 1 when the beam followed; the near-floor words as
-# int32 bytes) and the planner state shared by the frames it rates (one row, once made)
+# int32 bytes) and the planner states shared by the frames it rates (a row per level made)
 ADDED_TABLES = {
     'posmdp': {
         'posmdp_evidence': 'CREATE TABLE IF NOT EXISTS posmdp_evidence(k INTEGER PRIMARY '
                            'KEY, y INTEGER NOT NULL, words BLOB NOT NULL)',
-        'posmdp_evident': 'CREATE TABLE IF NOT EXISTS posmdp_evident(state INTEGER '
-                          'PRIMARY KEY)',
+        'posmdp_evident': 'CREATE TABLE IF NOT EXISTS posmdp_evident(level INTEGER '
+                          'PRIMARY KEY, state INTEGER NOT NULL UNIQUE)',
     },
 }
 SINGLE_GRAPH = ('single', 'appearance', 'posmdp')   # one graph, component ''

@@ -525,18 +525,23 @@ class PosmdpGraph(ExperienceGraph):
 
     With ``evidence`` (a :class:`~smc_ros.models.goal_evidence.GoalEvidence`, the learner's
     ``goal_evidence: override``), a clear-beam frame whose goal evidence is at least
-    ``threshold`` takes one shared planner state instead of its MAP view state (made the
-    first time it is needed); ``view_ids[s]`` is the planner state of the estimator's state
-    s, ``evident`` the shared state (None until made)."""
+    ``threshold`` takes a planner state shared by every such frame instead of its MAP view
+    state: one, or with ``levels`` > 1 one per level, [threshold, 1) split evenly (each
+    made the first time it is needed). ``view_ids[s]`` is the planner state of the
+    estimator's state s, ``evident`` {level: shared planner state} (level 0 the lowest)."""
 
     def __init__(self, actions, estimator: PosmdpEstimator, evidence=None,
-                 threshold: float = 0.5):
+                 threshold: float = 0.5, levels: int = 1):
         super().__init__(actions, 0.05)
+        if levels < 1:
+            raise ValueError(f'goal evidence needs at least one level, got {levels}')
         self.estimator = estimator
         self.evidence = evidence
-        self.threshold = float(threshold)
+        self.thresholds = np.array([threshold + (1.0 - threshold) * k / levels
+                                    for k in range(levels)])
         self.view_ids = []
-        self.evident = None
+        self.evident = {}
+        self._evident_stored = set()
 
     def state_for(self, observation, h, action=None, t=None) -> tuple:
         if observation is None:
@@ -552,11 +557,12 @@ class PosmdpGraph(ExperienceGraph):
             if t is None:
                 raise ValueError("goal evidence needs each frame's time")
             p = self.evidence.observe(t, words, v, h)
-            if not h and p >= self.threshold and self.evidence.ready:
-                if self.evident is None:
-                    self.evident = self.add_state(PosmdpState(0))
+            level = int(np.searchsorted(self.thresholds, p, side='right')) - 1
+            if not h and level >= 0 and self.evidence.ready:
+                if level not in self.evident:
+                    self.evident[level] = self.add_state(PosmdpState(0))
                     created = True
-                s = self.evident
+                s = self.evident[level]
         return s, created
 
     def end_run(self):
@@ -581,20 +587,19 @@ class PosmdpGraph(ExperienceGraph):
         rows = self.estimator.store_rows()
         if self.evidence is not None:
             rows['posmdp_evidence'] = self.evidence.store_rows()
-            if self.evident is not None and not self._evident_stored:
-                rows['posmdp_evident'] = [(self.evident,)]
+            rows['posmdp_evident'] = [(k, s) for k, s in sorted(self.evident.items())
+                                      if k not in self._evident_stored]
         return rows
 
     def stored(self):
         self.estimator.stored()
         if self.evidence is not None:
             self.evidence.stored()
-            self._evident_stored = self.evident is not None
-
-    _evident_stored = False
+            self._evident_stored = set(self.evident)
 
     @classmethod
-    def from_store(cls, actions, estimator, graph, store, evidence=None, threshold=0.5):
+    def from_store(cls, actions, estimator, graph, store, evidence=None, threshold=0.5,
+                   levels=1):
         """The graph and estimator a model file held: ``graph`` its states and links (an
         ExperienceGraph from ModelStore.open), the estimator's rows (and the goal
         evidence's, with ``evidence``) from ``store``."""
@@ -602,32 +607,34 @@ class PosmdpGraph(ExperienceGraph):
                           store.read_table('posmdp_positions', 'word, state'),
                           store.read_table('posmdp_transitions', 'src, action, dst'),
                           store.read_table('posmdp_dwell', 'src, action'))
-        evident = [r[0] for r in store.read_table('posmdp_evident', 'state')]
+        evident = dict(store.read_table('posmdp_evident', 'level'))
         if evident and evidence is None:
             raise ValueError('the model file was learned with learner.goal_evidence '
-                             'override (its shared state is planner state '
-                             f'{evident[0]}); open it with the same setting')
-        if len(evident) > 1 or (evident and not 0 <= evident[0] < graph.num_states):
-            raise ValueError(f'the goal-evidence state {evident} is not one of the '
-                             f'{graph.num_states} planner states')
+                             f'override (its shared states are planner states '
+                             f'{sorted(evident.values())}); open it with the same setting')
+        if any(not 0 <= k < levels for k in evident) or \
+                any(not 0 <= s < graph.num_states for s in evident.values()):
+            raise ValueError(f'the goal-evidence states {evident} are not levels of '
+                             f'{levels} and planner states of {graph.num_states}')
         if graph.num_states - len(evident) != estimator.num_states:
             raise ValueError(f'the model file holds {graph.num_states} planner states and '
                              f'{estimator.num_states} POSMDP states')
         if evidence is not None:
             evidence.restore(store.read_table('posmdp_evidence', 'k'))
-        g = cls(actions, estimator, evidence, threshold)
+        g = cls(actions, estimator, evidence, threshold, levels)
+        shared = {s: k for k, s in evident.items()}
         for s, p in enumerate(graph.prototypes):
-            if evident and s == evident[0]:
+            if s in shared:
                 if int(p.h) != 0:
                     raise ValueError(f'the goal-evidence state {s} has the beam broken')
-                g.evident = g.add_state(PosmdpState(0))
-                g._evident_stored = True
+                g.evident[shared[s]] = g.add_state(PosmdpState(0))
                 continue
             e = len(g.view_ids)
             if int(p.h) != estimator.h[e]:
                 raise ValueError(f'state {s} has beam {p.h} in the graph and '
                                  f'{estimator.h[e]} in the POSMDP')
             g.view_ids.append(g.add_state(PosmdpState(int(p.h))))
+        g._evident_stored = set(g.evident)
         src, act, dst, n, y = graph.links()
         for row in zip(src.tolist(), act.tolist(), dst.tolist(), n.tolist(), y.tolist()):
             g.set_link(*row)
@@ -649,6 +656,7 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
     actions = tuple(p.name for p in primitives)
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
     threshold = getattr(config, 'evidence_threshold', 0.5)
+    levels = getattr(config, 'evidence_levels', 1)
     if store is not None:
         from .appearance_states import bind_vocabulary
         bind_vocabulary(store, words, 'posmdp')
@@ -656,16 +664,18 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
                    'FAB-MAP detector model (posmdp pzge, pzgne)')
         if evidence is not None:
             store.bind('posmdp_goal_evidence',
-                       f'lower={evidence.lower!r} horizon={evidence.horizon!r}',
-                       'goal evidence (learner.evidence_lower, evidence_horizon)')
+                       f'lower={evidence.lower!r} horizon={evidence.horizon!r} '
+                       f'threshold={float(threshold)!r} levels={int(levels)}',
+                       'goal evidence (learner.evidence_lower, evidence_horizon, '
+                       'evidence_threshold, evidence_levels)')
         try:
             graph = PosmdpGraph.from_store(actions, estimator,
                                            graph or ExperienceGraph(actions), store,
-                                           evidence, threshold)
+                                           evidence, threshold, levels)
         except ValueError as exc:
             raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
-        graph = PosmdpGraph(actions, estimator, evidence, threshold)
+        graph = PosmdpGraph(actions, estimator, evidence, threshold, levels)
 
     class PosmdpAgent(base):
         def step(self, t, observation, beam):
@@ -686,7 +696,7 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
             if self.rng.random() < self.cfg.epsilon:
                 return self._random_action()
             plan = self.replan()
-            if s == graph.evident:
+            if s in graph.evident.values():
                 return self._greedy(plan.Q[s])
             b = graph.estimator.belief
             ids = np.asarray(graph.view_ids[:len(b)], int)

@@ -119,30 +119,32 @@ def test_the_posmdp_learner_acts_on_the_shared_goal_evidence_state(tree, choice)
             for k in range(1, 6):
                 agent.step(t + k, view([(1 + behind % 3, WALL)]), False)
         t += 10.0
-    assert graph.evident in states
+    assert set(graph.evident) == {0} and graph.evident[0] in states
     agent.cfg = LearnerConfig(policy='smdp', epsilon=0.0, q_untried=0.0, action_choice=choice,
                               goal_evidence='override')
     for behind in (1, 2, 3):
         agent.reset_episode()
         a = agent.step(t, view([(0, FLOOR), (behind, WALL)]), False)
-        assert agent.current_state == graph.evident and a.name == 'forward'
+        assert agent.current_state == graph.evident[0] and a.name == 'forward'
         t += 10.0
     agent.reset_episode()
     agent.step(t, view([(2, WALL)]), False)                 # no goal words: a view state
-    assert agent.current_state != graph.evident
+    assert agent.current_state != graph.evident[0]
     assert agent.current_state in graph.view_ids
 
 
-def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree):  # noqa: F811
+@pytest.mark.parametrize('levels', [1, 4])
+def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree, levels):  # noqa: F811
     """Stopped after the shared state was made and acted on, the learner opened on its
-    file has the same examples, the same shared state and the same choice there; a file
-    with the shared state opened without goal evidence, or with another near-floor row,
-    is refused and left as it was."""
+    file has the same examples, the same shared states and the same choice there; a file
+    with a shared state opened without goal evidence, or with another near-floor row or
+    number of levels, is refused and left as it was."""
     rng = np.random.default_rng(8)
     vocab = SimpleNamespace(tree=tree, training_bows=None,
                             words=rng.integers(0, 256, (120, 32), dtype=np.uint8))
     cfg = LearnerConfig(model='posmdp', policy='smdp', seed=3, epsilon=0.0, q_untried=0.0,
-                        goal_evidence='override')
+                        goal_evidence='override', evidence_levels=levels,
+                        evidence_threshold=0.5 if levels == 1 else 0.2)
     path = str(tmp_path / 'posmdp.sqlite')
     agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
                                 vocabulary=vocab)
@@ -160,10 +162,10 @@ def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree):  # noqa:
         agent.step(t + 5.0, goal_view(), False)
         t += 10.0
     g = agent.graph
-    assert g.evident is not None and agent.epochs >= 5
+    assert len(g.evident) >= 1 and agent.epochs >= 5
     agent.reset_episode()
     choice = agent.step(t, goal_view(), False).name
-    assert agent.current_state == g.evident
+    assert agent.current_state in g.evident.values()
     store.close()
 
     again, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
@@ -175,7 +177,7 @@ def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree):  # noqa:
             [e.tolist() for e in g.evidence.examples[y]]
     assert h.evidence.ready and h.num_links == g.num_links
     assert again.step(t + 10.0, goal_view(), False).name == choice
-    assert again.current_state == h.evident
+    assert again.current_state in h.evident.values()
     store.close()
 
     with sqlite3.connect(path) as db:
@@ -184,9 +186,10 @@ def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree):  # noqa:
     with pytest.raises(ModelFileError, match='goal_evidence override'):
         open_learner(default_primitives(), replace(cfg, goal_evidence='off'), Goal('beam'),
                      path, vocabulary=vocab)
-    with pytest.raises(ModelFileError, match='goal evidence'):
-        open_learner(default_primitives(), replace(cfg, evidence_lower=0.3), Goal('beam'),
-                     path, vocabulary=vocab)
+    for other in (dict(evidence_lower=0.3), dict(evidence_levels=levels + 1)):
+        with pytest.raises(ModelFileError, match='goal evidence'):
+            open_learner(default_primitives(), replace(cfg, **other), Goal('beam'),
+                         path, vocabulary=vocab)
     with sqlite3.connect(path) as db:
         assert db.execute('SELECT COUNT(*) FROM posmdp_evidence').fetchone()[0] == kept
 
@@ -210,3 +213,36 @@ def test_a_posmdp_file_from_before_goal_evidence_opens_with_it(tmp_path, tree): 
     with sqlite3.connect(path) as db:
         assert db.execute("SELECT COUNT(*) FROM sqlite_master WHERE name IN "
                           "('posmdp_evidence', 'posmdp_evident')").fetchone()[0] == 2
+
+
+def test_levels_of_evidence_are_states_of_their_own(tree):  # noqa: F811
+    """With levels, [threshold, 1) is split evenly and each level is one shared state;
+    below the threshold, or with the beam broken, the frame keeps its view state."""
+    from smc_ros.models.posmdp import PosmdpEstimator, PosmdpGraph
+
+    class Told:                    # the evidence a frame is given, to test the graph's rule
+        ready, p = True, 0.0
+
+        def observe(self, t, words, v, beam):
+            return self.p
+    told = Told()
+    graph = PosmdpGraph(tuple(p.name for p in default_primitives()), PosmdpEstimator(tree),
+                        told, threshold=0.2, levels=4)
+    assert graph.thresholds.tolist() == pytest.approx([0.2, 0.4, 0.6, 0.8])
+    rng = np.random.default_rng(1)
+    seen = {}
+    for p in (0.1, 0.25, 0.45, 0.59, 0.61, 0.95, 1.0, 0.3):
+        told.p = p
+        w = sample(rng, 1)
+        obs = AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                    np.full(len(w), 0.05))
+        seen[p] = graph.state_for(obs, 0, 0, 1.0)[0]
+    assert seen[0.1] in graph.view_ids
+    assert seen[0.25] == seen[0.3] == graph.evident[0]
+    assert seen[0.45] == seen[0.59] == graph.evident[1]
+    assert seen[0.61] == graph.evident[2] and seen[0.95] == seen[1.0] == graph.evident[3]
+    assert len(set(seen.values())) == 5
+    w = sample(rng, 4)
+    s, _ = graph.state_for(AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                                 np.full(len(w), 0.05)), 1, 0, 2.0)
+    assert s in graph.view_ids                             # the beam broken: a view state
