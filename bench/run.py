@@ -590,6 +590,7 @@ def bench_states():
         row(f'posmdp update at {est.num_states} states, {label}', t * 1e3, 'ms',
             'perceiving the frame', t / t_perceive)
         if label == 'recursive':
+            t_update = t
             t_commit = _posmdp_commit(est, probe)
             row('posmdp: commit an epoch of 10 frames to the model file', t_commit * 1e3,
                 'ms', 'updating those frames', t_commit / (10 * t))
@@ -606,6 +607,28 @@ def bench_states():
                     3) / len(probe)
     row('posmdp likelihood of 500 states, inverted index', t_inv * 1e3, 'ms',
         'dense (FabMap1)', t_inv / t_dense)
+    _goal_evidence(build + probe, t_update)
+
+
+def _goal_evidence(frames, t_update):
+    """The goal evidence (learner.goal_evidence): reading a frame, against the POSMDP
+    update; refitting on a long life's examples (20,000 of each class, the most it keeps),
+    which happens at a beam break or a reset, against the POSMDP updates of one 60 s run
+    at 15 Hz."""
+    from smc_ros.models.goal_evidence import GoalEvidence
+    ev = GoalEvidence(500)
+    feats = [ev.features(o.words, o.v) for o in frames]
+    for k in range(ev.keep):                         # the examples: the frames, over again
+        ev.examples[0].append(feats[k % len(feats)])
+        ev.examples[1].append(feats[(7 * k + 3) % len(feats)])
+    ev.fit()
+    t_read = best_of(lambda: [ev.observe(0.1 * i, o.words, o.v, False)
+                              for i, o in enumerate(frames)], 3) / len(frames)
+    row('goal evidence: read a frame (near-floor words, teacher)', t_read * 1e3, 'ms',
+        'posmdp update', t_read / t_update)
+    t_fit = best_of(ev.fit, 3)
+    row('goal evidence: refit on 40,000 examples', t_fit * 1e3, 'ms',
+        "one 60 s run's posmdp updates", t_fit / (900 * t_update))
 
 
 def _posmdp_commit(est, probe):
