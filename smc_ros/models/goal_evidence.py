@@ -139,23 +139,45 @@ class GoalEvidence:
         self.fit()
 
     def fit(self) -> bool:
-        """Refit on the examples kept (needs both classes); True when it did."""
+        """Refit on the examples kept (needs both classes); True when it did. The examples
+        are sparse (a frame shows a few dozen of the vocabulary's words below the row), so
+        each gradient step costs their total number of words, not examples x vocabulary:
+        the same steps as the dense form (:func:`fit_dense`, which the tests hold it to)."""
         neg, pos = self.examples
         if not neg or not pos:
             return False
         rows = list(neg) + list(pos)
-        x = np.zeros((len(rows), self.n_words), np.float32)
-        for i, idx in enumerate(rows):
-            x[i, idx] = 1.0
+        lengths = np.fromiter((len(r) for r in rows), np.int64, len(rows))
+        words = np.concatenate(rows) if lengths.sum() else np.zeros(0, np.int64)
+        owner = np.repeat(np.arange(len(rows)), lengths)
         y = np.zeros(len(rows))
         y[len(neg):] = 1.0
         weight = np.where(y > 0, 0.5 / len(pos), 0.5 / len(neg))    # balanced, sums to 1
         w, b = self.w.copy(), self.b
         for _ in range(self.iters if self.fits else 3 * self.iters):
-            z = np.clip(x @ w + b, -50.0, 50.0)
+            z = np.clip(b + np.bincount(owner, w[words], len(rows)), -50.0, 50.0)
             grad = (1.0 / (1.0 + np.exp(-z)) - y) * weight
-            w -= self.lr * (x.T @ grad + self.l2 * w)
+            w -= self.lr * (np.bincount(words, grad[owner], self.n_words) + self.l2 * w)
             b -= self.lr * float(grad.sum())
         self.w, self.b = w, b
         self.fits += 1
         return True
+
+
+def fit_dense(examples, n_words, w, b, steps, lr=0.5, l2=1e-2):
+    """The reference of :meth:`GoalEvidence.fit`: the same gradient steps on the dense
+    examples x vocabulary matrix. Returns (w, b)."""
+    neg, pos = examples
+    rows = list(neg) + list(pos)
+    x = np.zeros((len(rows), n_words))
+    for i, idx in enumerate(rows):
+        x[i, idx] = 1.0
+    y = np.zeros(len(rows))
+    y[len(neg):] = 1.0
+    weight = np.where(y > 0, 0.5 / len(pos), 0.5 / len(neg))
+    w, b = np.array(w, float), float(b)
+    for _ in range(steps):
+        grad = (1.0 / (1.0 + np.exp(-np.clip(x @ w + b, -50.0, 50.0))) - y) * weight
+        w -= lr * (x.T @ grad + l2 * w)
+        b -= lr * float(grad.sum())
+    return w, b

@@ -246,3 +246,23 @@ def test_levels_of_evidence_are_states_of_their_own(tree):  # noqa: F811
     s, _ = graph.state_for(AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
                                                  np.full(len(w), 0.05)), 1, 0, 2.0)
     assert s in graph.view_ids                             # the beam broken: a view state
+
+
+def test_the_sparse_fit_takes_the_dense_reference_steps():
+    """GoalEvidence.fit works on the examples' words; goal_evidence.fit_dense on the dense
+    matrix: the same weights, first fit and warm-started, empty frames included."""
+    from smc_ros.models.goal_evidence import fit_dense
+    rng = np.random.default_rng(5)
+    ev = GoalEvidence(60, iters=20)
+    for k in range(300):
+        n = int(rng.integers(0, 8))
+        ev.examples[int(rng.random() < 0.2)].append(np.unique(rng.integers(0, 60, n)))
+    w0, b0 = ev.w.copy(), ev.b
+    assert ev.fit()
+    w, b = fit_dense(ev.examples, 60, w0, b0, 60)
+    assert np.allclose(ev.w, w, rtol=1e-10, atol=1e-12) and ev.b == pytest.approx(b, 1e-10)
+    ev.examples[1].append(np.array([3, 4]))
+    w1, b1 = ev.w.copy(), ev.b
+    ev.fit()
+    w, b = fit_dense(ev.examples, 60, w1, b1, 20)
+    assert np.allclose(ev.w, w, rtol=1e-10, atol=1e-12) and ev.b == pytest.approx(b, 1e-10)
