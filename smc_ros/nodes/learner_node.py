@@ -224,8 +224,10 @@ class LearnerNode(Node):
             est = getattr(getattr(a, 'graph', None), 'estimator', None)
             if est is not None and len(est.belief):    # posmdp: the MAP state's belief
                 top = np.argsort(est.belief)[::-1][:3]
+                # named as the planner's states (goal-evidence states shift the numbering)
+                ids = a.graph.view_ids
                 fields.update(map_belief=f'{est.belief[est.map_state]:.3f}',
-                              belief_top=' '.join(f'{int(k)}:{est.belief[k]:.3f}'
+                              belief_top=' '.join(f'{ids[k]}:{est.belief[k]:.3f}'
                                                   for k in top))
             ev = getattr(getattr(a, 'graph', None), 'evidence', None)
             if ev is not None:                          # posmdp goal_evidence: the reader

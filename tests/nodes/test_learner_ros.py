@@ -272,8 +272,10 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     assert f['dropped'] == '0' and int(f['unpaired']) == unpaired_at_start
     if model == 'posmdp':              # the MAP state and the belief, legible in the status
         top = f['belief_top'].split()
-        assert top[0].split(':')[0] == f['state'] and float(f['map_belief']) > 0.0
         assert 0.0 <= float(f['goal_evidence']) <= 1.0 and int(f['evidence_fits']) >= 0
+        if f['evidence_fits'] == '0':  # no goal yet: the planner's state is the MAP state
+            assert top[0].split(':')[0] == f['state']
+        assert float(f['map_belief']) > 0.0
     # while committing every epoch to its model file (read here as any reader would)
     with sqlite3.connect(model_path) as db:
         assert db.execute('SELECT COUNT(*) FROM states').fetchone()[0] >= 1
