@@ -612,10 +612,11 @@ def bench_states():
 
 def _goal_evidence(frames, t_update):
     """The goal evidence (learner.goal_evidence): reading a frame, against the POSMDP
-    update; refitting on a long life's examples (20,000 of each class, the most it keeps),
-    which happens at a beam break or a reset, against the POSMDP updates of one 60 s run
-    at 15 Hz."""
-    from smc_ros.models.goal_evidence import GoalEvidence
+    update; a warm refit (100 gradient steps) on a long life's examples (20,000 of each
+    class, the most it keeps), which happens at a beam break or a reset, against the same
+    steps on the dense examples x vocabulary matrix (goal_evidence.fit_dense, the
+    reference), the two compared over 10 steps each, setting up included."""
+    from smc_ros.models.goal_evidence import GoalEvidence, fit_dense
     ev = GoalEvidence(500)
     feats = [ev.features(o.words, o.v) for o in frames]
     for k in range(ev.keep):                         # the examples: the frames, over again
@@ -627,8 +628,11 @@ def _goal_evidence(frames, t_update):
     row('goal evidence: read a frame (near-floor words, teacher)', t_read * 1e3, 'ms',
         'posmdp update', t_read / t_update)
     t_fit = best_of(ev.fit, 3)
-    row('goal evidence: refit on 40,000 examples', t_fit * 1e3, 'ms',
-        "one 60 s run's posmdp updates", t_fit / (900 * t_update))
+    steps, ev.iters = ev.iters, 10                   # the ratio: 10 steps of each
+    t_ten = best_of(ev.fit, 3)
+    t_dense = best_of(lambda: fit_dense(ev.examples, 500, ev.w, ev.b, 10), 1)
+    row(f'goal evidence: warm refit on 40,000 examples ({steps} steps)', t_fit * 1e3, 'ms',
+        'the dense reference (10 steps each)', t_ten / t_dense)
 
 
 def _posmdp_commit(est, probe):
