@@ -130,6 +130,11 @@ class LearnerConfig:
                                      'boundary)', 0.0, 1.0)
     evidence_levels: int = spec(1, 'goal_evidence: shared states, one per level of '
                                 '[evidence_threshold, 1) split evenly', 1, 10)
+    evidence_teacher: str = spec('horizon', 'goal_evidence: horizon (a frame teaches the '
+                                 'goal if the beam breaks within evidence_horizon) or '
+                                 'approach (every frame of a forward sojourn that ended in '
+                                 'the beam; negatives only from forward sojourns that did '
+                                 'not)', choices=('horizon', 'approach'))
     evidence_lower: float = spec(0.5, 'goal_evidence: only words below this image row '
                                  '(0 top, 1 bottom) are read', 0.0, 0.99)
     evidence_horizon: float = spec(3.0, 'goal_evidence: a frame is a positive if the beam '

@@ -714,7 +714,8 @@ def make_learner(primitives, config, goal, graph=None, store=None, components=No
         if config.goal_evidence != 'off':
             from .goal_evidence import GoalEvidence
             evidence = GoalEvidence(len(vocabulary.words), config.evidence_lower,
-                                    config.evidence_horizon)
+                                    config.evidence_horizon, teacher=config.evidence_teacher,
+                                    forward=[k for k, p in enumerate(primitives) if p.v > 0])
         return posmdp_agent(primitives, config, goal, vocabulary.tree,
                             vocabulary.training_bows, pcfg, store=store, words=words,
                             graph=graph, evidence=evidence)

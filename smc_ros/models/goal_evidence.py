@@ -15,6 +15,15 @@ labelled ``horizon`` seconds after it was seen, or at the break; the frames stil
 when a run ends without a break are dropped (their future is unknown: the robot was moved).
 No object, label or simulator fact is used: only the IR beam the learner already has.
 
+With ``teacher: approach`` (docs/studies.md, "Ch.7: goal evidence": the horizon teacher
+rates the start of an approach low, since a start more than ``horizon`` of driving away is
+a negative, and so is every start the robot turned away from) the teacher learns from
+whole approaches: every frame of a forward sojourn (frames seen under a ``forward``
+primitive) that ended in the beam is a positive, as is every other frame within the
+horizon before a break; a forward sojourn that ended without the beam (the robot turned,
+or was moved) gives negatives of its frames more than ``horizon`` before its end and drops
+the rest; frames seen turning are never negatives.
+
 **Reader.** The features are the frame's binary bag of words restricted to the words
 whose image row ``v`` is below ``lower`` (0 top, 1 bottom; 0.5 meets the floor about 1.4 m
 ahead of the Pioneer's camera). A logistic regression with L2 penalty, class-balanced
@@ -36,13 +45,19 @@ from collections import deque
 
 import numpy as np
 
+TEACHERS = ('horizon', 'approach')
+
 
 class GoalEvidence:
     """The online beam-taught reader. :meth:`observe` each frame, :meth:`end_run` at a
     reset; ``p`` is the last frame's evidence."""
 
     def __init__(self, n_words: int, lower: float = 0.5, horizon: float = 3.0,
-                 l2: float = 1e-2, lr: float = 0.5, iters: int = 100, keep: int = 20000):
+                 l2: float = 1e-2, lr: float = 0.5, iters: int = 100, keep: int = 20000,
+                 teacher: str = 'horizon', forward=(0,)):
+        if teacher not in TEACHERS:
+            raise ValueError(f'goal evidence teacher must be one of {TEACHERS}, got '
+                             f'{teacher!r}')
         if n_words < 1:
             raise ValueError(f'goal evidence needs a vocabulary, got {n_words} words')
         if not 0.0 <= lower < 1.0:
@@ -54,7 +69,9 @@ class GoalEvidence:
         self.w = np.zeros(self.n_words)
         self.b = 0.0
         self.examples = (deque(maxlen=self.keep), deque(maxlen=self.keep))   # neg, pos
+        self.teacher, self.forward = teacher, frozenset(int(a) for a in forward)
         self._pending = deque()
+        self._sojourn = []                 # approach: the frames driven forward into
         self._beam = False
         self._new = []                     # examples labelled since the last store
         self._k = 0
@@ -83,26 +100,45 @@ class GoalEvidence:
         z = self.b + float(self.w[idx].sum())
         return float(1.0 / (1.0 + np.exp(-np.clip(z, -50.0, 50.0))))
 
-    def observe(self, t: float, words, v, beam: bool) -> float:
-        """Teach with the frame at ``t`` (s) and return its evidence ``p``."""
+    def observe(self, t: float, words, v, beam: bool, action=None) -> float:
+        """Teach with the frame at ``t`` (s), seen under the primitive index ``action``
+        (the approach teacher's), and return its evidence ``p``."""
         beam = bool(beam)
+        approach = self.teacher == 'approach'
         while self._pending and self._pending[0][0] < t - self.horizon:
-            self._label(self._pending.popleft()[1], 0)                # no break followed
+            idx = self._pending.popleft()[1]
+            if not approach:
+                self._label(idx, 0)                                   # no break followed
         if beam:
-            broke = not self._beam
-            self._beam = True
-            if broke and self._pending:
-                for _, idx in self._pending:
+            if not self._beam:
+                broke = self._sojourn + list(self._pending)
+                for _, idx in broke:
                     self._label(idx, 1)
+                self._sojourn = []
                 self._pending.clear()
-                self.fit()
+                if broke:
+                    self.fit()
+            self._beam = True
             self.p = 0.0
             return self.p
         self._beam = False
         idx = self.features(words, v)
-        self._pending.append((float(t), idx))
+        if approach and action is not None and int(action) in self.forward:
+            self._sojourn.append((float(t), idx))
+        else:
+            self._sojourn_ended(float(t))
+            self._pending.append((float(t), idx))
         self.p = self.score(idx)
         return self.p
+
+    def _sojourn_ended(self, t_end):
+        """A forward sojourn ended without the beam: its frames more than the horizon
+        before its end are negatives (driven on from, the goal not met), the rest
+        dropped (their future is unknown)."""
+        for tf, idx in self._sojourn:
+            if tf < t_end - self.horizon:
+                self._label(idx, 0)
+        self._sojourn = []
 
     def _label(self, idx, y):
         self.examples[y].append(idx)
@@ -133,7 +169,10 @@ class GoalEvidence:
         self.fit()
 
     def end_run(self):
-        """The robot was moved: pending frames are dropped, the reader refitted."""
+        """The robot was moved: pending frames are dropped (a forward sojourn ends), the
+        reader refitted."""
+        if self._sojourn:
+            self._sojourn_ended(self._sojourn[-1][0])
         self._pending.clear()
         self._beam = False
         self.fit()

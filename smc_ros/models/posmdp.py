@@ -556,7 +556,7 @@ class PosmdpGraph(ExperienceGraph):
         if self.evidence is not None:
             if t is None:
                 raise ValueError("goal evidence needs each frame's time")
-            p = self.evidence.observe(t, words, v, h)
+            p = self.evidence.observe(t, words, v, h, action)
             level = int(np.searchsorted(self.thresholds, p, side='right')) - 1
             if not h and level >= 0 and self.evidence.ready:
                 if level not in self.evident:
@@ -665,9 +665,11 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
         if evidence is not None:
             store.bind('posmdp_goal_evidence',
                        f'lower={evidence.lower!r} horizon={evidence.horizon!r} '
-                       f'threshold={float(threshold)!r} levels={int(levels)}',
+                       f'threshold={float(threshold)!r} levels={int(levels)}'
+                       + ('' if evidence.teacher == 'horizon' else
+                          f' teacher={evidence.teacher}'),
                        'goal evidence (learner.evidence_lower, evidence_horizon, '
-                       'evidence_threshold, evidence_levels)')
+                       'evidence_threshold, evidence_levels, evidence_teacher)')
         try:
             graph = PosmdpGraph.from_store(actions, estimator,
                                            graph or ExperienceGraph(actions), store,

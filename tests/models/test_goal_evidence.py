@@ -223,7 +223,7 @@ def test_levels_of_evidence_are_states_of_their_own(tree):  # noqa: F811
     class Told:                    # the evidence a frame is given, to test the graph's rule
         ready, p = True, 0.0
 
-        def observe(self, t, words, v, beam):
+        def observe(self, t, words, v, beam, action=None):
             return self.p
     told = Told()
     graph = PosmdpGraph(tuple(p.name for p in default_primitives()), PosmdpEstimator(tree),
@@ -266,3 +266,30 @@ def test_the_sparse_fit_takes_the_dense_reference_steps():
     ev.fit()
     w, b = fit_dense(ev.examples, 60, w1, b1, 20)
     assert np.allclose(ev.w, w, rtol=1e-10, atol=1e-12) and ev.b == pytest.approx(b, 1e-10)
+
+
+def test_the_approach_teacher_learns_from_whole_approaches_and_not_from_turning_away():
+    """Forward (action 0) for 6 s into the beam: every frame a positive, the horizon's and
+    the ones before it. Forward for 5 s then a turn: the frames more than 3 s before the
+    turn negatives, the last ones dropped. Frames seen turning, with no break after them:
+    dropped, never negatives (the horizon teacher makes them negatives)."""
+    ev = GoalEvidence(50, horizon=3.0, teacher='approach', forward=(0,))
+    for k in range(6):                                      # 0..5 s forward, the beam at 6
+        ev.observe(float(k), *frame([k], FLOOR), False, 0)
+    ev.observe(6.0, *frame([], FLOOR), True, 0)
+    assert sorted(int(i[0]) for i in ev.examples[1]) == [0, 1, 2, 3, 4, 5]
+    assert not ev.examples[0]
+    ev.end_run()
+    for k in range(5):                                      # 10..14 s forward, then a turn
+        ev.observe(10.0 + k, *frame([10 + k], FLOOR), False, 0)
+    for k in range(8):                                      # 15..22 s turning
+        ev.observe(15.0 + k, *frame([20 + k], FLOOR), False, 2)
+    ev.end_run()
+    assert sorted(int(i[0]) for i in ev.examples[0]) == [10, 11]    # before 15 - 3 s
+    assert len(ev.examples[1]) == 6
+    horizon = GoalEvidence(50, horizon=3.0)                 # the same frames, the default
+    for k in range(8):
+        horizon.observe(15.0 + k, *frame([20 + k], FLOOR), False, 2)
+    assert len(horizon.examples[0]) == 4                    # turning frames as negatives
+    with pytest.raises(ValueError, match='teacher'):
+        GoalEvidence(50, teacher='labels')

@@ -13,8 +13,8 @@ seed the reader's AUC for the marker in front over runs 16-20, and the study's s
 shared state per level, beside the view states' own.
 
 ``teach``: teacher variants on the same recordings: HORIZON seconds, and AHEAD 1 to take
-negatives only from frames the forward action followed (``approach``: whole approaches,
-:class:`ApproachEvidence`); per seed the reader's AUC over
+negatives only from frames the forward action followed (``approach``: the package's
+``teacher: approach``, whole approaches); per seed the reader's AUC over
 runs 16-20, the share of the marker's frames at p >= 0.5 and their precision, and the
 share of the late runs' first frames at p >= 0.5.
 
@@ -103,59 +103,10 @@ class AheadEvidence(GoalEvidence):
         return self.p
 
 
-class ApproachEvidence(GoalEvidence):
-    """The reader with a teacher of whole approaches: the frames of a forward sojourn (the
-    forward action, index 0, following each) that ended in the beam are positives, as are
-    the other frames within the horizon before a break; a forward sojourn that ended
-    without the beam gives negatives of its frames more than the horizon before its end
-    (the robot drove on from them that long and met nothing), its last frames are dropped
-    (censored); every other frame is dropped."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._sojourn = []
-
-    def _sojourn_ended(self, t_end):
-        for tf, idx in self._sojourn:
-            if tf < t_end - self.horizon:
-                self._label(idx, 0)
-        self._sojourn = []
-
-    def observe(self, t, words, v, beam, action=None):
-        beam = bool(beam)
-        while self._pending and self._pending[0][0] < t - self.horizon:
-            self._pending.popleft()                       # no break followed: dropped
-        if beam:
-            if not self._beam:
-                for _, idx in self._sojourn + list(self._pending):
-                    self._label(idx, 1)
-                self._sojourn = []
-                self._pending.clear()
-                self.fit()
-            self._beam = True
-            self.p = 0.0
-            return self.p
-        self._beam = False
-        idx = self.features(words, v)
-        if action == 0:
-            self._sojourn.append((float(t), idx))
-        else:
-            if self._sojourn:
-                self._sojourn_ended(float(t))
-            self._pending.append((float(t), idx))
-        self.p = self.score(idx)
-        return self.p
-
-    def end_run(self):
-        if self._sojourn:
-            self._sojourn_ended(self._sojourn[-1][0])
-        super().end_run()
-
-
 def teach(rec_dir, horizon, ahead):
     for seed, rec in recordings(rec_dir):
-        if ahead == 'approach':
-            ev = ApproachEvidence(500, horizon=float(horizon))
+        if ahead == 'approach':           # the package's teacher, on the frame's action
+            ev = GoalEvidence(500, horizon=float(horizon), teacher='approach')
         else:
             ev = AheadEvidence(500, horizon=float(horizon))
             ev.ahead = ahead == '1'
@@ -167,7 +118,9 @@ def teach(rec_dir, horizon, ahead):
                 first = True
                 continue
             after = rec[i + 1] if i + 1 < len(rec) and rec[i + 1][0] == 'f' else r
-            p = ev.observe(r[6], r[1], r[3], r[4], after[5])     # the action that followed
+            # the action that followed the frame; the approach teacher, as the learner
+            # gives it, the one the frame was seen under
+            p = ev.observe(r[6], r[1], r[3], r[4], r[5] if ahead == 'approach' else after[5])
             if r[4] or run <= 15:
                 first = first and not r[4]
                 continue
