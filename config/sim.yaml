@@ -42,6 +42,7 @@
       epoch_cost: 0.5           # s charged per decision in the discount (stops dithering)
       q_untried: 0.5
       epsilon: 0.05
+      random_hold: 0.0          # policy random: > 0 holds each action ~this long (s)
       stall_retry: true         # give up on an action that changed nothing for stall_time
       stall_time: 16.0          # s (one turn of the rotate primitives is 15.7 s)
       seed: 0

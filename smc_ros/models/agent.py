@@ -62,6 +62,11 @@ class LearnerConfig:
                              'looking free (0 = the plain form)', 0.0, 60.0)
     q_untried: float = spec(0.5, 'optimistic value of an untried action', -100.0, 100.0)
     epsilon: float = spec(0.05, 'probability of a random action at an epoch', 0.0, 1.0)
+    random_hold: float = spec(0.0, 'policy random: 0 = a new action at every decision '
+                              "epoch (the thesis's baseline, paced by the states); > 0 = "
+                              'each action held U(0.5, 1.5) x random_hold seconds whatever '
+                              'the states (a baseline the states cannot pace; models '
+                              'single, appearance, posmdp)', 0.0, 600.0)
     tol: float = spec(1e-4, 'value iteration stops when max |dV| < tol', 1e-12, 1.0)
     max_sweeps: int = spec(500, 'value iteration sweep limit', 1, 100000)
     alpha: float = spec(0.2, 'qlearning: learning rate', 0.0001, 1.0)
@@ -155,6 +160,11 @@ class LearnerConfig:
                 self.policy not in ('smdp', 'random'):
             raise ValueError(f'model {self.model!r} runs with policy smdp or random, got '
                              f'{self.policy!r}')
+        if self.random_hold > 0 and (self.policy != 'random' or self.model in
+                                     ('distributed', 'combinatorial', 'categories')):
+            raise ValueError(f'random_hold applies to policy random on models single, '
+                             f'appearance or posmdp, got policy {self.policy!r}, model '
+                             f'{self.model!r}')
 
 
 def sense(observation, beam: bool) -> tuple:
@@ -278,6 +288,7 @@ class _EpochAgent(ABC):
                               self.cfg.policy != 'random' and self.goal.terminal,
                               self.cfg.stall_time)
         self._exclude = ()
+        self._hold_until = None
         self.episode += 1
 
     def interrupt(self):
@@ -297,6 +308,7 @@ class _EpochAgent(ABC):
             raise ValueError(f'observation time must be finite, got {t}')
         if self.at_goal:
             return STOP
+        self._t = t
         o = self._sense(observation, beam)
         self.last_observation = o
         s, created = self.graph.state_for(*o)
@@ -313,7 +325,7 @@ class _EpochAgent(ABC):
         if t < self.t_k:
             raise ValueError(f'observation time went backwards ({t} < {self.t_k})')
         d = t - self.t_k
-        if s == self.s_k and d < self.cfg.d_max:
+        if s == self.s_k and d < self.cfg.d_max and not self._hold_over(t):
             return self.primitives[self.a_k]
         # a decision epoch
         link = self.graph.record(self.s_k, self.a_k, s, d)
@@ -362,6 +374,25 @@ class _EpochAgent(ABC):
     def _random_action(self) -> int:
         return random_action(self.rng, len(self.primitives), self._exclude)
 
+    def _hold_over(self, t: float) -> bool:
+        """``random_hold``: the held random action's time is up at ``t`` (an epoch is
+        forced then, so every link keeps the one action that ran through it)."""
+        return self._hold_until is not None and t >= self._hold_until
+
+    def _held_random(self) -> int:
+        """The random baseline's action (``policy='random'``): a new one at every epoch, or
+        with ``random_hold`` > 0 the one held until its time is up, whatever the state
+        (so the states the robot makes cannot pace it: random on a finer partition makes
+        more epochs and, drawn at each, turns back and forth more, docs/studies.md)."""
+        hold = self.cfg.random_hold
+        if hold <= 0:
+            return self._random_action()
+        if self.a_k is not None and self._hold_until is not None and \
+                self._t < self._hold_until:
+            return self.a_k
+        self._hold_until = self._t + hold * float(self.rng.uniform(0.5, 1.5))
+        return self._random_action()
+
     def _greedy(self, q) -> int:
         return greedy(self.rng, q, self._exclude, held_action(self))
 
@@ -406,7 +437,7 @@ class SMDPAgent(_EpochAgent):
     def _choose(self, s) -> int:
         c = self.cfg
         if c.policy == 'random':
-            return self._random_action()
+            return self._held_random()
         if c.exploration == 'random_until_success' and self.goals_reached == 0 \
                 and self.goal.terminal:
             return self._random_action()

@@ -67,7 +67,13 @@ EXTRA_POLICIES = {**DEEP_POLICIES,
                                  'a0.9-l0.97-e0.4'),
                   # a control: the SMDP and random on the simulator's view label as the
                   # state, the partition the POSMDP's states aim at (studies/label_control.py)
-                  'ch7-posmdp': ('label_smdp', 'label_random')}
+                  'ch7-posmdp': ('label_smdp', 'label_random', 'held_random')}
+# held_random: random on the POSMDP's states with each action held U(0.5, 1.5) x this many
+# seconds whatever the states (learner.random_hold), a baseline the states cannot pace. 1.2
+# s is the mean sojourn of random on the goal-evidence states over seeds 180-209 (1.17-1.27
+# s with the single shared state; graph_stats.csv links x mean traversals against the runs'
+# time, docs/studies.md); --set learner.random_hold=X chooses another
+HELD_RANDOM_HOLD = 1.2
 ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan',
           'ch6-appearance': 'natural', 'ch6-sweep': 'natural', 'ch7-posmdp': 'natural'}
 # (each study's default arena; ch5-bootstrap's stages name their own: the red marker's
@@ -265,6 +271,10 @@ def stages_of(job: Job, prefix: str = '') -> list:
     if k == 'ch7-posmdp' and job.policy in LABEL_POLICIES:     # the view-label control
         cfg = replace(base, policy=LABEL_POLICIES[job.policy], model='single')
         return [Stage(job.policy, GOAL_STUDY1, cfg, view_label=True)]
+    if k == 'ch7-posmdp' and job.policy == 'held_random':
+        cfg = replace(base, policy='random', model='posmdp',
+                      random_hold=base.random_hold or HELD_RANDOM_HOLD)
+        return [Stage(job.policy, GOAL_STUDY1, cfg)]
     if k == 'ch7-posmdp':          # the POSMDP's MAP states in the natural arena, beam goal
         cfg = replace(base, policy=job.policy, model='posmdp')
         return [Stage(job.policy, GOAL_STUDY1, cfg)]

@@ -49,6 +49,34 @@ def against_random(rows, k) -> dict:
     return out
 
 
+def paired_late(rows, k, base) -> dict:
+    """Per policy other than the random baselines, over the last ``k`` runs seed by seed
+    against ``base`` (the same starts): the share reaching the goal minus ``base``'s and the
+    mean time to the goal (a miss counts the time limit) minus ``base``'s, each with its
+    mean over seeds, 95% bootstrap interval and number of seeds."""
+    last = {}
+    for r in rows:
+        last[r.policy] = max(last.get(r.policy, 0), r.run)
+    late = {}
+    for r in rows:
+        if r.run > last[r.policy] - k:
+            late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r)
+    out = {}
+    for policy, by_seed in sorted(late.items()):
+        if policy == base or random_for(policy, late) is None:
+            continue
+        seeds = sorted(set(by_seed) & set(late.get(base, ())))
+        if not seeds:
+            continue
+        p = {}
+        for name, f in (('reached', lambda r: r.reached), ('time_s', lambda r: r.time_to_goal_s)):
+            mean, ci = mean_ci95([np.mean([f(r) for r in by_seed[s]]) -
+                                  np.mean([f(r) for r in late[base][s]]) for s in seeds])
+            p[name] = {'mean': mean, 'ci95': ci, 'seeds': len(seeds)}
+        out[policy] = p
+    return out
+
+
 def write_csv(path, records):
     with open(path, 'w', newline='') as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
@@ -250,6 +278,8 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     vs_random = against_random(rows, k)
     if vs_random:
         out['reached_last5_minus_random'] = vs_random
+    if 'held_random' in out['policies']:    # the baseline the states cannot pace
+        out['last5_minus_held_random'] = paired_late(rows, k, 'held_random')
     if study_name == 'ch4-study1' and 'smdp' in out['policies']:
         s = out['policies']['smdp']
         out['criteria'] = {

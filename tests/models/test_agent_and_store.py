@@ -326,3 +326,38 @@ def test_q_lambda_cuts_its_traces_when_it_explores():
         else:
             assert agent.traces                 # the pair just left keeps its trace
     assert cuts >= 3
+
+
+def test_held_random_changes_action_at_its_own_pace_not_at_each_new_state():
+    """random_hold: the baseline the states cannot pace. On a stream whose state changes at
+    every frame, random at every epoch draws anew at every frame; held random keeps each
+    action 0.5-1.5 x random_hold seconds, and every link still carries the one action that
+    ran through it."""
+    frames = [(0.1 * i, seen(0.1 + 0.08 * (i % 10), 0.5), False) for i in range(200)]
+
+    def switches(cfg):
+        agent = SMDPAgent(default_primitives(), cfg, Goal('beam'))
+        names = script(agent, frames)
+        return sum(a != b for a, b in zip(names, names[1:])), agent
+
+    paced, _ = switches(LearnerConfig(policy='random', seed=3))
+    held, agent = switches(LearnerConfig(policy='random', random_hold=2.0, seed=3))
+    # 19.9 s held 1-3 s at a time: at most 20 draws (a draw may repeat the last action)
+    assert held <= 20 and paced > 100
+    assert agent.graph.num_links > 0            # the states are still made and linked
+    with pytest.raises(ValueError, match='random_hold'):
+        LearnerConfig(policy='smdp', random_hold=1.0)
+    with pytest.raises(ValueError, match='random_hold'):
+        LearnerConfig(policy='random', model='distributed', random_hold=1.0)
+
+
+def test_held_random_draws_again_when_its_time_is_up_in_an_unchanging_state():
+    cfg = LearnerConfig(policy='random', random_hold=1.0, d_max=6.0, seed=1)
+    agent = SMDPAgent(default_primitives(), cfg, Goal('beam'))
+    hidden = ColourObservation(0.0)
+    names = script(agent, [(0.05 * i, hidden, False) for i in range(400)])   # 20 s
+    changes = sum(a != b for a, b in zip(names, names[1:]))
+    # holds of 0.5-1.5 s over 20 s: 13-40 draws, three in four of them a change
+    assert 6 <= changes <= 40
+    # each epoch ended when the hold ran out, well before d_max
+    assert agent.epochs >= 13

@@ -323,10 +323,12 @@ def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabul
     out = tmp_path / 'ch7'
     summary = run_study('ch7-posmdp', 1, str(out),
                         StudyConfig(runs=2, time_limit=6.0, arena='natural'), workers=2,
-                        vocabulary=vocabulary)
+                        vocabulary=vocabulary, policies=('smdp', 'random', 'held_random'))
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
-    assert {r['policy'] for r in rows} == {'smdp', 'random'} and len(rows) == 4
-    assert all(int(r['states']) >= 1 for r in rows)
+    assert {r['policy'] for r in rows} == {'smdp', 'random', 'held_random'}
+    assert len(rows) == 6 and all(int(r['states']) >= 1 for r in rows)
     assert 'late_mean_below_random' in summary['criteria']
+    # the baseline the states cannot pace is paired with the learner, not with random
+    assert set(summary['last5_minus_held_random']) == {'smdp'}
     assert os.path.exists(out / 'learning_curves.png')

@@ -106,3 +106,26 @@ def test_the_summary_checks_the_figure_proposed_for_the_close_start():
              for r in _close(9, True, False)]
     assert 'proposed_close_start' not in summarise(
         'ch6-appearance', blind, StudyConfig(runs=10)).get('criteria', {})
+
+
+def test_the_ch7_summary_pairs_the_learner_with_held_random_seed_by_seed():
+    # three seeds of 10 runs; over the last five the learner reaches the goal in 3, 2 and
+    # 1 runs, random on the states in none, held random in 1, 1 and 1
+    wins = {0: 3, 1: 2, 2: 1}
+    rows = []
+    for s in range(3):
+        rows += [_row(s, 'smdp', r, int(r > 10 - wins[s])) for r in range(1, 11)]
+        rows += [_row(s, 'random', r, 0) for r in range(1, 11)]
+        rows += [_row(s, 'held_random', r, int(r == 10)) for r in range(1, 11)]
+    out = summarise('ch7-posmdp', rows, StudyConfig(runs=10))
+    held = out['last5_minus_held_random']
+    assert set(held) == {'smdp'}               # the random baselines are not paired
+    assert held['smdp']['reached']['mean'] == pytest.approx((2 + 1 + 0) / 3 / 5)
+    assert held['smdp']['reached']['seeds'] == 3
+    # each goal 5 s against a miss's 60 s: 55 s less a run the learner won and held did not
+    assert held['smdp']['time_s']['mean'] == pytest.approx(-55.0 * (2 + 1 + 0) / 3 / 5)
+    assert held['smdp']['time_s']['ci95'][1] <= 0.0
+    # random on the states is still the pairing of the share against random
+    assert out['reached_last5_minus_random']['smdp']['mean'] == pytest.approx(6 / 3 / 5)
+    assert 'last5_minus_held_random' not in summarise(
+        'ch7-posmdp', [r for r in rows if r.policy != 'held_random'], StudyConfig(runs=10))
