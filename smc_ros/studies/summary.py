@@ -49,11 +49,12 @@ def against_random(rows, k) -> dict:
     return out
 
 
-def paired_late(rows, k, base) -> dict:
+def paired_late(rows, k, base=None) -> dict:
     """Per policy other than the random baselines, over the last ``k`` runs seed by seed
-    against ``base`` (the same starts): the share reaching the goal minus ``base``'s and the
-    mean time to the goal (a miss counts the time limit) minus ``base``'s, each with its
-    mean over seeds, 95% bootstrap interval and number of seeds."""
+    against ``base`` (the same starts; None: each policy's own random, :func:`random_for`):
+    the share reaching the goal minus the base's and the mean time to the goal (a miss
+    counts the time limit) minus the base's, each with its mean over seeds, 95% bootstrap
+    interval and number of seeds."""
     last = {}
     for r in rows:
         last[r.policy] = max(last.get(r.policy, 0), r.run)
@@ -63,15 +64,17 @@ def paired_late(rows, k, base) -> dict:
             late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r)
     out = {}
     for policy, by_seed in sorted(late.items()):
-        if policy == base or random_for(policy, late) is None:
+        own = random_for(policy, late)
+        if policy == base or own is None:
             continue
-        seeds = sorted(set(by_seed) & set(late.get(base, ())))
+        against = base or own
+        seeds = sorted(set(by_seed) & set(late.get(against, ())))
         if not seeds:
             continue
-        p = {}
+        p = {} if base else {'against': against}
         for name, f in (('reached', lambda r: r.reached), ('time_s', lambda r: r.time_to_goal_s)):
             mean, ci = mean_ci95([np.mean([f(r) for r in by_seed[s]]) -
-                                  np.mean([f(r) for r in late[base][s]]) for s in seeds])
+                                  np.mean([f(r) for r in late[against][s]]) for s in seeds])
             p[name] = {'mean': mean, 'ci95': ci, 'seeds': len(seeds)}
         out[policy] = p
     return out
@@ -278,6 +281,9 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
     vs_random = against_random(rows, k)
     if vs_random:
         out['reached_last5_minus_random'] = vs_random
+    paired = paired_late(rows, k)
+    if paired:         # the share and the mean time, each against random seed by seed
+        out['last5_minus_random'] = paired
     if 'held_random' in out['policies']:    # the baseline the states cannot pace
         out['last5_minus_held_random'] = paired_late(rows, k, 'held_random')
     if study_name == 'ch4-study1' and 'smdp' in out['policies']:

@@ -125,7 +125,11 @@ def test_the_ch7_summary_pairs_the_learner_with_held_random_seed_by_seed():
     # each goal 5 s against a miss's 60 s: 55 s less a run the learner won and held did not
     assert held['smdp']['time_s']['mean'] == pytest.approx(-55.0 * (2 + 1 + 0) / 3 / 5)
     assert held['smdp']['time_s']['ci95'][1] <= 0.0
-    # random on the states is still the pairing of the share against random
+    # random on the states is still the pairing against random: the share, and the time
     assert out['reached_last5_minus_random']['smdp']['mean'] == pytest.approx(6 / 3 / 5)
+    paired = out['last5_minus_random']['smdp']
+    assert paired['against'] == 'random'
+    assert paired['reached']['mean'] == out['reached_last5_minus_random']['smdp']['mean']
+    assert paired['time_s']['mean'] == pytest.approx(-55.0 * 6 / 3 / 5)
     assert 'last5_minus_held_random' not in summarise(
         'ch7-posmdp', [r for r in rows if r.policy != 'held_random'], StudyConfig(runs=10))
