@@ -163,7 +163,10 @@ def diag(seed, out, vocabulary):
     fast_path.FastPath.decide = decide_
     posmdp.PosmdpGraph.state_for = state_for_
     posmdp.PosmdpGraph.end_run = end_run_
-    study = StudyConfig(start='marker_ahead', start_distance=(0.45, 0.75), time_limit=60.0)
+    # the study's arena (a StudyConfig's own default is single_object; the CLI gives
+    # ch7-posmdp natural)
+    study = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
+                        time_limit=60.0)
     rows = fast_path.run_fast_job(Job('ch7-posmdp', int(seed), 'smdp', study, out,
                                       learner=(('goal_evidence', 'override'),),
                                       vocabulary=vocabulary)).rows
