@@ -272,6 +272,7 @@ class _EpochAgent(ABC):
         self.epochs = 0 if store is None else store.num_epochs()
         self.goals_reached = 0
         self.episode = 0
+        self._t = None                    # the time of the frame being stepped (s)
         self.reset_episode()
 
     def reset_episode(self):

@@ -680,12 +680,8 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
         graph = PosmdpGraph(actions, estimator, evidence, threshold, levels)
 
     class PosmdpAgent(base):
-        def step(self, t, observation, beam):
-            self._t_now = t
-            return super().step(t, observation, beam)
-
-        def _sense(self, observation, beam):
-            return observation, int(bool(beam)), self.a_k, getattr(self, '_t_now', None)
+        def _sense(self, observation, beam):       # step() has set the frame's time _t
+            return observation, int(bool(beam)), self.a_k, self._t
 
         def reset_episode(self):
             super().reset_episode()

@@ -32,21 +32,7 @@ def against_random(rows, k) -> dict:
     random's, seed by seed (the same starts): the mean over seeds, its 95% bootstrap interval
     over seeds and the number of seeds. An interval holding 0 is a difference these seeds
     cannot tell from chance (docs/studies.md)."""
-    last, late = {}, {}
-    for r in rows:
-        last[r.policy] = max(last.get(r.policy, 0), r.run)
-    for r in rows:
-        if r.run > last[r.policy] - k:
-            late.setdefault(r.policy, {}).setdefault(r.seed, []).append(r.reached)
-    out = {}
-    for policy, by_seed in sorted(late.items()):
-        base = random_for(policy, late)
-        seeds = sorted(set(by_seed) & set(late.get(base, ())))
-        if not seeds:
-            continue
-        mean, ci = mean_ci95([np.mean(by_seed[s]) - np.mean(late[base][s]) for s in seeds])
-        out[policy] = {'mean': mean, 'ci95': ci, 'seeds': len(seeds)}
-    return out
+    return {policy: v['reached'] for policy, v in paired_late(rows, k).items()}
 
 
 def paired_late(rows, k, base=None) -> dict:
