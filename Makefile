@@ -99,13 +99,13 @@ experiments-appearance: $(VENV)/.installed results/vocabulary.npz
 	    --vocabulary results/vocabulary.npz --out results/ch7-eval-20
 
 # Ch.7 online from the close start (the marker 0.45-0.75 m ahead, 60 s runs): the POSMDP
-# learner and random on its states, and the control on the simulator's view label
-# (label_smdp, label_random; docs/studies.md, "Ch.7: the proposed online figure on held-out
-# seeds"); ~2 h on 2 cores.
+# learner, random on its states and held_random (random the states cannot pace), and the
+# control on the simulator's view label (label_smdp, label_random; docs/studies.md, "Ch.7:
+# the proposed online figure on held-out seeds", "Ch.7: goal evidence"); ~2 h 15 min on 2 cores.
 experiments-ch7-close: $(VENV)/.installed results/vocabulary.npz
 	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --start marker_ahead \
 	    --start-distance 0.45,0.75 --time-limit 60 \
-	    --policies smdp,random,label_smdp,label_random \
+	    --policies smdp,random,held_random,label_smdp,label_random \
 	    --vocabulary results/vocabulary.npz --out results/ch7-close
 
 clean:
