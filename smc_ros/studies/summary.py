@@ -27,14 +27,6 @@ def random_for(policy, policies):
     return own if '_' in policy and own in policies else 'random'
 
 
-def against_random(rows, k) -> dict:
-    """Per learning policy, its share of the last ``k`` runs reaching the goal minus
-    random's, seed by seed (the same starts): the mean over seeds, its 95% bootstrap interval
-    over seeds and the number of seeds. An interval holding 0 is a difference these seeds
-    cannot tell from chance (docs/studies.md)."""
-    return {policy: v['reached'] for policy, v in paired_late(rows, k).items()}
-
-
 def paired_late(rows, k, base=None) -> dict:
     """Per policy other than the random baselines, over the last ``k`` runs seed by seed
     against ``base`` (the same starts; None: each policy's own random, :func:`random_for`):
@@ -264,11 +256,13 @@ def summarise(study_name, rows, study: StudyConfig, components=()) -> dict:
         if by_bearing:     # which starts does the later half reach the goal from?
             p['by_start_bearing_later_half'] = by_bearing
         out['policies'][policy] = p
-    vs_random = against_random(rows, k)
-    if vs_random:
-        out['reached_last5_minus_random'] = vs_random
+    # the share and the mean time over the last k runs, each against random seed by seed;
+    # the share alone as well, under the name the criteria and earlier summaries read.
+    # An interval holding 0 is a difference these seeds cannot tell from chance
     paired = paired_late(rows, k)
-    if paired:         # the share and the mean time, each against random seed by seed
+    vs_random = {policy: v['reached'] for policy, v in paired.items()}
+    if paired:
+        out['reached_last5_minus_random'] = vs_random
         out['last5_minus_random'] = paired
     if 'held_random' in out['policies']:    # the baseline the states cannot pace
         out['last5_minus_held_random'] = paired_late(rows, k, 'held_random')
