@@ -135,6 +135,10 @@ class LearnerConfig:
                                      'boundary)', 0.0, 1.0)
     evidence_levels: int = spec(1, 'goal_evidence: shared states, one per level of '
                                 '[evidence_threshold, 1) split evenly', 1, 10)
+    evidence_bearing: int = spec(0, 'goal_evidence: with B > 0 each shared state is split '
+                                 'into B, by the image column (of B) of the near floor that '
+                                 'holds most of the positive reader weight: where the goal '
+                                 'is (smc_ros/models/goal_evidence.py)', 0, 15)
     evidence_teacher: str = spec('horizon', 'goal_evidence: horizon (a frame teaches the '
                                  'goal if the beam breaks within evidence_horizon) or '
                                  'approach (every frame of a forward sojourn that ended in '

@@ -39,6 +39,15 @@ MAP view state; every other frame keeps its view state, and the POSMDP estimator
 learns on every frame as before. The balanced reader's 0.5 is its decision boundary.
 With ``evidence_levels`` K > 1 there are K shared states, one per level of [threshold, 1)
 split evenly, so the planner can tell strong evidence from weak.
+
+**Where the evidence lies** (``evidence_bearing`` B > 0, our addition). A shared state
+says the goal is near, not where: "turn left" and "go" look alike to it (docs/studies.md,
+"Ch.7: what a perfect view partition is worth": the view label with the marker's bearing
+added reached the goal in 25 of 25 late runs, the label alone at random's rate). With B
+columns each shared state is split by :meth:`GoalEvidence.column`, the image column (of B
+equal ones) of the near floor that holds most of the frame's positive reader weight: the
+words the reader has learned to take for the goal, summed where they sit. It is the Ch.4
+colour state's image position, read from learned appearance instead of a colour.
 """
 
 from collections import deque
@@ -99,6 +108,20 @@ class GoalEvidence:
             return 0.0
         z = self.b + float(self.w[idx].sum())
         return float(1.0 / (1.0 + np.exp(-np.clip(z, -50.0, 50.0))))
+
+    def column(self, words, u, v, bins: int) -> int:
+        """Which of ``bins`` equal image columns (0 the left) holds most of the positive
+        reader weight of the frame's near-floor word instances (below ``lower``); the
+        middle one when none has any."""
+        words = np.asarray(words, np.int64)
+        u, v = np.asarray(u, float), np.asarray(v, float)
+        if not words.shape == u.shape == v.shape:
+            raise ValueError(f'words {words.shape}, columns u {u.shape} and rows v '
+                             f'{v.shape} differ in shape')
+        keep = (v > self.lower) & (words >= 0) & (words < self.n_words) & np.isfinite(u)
+        col = np.clip((u[keep] * bins).astype(np.int64), 0, bins - 1)
+        mass = np.bincount(col, np.maximum(self.w[words[keep]], 0.0), bins)
+        return int(np.argmax(mass)) if mass.max(initial=0.0) > 0 else bins // 2
 
     def observe(self, t: float, words, v, beam: bool, action=None) -> float:
         """Teach with the frame at ``t`` (s), seen under the primitive index ``action``

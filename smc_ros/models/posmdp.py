@@ -527,14 +527,20 @@ class PosmdpGraph(ExperienceGraph):
     ``goal_evidence: override``), a clear-beam frame whose goal evidence is at least
     ``threshold`` takes a planner state shared by every such frame instead of its MAP view
     state: one, or with ``levels`` > 1 one per level, [threshold, 1) split evenly (each
-    made the first time it is needed). ``view_ids[s]`` is the planner state of the
-    estimator's state s, ``evident`` {level: shared planner state} (level 0 the lowest)."""
+    made the first time it is needed). With ``bearing`` B > 0 each level is split again
+    into B, by the image column the evidence lies in (:meth:`GoalEvidence.column`).
+    ``view_ids[s]`` is the planner state of the estimator's state s, ``evident`` {key:
+    shared planner state}, the key the level (0 the lowest), or level x B + column."""
 
     def __init__(self, actions, estimator: PosmdpEstimator, evidence=None,
-                 threshold: float = 0.5, levels: int = 1):
+                 threshold: float = 0.5, levels: int = 1, bearing: int = 0):
         super().__init__(actions, 0.05)
         if levels < 1:
             raise ValueError(f'goal evidence needs at least one level, got {levels}')
+        if bearing < 0:
+            raise ValueError(f'goal evidence bearing needs 0 or more columns, got {bearing}')
+        self.bearing = int(bearing)
+        self.column = -1                   # the last shared frame's column (-1: none)
         self.estimator = estimator
         self.evidence = evidence
         self.thresholds = np.array([threshold + (1.0 - threshold) * k / levels
@@ -558,11 +564,16 @@ class PosmdpGraph(ExperienceGraph):
                 raise ValueError("goal evidence needs each frame's time")
             p = self.evidence.observe(t, words, v, h, action)
             level = int(np.searchsorted(self.thresholds, p, side='right')) - 1
+            self.column = -1
             if not h and level >= 0 and self.evidence.ready:
-                if level not in self.evident:
-                    self.evident[level] = self.add_state(PosmdpState(0))
+                key = level
+                if self.bearing:
+                    self.column = self.evidence.column(words, u, v, self.bearing)
+                    key = level * self.bearing + self.column
+                if key not in self.evident:
+                    self.evident[key] = self.add_state(PosmdpState(0))
                     created = True
-                s = self.evident[level]
+                s = self.evident[key]
         return s, created
 
     def end_run(self):
@@ -599,7 +610,7 @@ class PosmdpGraph(ExperienceGraph):
 
     @classmethod
     def from_store(cls, actions, estimator, graph, store, evidence=None, threshold=0.5,
-                   levels=1):
+                   levels=1, bearing=0):
         """The graph and estimator a model file held: ``graph`` its states and links (an
         ExperienceGraph from ModelStore.open), the estimator's rows (and the goal
         evidence's, with ``evidence``) from ``store``."""
@@ -612,16 +623,18 @@ class PosmdpGraph(ExperienceGraph):
             raise ValueError('the model file was learned with learner.goal_evidence '
                              f'override (its shared states are planner states '
                              f'{sorted(evident.values())}); open it with the same setting')
-        if any(not 0 <= k < levels for k in evident) or \
+        keys = levels * max(1, bearing)
+        if any(not 0 <= k < keys for k in evident) or \
                 any(not 0 <= s < graph.num_states for s in evident.values()):
             raise ValueError(f'the goal-evidence states {evident} are not levels of '
-                             f'{levels} and planner states of {graph.num_states}')
+                             f'{levels} (x {bearing} columns) and planner states of '
+                             f'{graph.num_states}')
         if graph.num_states - len(evident) != estimator.num_states:
             raise ValueError(f'the model file holds {graph.num_states} planner states and '
                              f'{estimator.num_states} POSMDP states')
         if evidence is not None:
             evidence.restore(store.read_table('posmdp_evidence', 'k'))
-        g = cls(actions, estimator, evidence, threshold, levels)
+        g = cls(actions, estimator, evidence, threshold, levels, bearing)
         shared = {s: k for k, s in evident.items()}
         for s, p in enumerate(graph.prototypes):
             if s in shared:
@@ -657,6 +670,7 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
     estimator = PosmdpEstimator(tree, pcfg, training_bows, len(primitives))
     threshold = getattr(config, 'evidence_threshold', 0.5)
     levels = getattr(config, 'evidence_levels', 1)
+    bearing = getattr(config, 'evidence_bearing', 0)
     if store is not None:
         from .appearance_states import bind_vocabulary
         bind_vocabulary(store, words, 'posmdp')
@@ -667,17 +681,19 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
                        f'lower={evidence.lower!r} horizon={evidence.horizon!r} '
                        f'threshold={float(threshold)!r} levels={int(levels)}'
                        + ('' if evidence.teacher == 'horizon' else
-                          f' teacher={evidence.teacher}'),
+                          f' teacher={evidence.teacher}')
+                       + (f' bearing={int(bearing)}' if bearing else ''),
                        'goal evidence (learner.evidence_lower, evidence_horizon, '
-                       'evidence_threshold, evidence_levels, evidence_teacher)')
+                       'evidence_threshold, evidence_levels, evidence_teacher, '
+                       'evidence_bearing)')
         try:
             graph = PosmdpGraph.from_store(actions, estimator,
                                            graph or ExperienceGraph(actions), store,
-                                           evidence, threshold, levels)
+                                           evidence, threshold, levels, bearing)
         except ValueError as exc:
             raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
-        graph = PosmdpGraph(actions, estimator, evidence, threshold, levels)
+        graph = PosmdpGraph(actions, estimator, evidence, threshold, levels, bearing)
 
     class PosmdpAgent(base):
         def _sense(self, observation, beam):       # step() has set the frame's time _t

@@ -232,6 +232,8 @@ class LearnerNode(Node):
             ev = getattr(getattr(a, 'graph', None), 'evidence', None)
             if ev is not None:                          # posmdp goal_evidence: the reader
                 fields.update(goal_evidence=f'{ev.p:.3f}', evidence_fits=ev.fits)
+                if a.graph.bearing:                     # evidence_bearing: its column
+                    fields.update(evidence_column=a.graph.column)
             fields.update(state=s if s is not None else '-', states=n_states,
                           links=n_links, epochs=a.epochs,
                           value=f'{value:.4f}' if value is not None else '-',
