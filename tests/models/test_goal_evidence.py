@@ -133,18 +133,102 @@ def test_the_posmdp_learner_acts_on_the_shared_goal_evidence_state(tree, choice)
     assert agent.current_state in graph.view_ids
 
 
-@pytest.mark.parametrize('levels', [1, 4])
-def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree, levels):  # noqa: F811
+def goal_at(rng, col, behind, bins=3):
+    """A frame of the goal's floor words (object 0) in image column ``col`` of ``bins``,
+    a wall's (object ``behind``) above them."""
+    goal, wall = sample(rng, 0), sample(rng, behind)
+    u = np.r_[np.clip((col + 0.5) / bins + rng.normal(0.0, 0.04, len(goal)), 0.0, 0.999),
+              where(rng, wall)[0]]
+    w = np.r_[goal, wall]
+    v = np.r_[np.full(len(goal), FLOOR), np.full(len(wall), WALL)]
+    return AppearanceObservation(0.0, w.astype(np.int32), u, v, np.full(len(w), 0.05))
+
+
+def test_the_evidence_column_is_where_the_goal_words_lie():
+    """GoalEvidence.column: the column of the near floor holding the reader's positive
+    weight, wherever the wall behind; the middle one before anything is learned; words
+    above the row do not count; bad input refused."""
+    rng = np.random.default_rng(4)
+    ev = GoalEvidence(120)
+    o = goal_at(rng, 0, 1)
+    assert ev.column(o.words, o.u, o.v, 3) == 1                  # nothing learned yet
+    teach(ev, rng)
+    for bins in (3, 5):
+        for col in range(bins):
+            for behind in (1, 2, 3):
+                o = goal_at(rng, col, behind, bins)
+                assert ev.column(o.words, o.u, o.v, bins) == col
+    o = goal_at(rng, 0, 1)
+    assert ev.column(o.words, o.u, np.full(len(o.v), WALL), 3) == 1   # all above the row
+    with pytest.raises(ValueError, match='shape'):
+        ev.column([1, 2], [0.5], [0.9, 0.9], 3)
+
+
+def test_with_bearing_the_learner_turns_to_the_goal_then_goes(tree):  # noqa: F811
+    """The goal's floor words in the left, middle or right third of the image, a wall
+    of any object behind: forward breaks the beam only from the middle; turning left moves
+    the goal one third to the right, turning right one to the left, out of view beyond
+    the edge; forward from the side drives past it. With ``evidence_bearing`` 3 the three
+    columns are three shared states, and the learner learns to turn toward the goal and
+    then go, which one shared state could not tell apart."""
+    rng = np.random.default_rng(11)
+    cfg = LearnerConfig(policy='smdp', epsilon=0.3, seed=2, q_untried=0.0,
+                        goal_evidence='override', evidence_bearing=3)
+    evidence = GoalEvidence(120)
+    t = teach(evidence, rng)
+    agent = posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, evidence=evidence)
+    turn = {'rotate_left': 1, 'rotate_right': -1, 'backward': 0}
+
+    def away(t):                                   # the goal out of view for 3 s
+        for _ in range(3):
+            w = sample(rng, 4)
+            agent.step(t, AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                                np.full(len(w), 0.05)), False)
+            t += 1.0
+        return t
+
+    def episode(t, col):
+        agent.reset_episode()
+        behind = int(rng.integers(1, 4))
+        for _ in range(6):
+            a = agent.step(t, goal_at(rng, col, behind), False).name
+            t += 1.0
+            if a == 'forward':
+                if col == 1:
+                    agent.step(t, goal_at(rng, 1, behind), True)
+                    return t + 5.0
+                return away(t) + 5.0
+            col += turn[a]
+            if not 0 <= col <= 2:
+                return away(t) + 5.0
+        return t + 5.0
+    for k in range(90):
+        t = episode(t, k % 3)
+    assert sorted(agent.graph.evident) == [0, 1, 2]
+    agent.cfg = replace(cfg, epsilon=0.0)
+    chosen = {}
+    for col in (0, 1, 2):
+        agent.reset_episode()
+        chosen[col] = agent.step(t, goal_at(rng, col, 1 + col), False).name
+        assert agent.current_state == agent.graph.evident[col]
+        t += 10.0
+    assert chosen == {0: 'rotate_left', 1: 'forward', 2: 'rotate_right'}
+
+
+@pytest.mark.parametrize('levels, bearing', [(1, 0), (4, 0), (1, 3)])
+def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree, levels,  # noqa: F811
+                                                        bearing):
     """Stopped after the shared state was made and acted on, the learner opened on its
     file has the same examples, the same shared states and the same choice there; a file
-    with a shared state opened without goal evidence, or with another near-floor row or
-    number of levels, is refused and left as it was."""
+    with a shared state opened without goal evidence, or with another near-floor row,
+    number of levels or of columns, is refused and left as it was."""
     rng = np.random.default_rng(8)
     vocab = SimpleNamespace(tree=tree, training_bows=None,
                             words=rng.integers(0, 256, (120, 32), dtype=np.uint8))
     cfg = LearnerConfig(model='posmdp', policy='smdp', seed=3, epsilon=0.0, q_untried=0.0,
                         goal_evidence='override', evidence_levels=levels,
-                        evidence_threshold=0.5 if levels == 1 else 0.2)
+                        evidence_threshold=0.5 if levels == 1 else 0.2,
+                        evidence_bearing=bearing)
     path = str(tmp_path / 'posmdp.sqlite')
     agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
                                 vocabulary=vocab)
@@ -186,7 +270,8 @@ def test_the_goal_evidence_goes_on_from_the_model_file(tmp_path, tree, levels): 
     with pytest.raises(ModelFileError, match='goal_evidence override'):
         open_learner(default_primitives(), replace(cfg, goal_evidence='off'), Goal('beam'),
                      path, vocabulary=vocab)
-    for other in (dict(evidence_lower=0.3), dict(evidence_levels=levels + 1)):
+    for other in (dict(evidence_lower=0.3), dict(evidence_levels=levels + 1),
+                  dict(evidence_bearing=bearing + 2)):
         with pytest.raises(ModelFileError, match='goal evidence'):
             open_learner(default_primitives(), replace(cfg, **other), Goal('beam'),
                          path, vocabulary=vocab)
