@@ -540,7 +540,7 @@ class PosmdpGraph(ExperienceGraph):
         if bearing < 0:
             raise ValueError(f'goal evidence bearing needs 0 or more columns, got {bearing}')
         self.bearing = int(bearing)
-        self.column = -1                   # the last shared frame's column (-1: none)
+        self.column = -1                   # the last frame's column (-1: a view state)
         self.estimator = estimator
         self.evidence = evidence
         self.thresholds = np.array([threshold + (1.0 - threshold) * k / levels
