@@ -627,6 +627,9 @@ def _goal_evidence(frames, t_update):
                               for i, o in enumerate(frames)], 3) / len(frames)
     row('goal evidence: read a frame (near-floor words, teacher)', t_read * 1e3, 'ms',
         'posmdp update', t_read / t_update)
+    t_col = best_of(lambda: [ev.column(o.words, o.u, o.v, 5) for o in frames], 3) / len(frames)
+    row('goal evidence: the column its evidence lies in (evidence_bearing 5)', t_col * 1e3,
+        'ms', 'reading the frame', t_col / t_read)
     t_fit = best_of(ev.fit, 3)
     steps, ev.iters = ev.iters, 10                   # the ratio: 10 steps of each
     t_ten = best_of(ev.fit, 3)
