@@ -1,7 +1,8 @@
 """Scratch, not part of the package (docs/studies.md, "Ch.7: where the goal evidence
 lies"). Run from the repository root:
 
-    python docs/results/ch7-evidence-bearing-220/scratch/bearing.py SEED OUT VOCABULARY
+    python docs/results/ch7-evidence-bearing-220/scratch/bearing.py SEED OUT VOCABULARY \
+        [NAME=VALUE ...]
 
 One ``ch7-posmdp`` learner job (policy ``smdp``) with the held-out test's settings
 (``goal_evidence: override``, ``evidence_teacher: approach``, ``evidence_bearing`` 5,
@@ -10,7 +11,7 @@ clear-beam frames: how many took a goal-evidence state, how many of those show t
 (simulator truth, for scoring only), the runs' first frames taken, and per column the
 frames, the share showing the marker and the marker's mean bearing (degrees, positive to
 the left) there. At the end the planner's Q at each goal-evidence state. One JSON line
-each.
+each. ``NAME=VALUE`` arguments change learner parameters (``evidence_threshold=0.5``).
 """
 
 import collections
@@ -29,7 +30,7 @@ from smc_ros.studies.protocol import Job, StudyConfig  # noqa: E402
 ACTIONS = ('forward', 'backward', 'rotate_left', 'rotate_right')
 
 
-def main(seed, out, vocabulary):
+def main(seed, out, vocabulary, *sets):
     runs, now = [[]], {}
     decide = fast_path.FastPath.decide
     state_for, end_run = posmdp.PosmdpGraph.state_for, posmdp.PosmdpGraph.end_run
@@ -63,8 +64,12 @@ def main(seed, out, vocabulary):
     agent_mod.SMDPAgent._choose = choose_
     study = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
                         time_limit=60.0)
-    learner = tuple(sorted({'goal_evidence': 'override', 'evidence_teacher': 'approach',
-                            'evidence_bearing': 5, 'evidence_threshold': 0.2}.items()))
+    learner = {'goal_evidence': 'override', 'evidence_teacher': 'approach',
+               'evidence_bearing': 5, 'evidence_threshold': 0.2}
+    for item in sets:
+        name, value = item.split('=', 1)
+        learner[name] = type(learner.get(name, ''))(value) if name in learner else value
+    learner = tuple(sorted(learner.items()))
     job = fast_path.run_fast_job(Job('ch7-posmdp', int(seed), 'smdp', study, out,
                                      learner=learner, vocabulary=vocabulary))
     done = [r for r in runs if r]
