@@ -43,7 +43,7 @@ split evenly, so the planner can tell strong evidence from weak.
 **Where the evidence lies** (``evidence_bearing`` B > 0, our addition). A shared state
 says the goal is near, not where: "turn left" and "go" look alike to it (docs/studies.md,
 "Ch.7: what a perfect view partition is worth": the view label with the marker's bearing
-added reached the goal in 25 of 25 late runs, the label alone at random's rate). With B
+added reached the goal in 25 of 25 late runs, the label alone in 8 of 25). With B
 columns each shared state is split by :meth:`GoalEvidence.column`, the image column (of B
 equal ones) of the near floor that holds most of the frame's positive reader weight: the
 words the reader has learned to take for the goal, summed where they sit. It is the Ch.4
