@@ -28,6 +28,17 @@ from smc_ros.studies import fast_path  # noqa: E402
 from smc_ros.studies.protocol import Job, StudyConfig  # noqa: E402
 
 ACTIONS = ('forward', 'backward', 'rotate_left', 'rotate_right')
+STUDY = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
+                    time_limit=60.0)
+
+
+def job_learner(**changes) -> tuple:
+    """The held-out test's learner settings with ``changes``, as a Job's ``learner``
+    (this folder's other scripts run the same job)."""
+    learner = {'goal_evidence': 'override', 'evidence_teacher': 'approach',
+               'evidence_bearing': 5, 'evidence_threshold': 0.2}
+    learner.update(changes)
+    return tuple(sorted(learner.items()))
 
 
 def main(seed, out, vocabulary, *sets):
@@ -62,16 +73,13 @@ def main(seed, out, vocabulary, *sets):
     posmdp.PosmdpGraph.state_for = state_for_
     posmdp.PosmdpGraph.end_run = end_run_
     agent_mod.SMDPAgent._choose = choose_
-    study = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
-                        time_limit=60.0)
-    learner = {'goal_evidence': 'override', 'evidence_teacher': 'approach',
-               'evidence_bearing': 5, 'evidence_threshold': 0.2}
+    base, changes = dict(job_learner()), {}
     for item in sets:
         name, value = item.split('=', 1)
-        learner[name] = type(learner.get(name, ''))(value) if name in learner else value
-    learner = tuple(sorted(learner.items()))
-    job = fast_path.run_fast_job(Job('ch7-posmdp', int(seed), 'smdp', study, out,
-                                     learner=learner, vocabulary=vocabulary))
+        changes[name] = type(base[name])(value) if name in base else value
+    job = fast_path.run_fast_job(Job('ch7-posmdp', int(seed), 'smdp', STUDY, out,
+                                     learner=job_learner(**changes),
+                                     vocabulary=vocabulary))
     done = [r for r in runs if r]
     late = [f for run in done[15:20] for f in run]
     firsts = [run[0] for run in done[15:20] if run]

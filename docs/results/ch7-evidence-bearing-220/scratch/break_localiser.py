@@ -26,9 +26,11 @@ import sys
 import numpy as np
 
 sys.path.insert(0, '.')
+from bearing import STUDY, job_learner  # noqa: E402  (this folder's)
+
 from smc_ros.models import goal_evidence  # noqa: E402
 from smc_ros.studies import fast_path  # noqa: E402
-from smc_ros.studies.protocol import Job, StudyConfig  # noqa: E402
+from smc_ros.studies.protocol import Job  # noqa: E402
 
 HALF_FOV, NEAR, MIDDLE = math.radians(30.0), 1.5, 0.1
 Reader = goal_evidence.GoalEvidence
@@ -112,15 +114,11 @@ def main(seeds, out, vocabulary, threshold):
     posmdp.PosmdpGraph.state_for = state_for_
     posmdp.PosmdpGraph.end_run = end_run_
     goal_evidence.GoalEvidence = BreakLocaliser
-    study = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
-                        time_limit=60.0)
-    learner = tuple(sorted({'goal_evidence': 'override', 'evidence_teacher': 'approach',
-                            'evidence_bearing': 5,
-                            'evidence_threshold': float(threshold)}.items()))
+    learner = job_learner(evidence_threshold=float(threshold))
     for seed in map(int, seeds.split(',')):
         tally.clear()
         now['run'] = 0
-        rows = fast_path.run_fast_job(Job('ch7-posmdp', seed, 'smdp', study, out,
+        rows = fast_path.run_fast_job(Job('ch7-posmdp', seed, 'smdp', STUDY, out,
                                           learner=learner, vocabulary=vocabulary)).rows
         last = max((r for r, _, _ in tally), default=0)
         late = [(a, b) for r, a, b in tally if r > last - 5]

@@ -21,9 +21,11 @@ import sys
 import numpy as np
 
 sys.path.insert(0, '.')
+from bearing import STUDY, job_learner  # noqa: E402  (this folder's)
+
 from smc_ros.models import goal_evidence  # noqa: E402
 from smc_ros.studies import fast_path  # noqa: E402
-from smc_ros.studies.protocol import Job, StudyConfig  # noqa: E402
+from smc_ros.studies.protocol import Job  # noqa: E402
 
 HALF_FOV = math.radians(30.0)
 
@@ -45,13 +47,9 @@ def main(seeds, out, vocabulary, threshold):
 
     fast_path.FastPath.decide = decide_
     goal_evidence.GoalEvidence.column = column_
-    study = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
-                        time_limit=60.0)
-    learner = tuple(sorted({'goal_evidence': 'override', 'evidence_teacher': 'approach',
-                            'evidence_bearing': 5,
-                            'evidence_threshold': float(threshold)}.items()))
+    learner = job_learner(evidence_threshold=float(threshold))
     for seed in map(int, seeds.split(',')):
-        rows = fast_path.run_fast_job(Job('ch7-posmdp', seed, 'smdp', study, out,
+        rows = fast_path.run_fast_job(Job('ch7-posmdp', seed, 'smdp', STUDY, out,
                                           learner=learner, vocabulary=vocabulary)).rows
         print(json.dumps({'seed': seed, 'threshold': float(threshold),
                           'blocks': [sum(int(r.reached) for r in rows[k:k + 5])
