@@ -24,6 +24,12 @@ label       uint32  hue class (0 .. hue_bins-1, class 0 centred on red)
 Appearance features go the same way on ``smc/words``: one point per feature with fields
 ``u``, ``v`` (normalised position), ``size`` (keypoint diameter / image width), all
 float32, and ``word`` (uint32, the vocabulary word).
+
+Beside them, on ``smc/floor_colours`` with the words' header, the near floor's colours
+(:mod:`smc_ros.perception.floor_colour`): one point per non-empty cell, with ``column``
+(uint32, 0 the left of ``COLUMNS``), ``colour`` (uint32, the colour class, r x 16 + g x 4
++ b with each channel in four steps) and ``share`` (float32, the share of the near floor's
+pixels in that cell; a frame's shares sum to 1).
 """
 
 import array
@@ -31,6 +37,7 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
+from smc_ros.perception.floor_colour import CLASSES, COLUMNS
 from smc_ros.perception.observation import (
     AppearanceObservation,
     ColourComponent,
@@ -43,6 +50,7 @@ FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np
           ('bbox_h', np.float32), ('label', np.uint32))
 WORD_FIELDS = (('u', np.float32), ('v', np.float32), ('size', np.float32),
                ('word', np.uint32))
+COLOUR_FIELDS = (('column', np.uint32), ('colour', np.uint32), ('share', np.float32))
 _ROS_TYPE = {np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.uint32): PointField.UINT32}
 _NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOAT64: '<f8',
             PointField.INT32: '<i4', PointField.UINT8: 'u1', PointField.INT8: 'i1',
@@ -52,7 +60,7 @@ _NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOA
 # what each field can hold (inclusive bounds): a value outside is a broken publisher
 BOUNDS = {'u': (0.0, 1.0), 'v': (0.0, 1.0), 'area': (0.0, 1.0), 'hue': (0.0, 360.0),
           'saturation': (0.0, 1.0), 'value': (0.0, 1.0), 'bbox_w': (0.0, 1.0),
-          'bbox_h': (0.0, 1.0), 'size': (0.0, 100.0)}
+          'bbox_h': (0.0, 1.0), 'size': (0.0, 100.0), 'share': (0.0, 1.0)}
 
 
 def _dtype(spec):
@@ -152,3 +160,31 @@ def cloud_to_appearance(msg: PointCloud2) -> AppearanceObservation:
     stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
     return AppearanceObservation(stamp, rec['word'].astype(np.int32), rec['u'].astype(np.float32),
                                  rec['v'].astype(np.float32), rec['size'].astype(np.float32))
+
+
+def colours_to_cloud(colours, header) -> PointCloud2:
+    """The floor colours (``COLUMNS`` x ``CLASSES`` shares) on ``smc/floor_colours``: one
+    point per non-empty cell."""
+    colours = np.asarray(colours)
+    if colours.shape != (COLUMNS, CLASSES):
+        raise ValueError(f'floor colours must be {COLUMNS} x {CLASSES}, got {colours.shape}')
+    col, cls = np.nonzero(colours)
+    rec = np.zeros(len(col), dtype=_dtype(COLOUR_FIELDS))
+    rec['column'], rec['colour'], rec['share'] = col, cls, colours[col, cls]
+    return records_to_cloud(rec, header)
+
+
+def cloud_to_colours(msg: PointCloud2) -> tuple:
+    """(stamp, ``COLUMNS`` x ``CLASSES`` float32 shares) of a cloud written by
+    :func:`colours_to_cloud`; a cell outside the grid or named twice is refused."""
+    rec = cloud_to_records(msg, COLOUR_FIELDS)
+    col, cls = rec['column'].astype(np.int64), rec['colour'].astype(np.int64)
+    if len(rec) and (col.max() >= COLUMNS or cls.max() >= CLASSES):
+        raise ValueError(f'floor colour cell outside the {COLUMNS} x {CLASSES} grid')
+    cells = col * CLASSES + cls
+    if len(np.unique(cells)) != len(cells):
+        raise ValueError('floor colour cell given twice')
+    out = np.zeros(COLUMNS * CLASSES, np.float32)
+    out[cells] = rec['share']
+    stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+    return stamp, out.reshape(COLUMNS, CLASSES)

@@ -139,6 +139,14 @@ class LearnerConfig:
                                  'into B, by the image column (of B) of the near floor that '
                                  'holds most of the positive reader weight: where the goal '
                                  'is (smc_ros/models/goal_evidence.py)', 0, 15)
+    evidence_localiser: str = spec('reader', 'evidence_bearing: the column from the '
+                                   "reader's word weight (reader) or from the colours the "
+                                   "beam teaches (colour: the near floor's colours on "
+                                   'smc/floor_colours; smc_ros/models/goal_evidence.py)',
+                                   choices=('reader', 'colour'))
+    evidence_colour_horizon: float = spec(1.5, 'evidence_localiser colour: the colours '
+                                          'ahead in this many seconds before a break are '
+                                          "the goal's", 0.1, 60.0)
     evidence_teacher: str = spec('horizon', 'goal_evidence: horizon (a frame teaches the '
                                  'goal if the beam breaks within evidence_horizon) or '
                                  'approach (every frame of a forward sojourn that ended in '

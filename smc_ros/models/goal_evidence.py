@@ -48,11 +48,29 @@ columns each shared state is split by :meth:`GoalEvidence.column`, the image col
 equal ones) of the near floor that holds most of the frame's positive reader weight: the
 words the reader has learned to take for the goal, summed where they sit. It is the Ch.4
 colour state's image position, read from learned appearance instead of a colour.
+
+**Where the goal's colours lie** (``evidence_localiser: colour``, our addition). The
+reader's weight does not place the goal: its positive words are the scenery's as much as
+the marker's, and the column it gives is right in about a third of the late marker frames
+(chance a fifth), where the marker's true column made the same learner reach the goal in
+35 of 50 late runs against 10 (docs/studies.md, "Ch.7: where the goal evidence lies").
+:class:`ColourLocaliser` places it by colour instead, learned from the same beam: at each
+break the near-floor colours (:mod:`smc_ros.perception.floor_colour`) of the image's
+middle third over the last ``horizon`` seconds (the goal between the paddles, ahead) are
+added to the goal's colour counts, and every clear-beam frame's whole near floor to the
+counts of what is seen. A class's weight is its lift, log P(class | goal) / P(class |
+seen), clipped at 0, with P(class | goal) shrunk toward P(class | seen) by one frame's
+worth of pixels so that a class seen at no break weighs nothing; a frame's column is the
+one (of B) holding most weighted pixels. It is histogram back-projection (Swain and
+Ballard's colour indexing) with the beam as the teacher; which colours are the goal's is
+learned, none is given.
 """
 
 from collections import deque
 
 import numpy as np
+
+from ..perception.floor_colour import CLASSES
 
 TEACHERS = ('horizon', 'approach')
 
@@ -224,6 +242,103 @@ class GoalEvidence:
         self.w, self.b = w, b
         self.fits += 1
         return True
+
+
+class ColourLocaliser:
+    """Where in the image the goal is, from the colours the beam teaches (module doc).
+    :meth:`observe` each frame, :meth:`end_run` at a reset; :meth:`column` reads one."""
+
+    def __init__(self, horizon: float = 1.5, prior: float = 1.0):
+        if not horizon > 0:
+            raise ValueError(f'colour localiser horizon must be positive, got {horizon}')
+        if not prior > 0:
+            raise ValueError(f'colour localiser prior must be positive, got {prior}')
+        self.horizon, self.prior = float(horizon), float(prior)
+        self.goal = np.zeros(CLASSES)      # pixel shares seen ahead before breaks
+        self.seen = np.zeros(CLASSES)      # pixel shares of every clear-beam frame
+        self._recent = deque()             # (t, the middle third's shares)
+        self._beam = False
+        self._changed = False
+        self.breaks = 0
+
+    @property
+    def ready(self) -> bool:
+        """True once a break has taught some goal colours."""
+        return self.goal.sum() > 0
+
+    @staticmethod
+    def _checked(colours) -> np.ndarray:
+        c = np.asarray(colours, np.float64)
+        if c.ndim != 2 or c.shape[1] != CLASSES or c.shape[0] < 1:
+            raise ValueError(f'floor colours must be columns x {CLASSES}, got {c.shape}')
+        if not np.isfinite(c).all() or (c < 0).any():
+            raise ValueError('floor colours must be finite shares, not negative')
+        return c
+
+    def observe(self, t: float, colours, beam: bool):
+        """Teach with the frame at ``t`` (s): its floor colours (None: the frame had none,
+        nothing is learned from it) and the beam."""
+        if beam:
+            if not self._beam and self._recent:
+                for _, shares in self._recent:
+                    self.goal += shares
+                self.breaks += 1
+                self._changed = True
+            self._recent.clear()
+            self._beam = True
+            return
+        self._beam = False
+        if colours is None:
+            return
+        c = self._checked(colours)
+        g = c.shape[0]
+        self.seen += c.sum(0)
+        self._changed = True
+        self._recent.append((float(t), c[g // 3: g - g // 3].sum(0)))
+        while self._recent and self._recent[0][0] < t - self.horizon:
+            self._recent.popleft()
+
+    def weights(self) -> np.ndarray:
+        """Each colour class's weight: its lift for the goal, clipped at 0 (module doc)."""
+        seen = (self.seen + 1e-9) / (self.seen.sum() + 1e-9 * CLASSES)
+        goal = (self.goal + self.prior * seen) / (self.goal.sum() + self.prior)
+        return np.maximum(np.log(goal / seen), 0.0)
+
+    def column(self, colours, bins: int) -> int:
+        """Which of ``bins`` equal image columns (0 the left) holds most weighted pixels;
+        the middle one when none has any."""
+        c = self._checked(colours)
+        if bins < 1:
+            raise ValueError(f'columns must be at least 1, got {bins}')
+        g = c.shape[0]
+        centre_bin = ((2 * np.arange(g) + 1) * bins) // (2 * g)     # where each centre lies
+        mass = np.bincount(centre_bin, c @ self.weights(), bins)
+        return int(np.argmax(mass)) if mass.max(initial=0.0) > 0 else bins // 2
+
+    def end_run(self):
+        """The robot was moved: the frames ahead of a break not yet seen are dropped."""
+        self._recent.clear()
+        self._beam = False
+
+    def store_rows(self) -> list:
+        """The counts, as rows of the model file's ``posmdp_colours`` table (colour class,
+        goal, seen), when they changed since :meth:`stored`."""
+        if not self._changed:
+            return []
+        return [(k, float(self.goal[k]), float(self.seen[k])) for k in range(CLASSES)]
+
+    def stored(self):
+        self._changed = False
+
+    def restore(self, rows):
+        """The counts of a model file (rows of ``posmdp_colours``)."""
+        for k, goal, seen in rows:
+            if not 0 <= k < CLASSES:
+                raise ValueError(f'colour localiser row {k} is not a colour class (0 to '
+                                 f'{CLASSES - 1})')
+            if not (np.isfinite(goal) and np.isfinite(seen) and goal >= 0 and seen >= 0):
+                raise ValueError(f'colour localiser row {k} holds counts {goal}, {seen}')
+            self.goal[k], self.seen[k] = goal, seen
 
 
 def fit_dense(examples, n_words, w, b, steps, lr=0.5, l2=1e-2):

@@ -79,13 +79,16 @@ MODEL_TABLES = {
 # tables a model adds to its file when it is opened, made if missing (so files written before
 # them open as they were): the POSMDP's goal evidence (smc_ros/models/goal_evidence.py),
 # its examples (k in order of labelling; y 1 when the beam followed; the near-floor words as
-# int32 bytes) and the planner states shared by the frames it rates (a row per level made)
+# int32 bytes), the planner states shared by the frames it rates (a row per level made) and
+# the colour localiser's counts (a row per colour class: goal and seen pixel shares)
 ADDED_TABLES = {
     'posmdp': {
         'posmdp_evidence': 'CREATE TABLE IF NOT EXISTS posmdp_evidence(k INTEGER PRIMARY '
                            'KEY, y INTEGER NOT NULL, words BLOB NOT NULL)',
         'posmdp_evident': 'CREATE TABLE IF NOT EXISTS posmdp_evident(level INTEGER '
                           'PRIMARY KEY, state INTEGER NOT NULL UNIQUE)',
+        'posmdp_colours': 'CREATE TABLE IF NOT EXISTS posmdp_colours(colour INTEGER '
+                          'PRIMARY KEY, goal REAL NOT NULL, seen REAL NOT NULL)',
     },
 }
 SINGLE_GRAPH = ('single', 'appearance', 'posmdp')   # one graph, component ''

@@ -533,7 +533,7 @@ class PosmdpGraph(ExperienceGraph):
     shared planner state}, the key the level (0 the lowest), or level x B + column."""
 
     def __init__(self, actions, estimator: PosmdpEstimator, evidence=None,
-                 threshold: float = 0.5, levels: int = 1, bearing: int = 0):
+                 threshold: float = 0.5, levels: int = 1, bearing: int = 0, localiser=None):
         super().__init__(actions, 0.05)
         if levels < 1:
             raise ValueError(f'goal evidence needs at least one level, got {levels}')
@@ -543,6 +543,8 @@ class PosmdpGraph(ExperienceGraph):
         self.column = -1                   # the last frame's column (-1: a view state)
         self.estimator = estimator
         self.evidence = evidence
+        # evidence_localiser colour: the column from the colours the beam teaches
+        self.localiser = localiser if evidence is not None and self.bearing else None
         self.thresholds = np.array([threshold + (1.0 - threshold) * k / levels
                                     for k in range(levels)])
         self.view_ids = []
@@ -563,11 +565,17 @@ class PosmdpGraph(ExperienceGraph):
             if t is None:
                 raise ValueError("goal evidence needs each frame's time")
             p = self.evidence.observe(t, words, v, h, action)
+            colours = getattr(observation, 'colours', None)
+            if self.localiser is not None:
+                self.localiser.observe(t, colours, h)
             level = int(np.searchsorted(self.thresholds, p, side='right')) - 1
             self.column = -1
             if not h and level >= 0 and self.evidence.ready:
                 key = level
-                if self.bearing:
+                if self.bearing and self.localiser is not None and \
+                        self.localiser.ready and colours is not None:
+                    self.column = self.localiser.column(colours, self.bearing)
+                elif self.bearing:
                     self.column = self.evidence.column(words, u, v, self.bearing)
                     key = level * self.bearing + self.column
                 if key not in self.evident:
@@ -582,6 +590,8 @@ class PosmdpGraph(ExperienceGraph):
         self.estimator.reset()
         if self.evidence is not None:
             self.evidence.end_run()
+        if self.localiser is not None:
+            self.localiser.end_run()
 
     def add_state(self, proto) -> int:
         s = len(self.prototypes)
@@ -600,6 +610,8 @@ class PosmdpGraph(ExperienceGraph):
             rows['posmdp_evidence'] = self.evidence.store_rows()
             rows['posmdp_evident'] = [(k, s) for k, s in sorted(self.evident.items())
                                       if k not in self._evident_stored]
+        if self.localiser is not None:
+            rows['posmdp_colours'] = self.localiser.store_rows()
         return rows
 
     def stored(self):
@@ -607,10 +619,12 @@ class PosmdpGraph(ExperienceGraph):
         if self.evidence is not None:
             self.evidence.stored()
             self._evident_stored = set(self.evident)
+        if self.localiser is not None:
+            self.localiser.stored()
 
     @classmethod
     def from_store(cls, actions, estimator, graph, store, evidence=None, threshold=0.5,
-                   levels=1, bearing=0):
+                   levels=1, bearing=0, localiser=None):
         """The graph and estimator a model file held: ``graph`` its states and links (an
         ExperienceGraph from ModelStore.open), the estimator's rows (and the goal
         evidence's, with ``evidence``) from ``store``."""
@@ -634,7 +648,9 @@ class PosmdpGraph(ExperienceGraph):
                              f'{estimator.num_states} POSMDP states')
         if evidence is not None:
             evidence.restore(store.read_table('posmdp_evidence', 'k'))
-        g = cls(actions, estimator, evidence, threshold, levels, bearing)
+        g = cls(actions, estimator, evidence, threshold, levels, bearing, localiser)
+        if g.localiser is not None:
+            g.localiser.restore(store.read_table('posmdp_colours', 'colour'))
         shared = {s: k for k, s in evident.items()}
         for s, p in enumerate(graph.prototypes):
             if s in shared:
@@ -671,6 +687,11 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
     threshold = getattr(config, 'evidence_threshold', 0.5)
     levels = getattr(config, 'evidence_levels', 1)
     bearing = getattr(config, 'evidence_bearing', 0)
+    localiser = None
+    if evidence is not None and bearing and \
+            getattr(config, 'evidence_localiser', 'reader') == 'colour':
+        from .goal_evidence import ColourLocaliser
+        localiser = ColourLocaliser(getattr(config, 'evidence_colour_horizon', 1.5))
     if store is not None:
         from .appearance_states import bind_vocabulary
         bind_vocabulary(store, words, 'posmdp')
@@ -682,18 +703,21 @@ def posmdp_agent(primitives, config, goal, tree, training_bows=None, posmdp_conf
                        f'threshold={float(threshold)!r} levels={int(levels)}'
                        + ('' if evidence.teacher == 'horizon' else
                           f' teacher={evidence.teacher}')
-                       + (f' bearing={int(bearing)}' if bearing else ''),
+                       + (f' bearing={int(bearing)}' if bearing else '')
+                       + ('' if localiser is None else
+                          f' localiser=colour horizon={localiser.horizon!r}'),
                        'goal evidence (learner.evidence_lower, evidence_horizon, '
                        'evidence_threshold, evidence_levels, evidence_teacher, '
-                       'evidence_bearing)')
+                       'evidence_bearing, evidence_localiser, evidence_colour_horizon)')
         try:
             graph = PosmdpGraph.from_store(actions, estimator,
                                            graph or ExperienceGraph(actions), store,
-                                           evidence, threshold, levels, bearing)
+                                           evidence, threshold, levels, bearing, localiser)
         except ValueError as exc:
             raise ModelFileError(f'{store.path}: {exc}; the file is left as it was') from None
     else:
-        graph = PosmdpGraph(actions, estimator, evidence, threshold, levels, bearing)
+        graph = PosmdpGraph(actions, estimator, evidence, threshold, levels, bearing,
+                            localiser)
 
     class PosmdpAgent(base):
         def _sense(self, observation, beam):       # step() has set the frame's time _t

@@ -16,7 +16,8 @@ Also published: ``smc/status`` (``diagnostic_msgs/DiagnosticStatus`` per observa
 ``graph_rate``) and ``/diagnostics`` at 1 Hz. Malformed inputs are dropped, counted, logged.
 """
 
-from dataclasses import dataclass
+from collections import OrderedDict
+from dataclasses import dataclass, replace
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -31,7 +32,11 @@ from visualization_msgs.msg import MarkerArray
 from smc_msg_bridge import qos
 from smc_msg_bridge.beam import range_to_beam
 from smc_msg_bridge.graph import graph_markers, status_message
-from smc_msg_bridge.observation import cloud_to_appearance, cloud_to_observation
+from smc_msg_bridge.observation import (
+    cloud_to_appearance,
+    cloud_to_colours,
+    cloud_to_observation,
+)
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_msg_bridge.twist import action_to_twist, zero_twist
@@ -73,6 +78,7 @@ class LearnerNodeConfig:
 
 
 GRAPH_COMPONENTS = 8       # the most components smc/graph draws
+COLOUR_CACHE = 64          # floor-colour messages kept waiting for their words
 
 
 class LearnerNode(Node):
@@ -108,6 +114,15 @@ class LearnerNode(Node):
         # the appearance models learn on perception's words, the others on its components
         on_words = self.lcfg.model in WORD_MODELS
         self._parse = cloud_to_appearance if on_words else cloud_to_observation
+        # learner.evidence_localiser colour: the floor colours of each words message, by
+        # stamp (subscribed first, and published first, so they are usually there when
+        # the words are); a words message without them takes the reader's column
+        self._colours = None
+        self.colours_missing = 0
+        if getattr(getattr(self.agent, 'graph', None), 'localiser', None) is not None:
+            self._colours = OrderedDict()
+            self.create_subscription(PointCloud2, 'smc/floor_colours', self._on_colours,
+                                     qos.SENSOR_SUB)
         self.create_subscription(PointCloud2, 'smc/words' if on_words else 'smc/observation',
                                  self._on_observation, qos.SENSOR_SUB)
         self.create_subscription(Range, 'ir_bump', self._on_beam, qos.SENSOR_SUB)
@@ -152,11 +167,25 @@ class LearnerNode(Node):
             self._drop(what, problem)
         return problem is not None
 
+    def _on_colours(self, msg: PointCloud2):
+        try:
+            stamp, colours = cloud_to_colours(msg)
+        except ValueError as exc:
+            return self._drop('floor colours', exc)
+        self._colours[stamp] = colours
+        while len(self._colours) > COLOUR_CACHE:
+            self._colours.popitem(last=False)
+
     def _on_observation(self, msg: PointCloud2):
         try:
             obs = self._parse(msg)
         except ValueError as exc:
             return self._drop('observation', exc)
+        if self._colours is not None:
+            colours = self._colours.pop(obs.stamp, None)
+            if colours is None:
+                self.colours_missing += 1
+            obs = replace(obs, colours=colours)
         now = self._now()
         if self._stamp_refused('observation', obs.stamp, now):
             return
@@ -234,6 +263,9 @@ class LearnerNode(Node):
                 fields.update(goal_evidence=f'{ev.p:.3f}', evidence_fits=ev.fits)
                 if a.graph.bearing:                     # evidence_bearing: its column
                     fields.update(evidence_column=a.graph.column)
+                if self._colours is not None:           # evidence_localiser: colour
+                    fields.update(colour_breaks=a.graph.localiser.breaks,
+                                  colours_missing=self.colours_missing)
             fields.update(state=s if s is not None else '-', states=n_states,
                           links=n_links, epochs=a.epochs,
                           value=f'{value:.4f}' if value is not None else '-',

@@ -23,7 +23,11 @@ from sensor_msgs.msg import Image, PointCloud2
 from smc_msg_bridge import qos
 from smc_msg_bridge.graph import status_message
 from smc_msg_bridge.image import array_to_image, image_to_rgb
-from smc_msg_bridge.observation import appearance_to_cloud, observation_to_cloud
+from smc_msg_bridge.observation import (
+    appearance_to_cloud,
+    colours_to_cloud,
+    observation_to_cloud,
+)
 from smc_msg_bridge.params import declare_config
 from smc_msg_bridge.runner import main_for
 from smc_ros.config import spec, validate_fields
@@ -62,6 +66,10 @@ class PerceptionNode(Node):
         # smc/words exists only where words are made (appearance or both)
         self.pub_words = (self.create_publisher(PointCloud2, 'smc/words', qos.SENSOR_PUB)
                           if self.appearance is not None else None)
+        # and beside them the near floor's colours, for learner.evidence_localiser: colour
+        self.pub_colours = (self.create_publisher(PointCloud2, 'smc/floor_colours',
+                                                  qos.SENSOR_PUB)
+                            if self.appearance is not None else None)
         self.pub_debug = self.create_publisher(Image, 'smc/debug_image', qos.IMAGE_PUB)
         image_qos = qos.image_sub(self.ncfg.image_reliability, self.ncfg.image_queue)
         self.create_subscription(Image, 'camera/image_raw', self._on_image, image_qos)
@@ -106,6 +114,8 @@ class PerceptionNode(Node):
             self.pub.publish(observation_to_cloud(colour, msg.header))
         if self.appearance is not None:
             words = self.appearance.observe(rgb, stamp)
+            if words.colours is not None:     # first: the learner pairs words with them
+                self.pub_colours.publish(colours_to_cloud(words.colours, msg.header))
             self.pub_words.publish(appearance_to_cloud(words, msg.header))
         self.frames += 1
         self.frame_ms = (time.perf_counter() - t0) * 1e3

@@ -28,6 +28,7 @@ import numpy as np
 from ..config import spec, validate_fields
 from . import bag_of_words as bow
 from .fabmap import ChowLiuTree, train_chow_liu
+from .floor_colour import COLUMNS, floor_colours
 from .observation import AppearanceObservation
 
 
@@ -249,7 +250,8 @@ class AppearancePerception:
         u = np.array([k.pt[0] / w for k in kps], np.float32)
         v = np.array([k.pt[1] / h for k in kps], np.float32)
         size = np.array([k.size / w for k in kps], np.float32)
-        return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size)
+        colours = floor_colours(rgb) if w >= COLUMNS else None   # too narrow to split
+        return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size, colours)
 
 
 def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),

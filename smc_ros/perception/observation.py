@@ -5,6 +5,7 @@ Image positions are normalised: ``u`` across (0 = left edge, 1 = right), ``v`` d
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -48,13 +49,16 @@ class ColourObservation:
 @dataclass(frozen=True)
 class AppearanceObservation:
     """Appearance features of one image (Ch.6/7): ``words`` (int32 vocabulary words),
-    positions ``u``, ``v`` in [0, 1], ``size`` (keypoint diameter / image width), stamp (s)."""
+    positions ``u``, ``v`` in [0, 1], ``size`` (keypoint diameter / image width), stamp (s);
+    ``colours`` the near floor's colours by image column
+    (:func:`smc_ros.perception.floor_colour.floor_colours`), None when not given."""
 
     stamp: float
     words: np.ndarray
     u: np.ndarray
     v: np.ndarray
     size: np.ndarray
+    colours: Optional[np.ndarray] = None
 
     def bag(self, vocabulary_size: int) -> np.ndarray:
         """FAB-MAP's binary observation Z: which words are present."""

@@ -1,0 +1,47 @@
+"""The near floor's colours, column by column: what the beam-taught colour localiser reads.
+
+The words of the natural arena say little about *where* the goal object is: its ORB words
+are the scenery's as much as its own (docs/studies.md, "Ch.7: where the goal evidence
+lies"). Its colours are its own. :func:`floor_colours` summarises the image below the
+row ``FLOOR_ROW`` as ``COLUMNS`` equal image columns x ``CLASSES`` colour classes (each
+channel cut into ``LEVELS`` equal steps), each cell the share of that region's pixels
+in that column and class, so a frame's cells sum to 1 whatever the image size. Nothing in
+it names an object: which classes mark the goal is learned from the beam
+(:class:`smc_ros.models.goal_evidence.ColourLocaliser`).
+
+The perception node publishes it on ``smc/floor_colours`` beside ``smc/words``, with the
+same stamp (docs/topics.md); the fast path carries it on the observation.
+"""
+
+import numpy as np
+
+LEVELS = 4                     # steps per channel
+CLASSES = LEVELS ** 3          # colour classes: r x 16 + g x 4 + b, each in 0..3
+COLUMNS = 20                   # image columns (8 px each at 160 px wide)
+FLOOR_ROW = 0.5                # rows below this (0 top, 1 bottom): learner.evidence_lower's
+
+
+def colour_classes(rgb) -> np.ndarray:
+    """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3)."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f'colour classes need an H x W x 3 uint8 image, got shape '
+                         f'{rgb.shape} dtype {rgb.dtype}')
+    q = rgb >> 6                                  # 0..3 per channel (256 / LEVELS = 64)
+    return (q[..., 0].astype(np.int32) * (LEVELS * LEVELS) + q[..., 1] * LEVELS + q[..., 2])
+
+
+def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS) -> np.ndarray:
+    """``columns`` x CLASSES float32: the share of the pixels below row ``lower`` that lie
+    in each image column (0 the left) and colour class. Sums to 1."""
+    if not 0.0 <= lower < 1.0:
+        raise ValueError(f'floor row must be in [0, 1), got {lower}')
+    cls = colour_classes(rgb)
+    h, w = cls.shape
+    if not 1 <= columns <= w:
+        raise ValueError(f'floor colours need 1 to {w} columns, got {columns}')
+    low = cls[min(int(lower * h), h - 1):]
+    col = (np.arange(w) * columns) // w                       # each pixel column's column
+    cells = col[None, :] * CLASSES + low
+    counts = np.bincount(cells.ravel(), minlength=columns * CLASSES)
+    return (counts / cells.size).astype(np.float32).reshape(columns, CLASSES)
