@@ -572,11 +572,11 @@ class PosmdpGraph(ExperienceGraph):
             self.column = -1
             if not h and level >= 0 and self.evidence.ready:
                 key = level
-                if self.bearing and self.localiser is not None and \
-                        self.localiser.ready and colours is not None:
-                    self.column = self.localiser.column(colours, self.bearing)
-                elif self.bearing:
-                    self.column = self.evidence.column(words, u, v, self.bearing)
+                if self.bearing:
+                    located = self.localiser is not None and self.localiser.ready and \
+                        colours is not None
+                    self.column = self.localiser.column(colours, self.bearing) if located \
+                        else self.evidence.column(words, u, v, self.bearing)
                     key = level * self.bearing + self.column
                 if key not in self.evident:
                     self.evident[key] = self.add_state(PosmdpState(0))
