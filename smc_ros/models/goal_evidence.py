@@ -56,11 +56,15 @@ the marker's, and the column it gives is right in about a third of the late mark
 35 of 50 late runs against 10 (docs/studies.md, "Ch.7: where the goal evidence lies").
 :class:`ColourLocaliser` places it by colour instead, learned from the same beam: at each
 break the near-floor colours (:mod:`smc_ros.perception.floor_colour`) of the image's
-middle third over the last ``horizon`` seconds (the goal between the paddles, ahead) are
-added to the goal's colour counts, and every clear-beam frame's whole near floor to the
-counts of what is seen. A class's weight is its lift, log P(class | goal) / P(class |
-seen), clipped at 0, with P(class | goal) shrunk toward P(class | seen) by one frame's
-worth of pixels so that a class seen at no break weighs nothing; a frame's column is the
+middle third over the last ``horizon`` seconds (the goal between the paddles, ahead),
+averaged, are added to the goal's colour counts, one break one unit; every clear-beam
+frame's whole near floor is added to the counts of what is seen. A break teaches only if
+it ends an approach: the run's first, or one after the beam was clear for ``horizon``
+seconds. A robot pushing the goal breaks the beam again and again with whatever lies
+behind it in view; on one tuning seed those breaks outnumbered the approaches forty to one
+and taught the wall behind. A class's weight is its lift, log P(class | goal) / P(class |
+seen), clipped at 0, with P(class | goal) shrunk toward P(class | seen) by ``prior``
+breaks' worth, so that a class seen at no break weighs nothing; a frame's column is the
 one (of B) holding most weighted pixels. It is histogram back-projection (Swain and
 Ballard's colour indexing) with the beam as the teacher; which colours are the goal's is
 learned, none is given.
@@ -258,6 +262,7 @@ class ColourLocaliser:
         self.seen = np.zeros(CLASSES)      # pixel shares of every clear-beam frame
         self._recent = deque()             # (t, the middle third's shares)
         self._beam = False
+        self._clear_since = None           # when the beam last cleared (None: a new run)
         self._changed = False
         self.breaks = 0
 
@@ -279,14 +284,16 @@ class ColourLocaliser:
         """Teach with the frame at ``t`` (s): its floor colours (None: the frame had none,
         nothing is learned from it) and the beam."""
         if beam:
-            if not self._beam and self._recent:
-                for _, shares in self._recent:
-                    self.goal += shares
+            approach = self._clear_since is None or t - self._clear_since >= self.horizon
+            if not self._beam and self._recent and approach:
+                self.goal += sum(shares for _, shares in self._recent) / len(self._recent)
                 self.breaks += 1
                 self._changed = True
             self._recent.clear()
             self._beam = True
             return
+        if self._beam:
+            self._clear_since = float(t)
         self._beam = False
         if colours is None:
             return
@@ -316,9 +323,11 @@ class ColourLocaliser:
         return int(np.argmax(mass)) if mass.max(initial=0.0) > 0 else bins // 2
 
     def end_run(self):
-        """The robot was moved: the frames ahead of a break not yet seen are dropped."""
+        """The robot was moved: the frames ahead of a break not yet seen are dropped, and
+        the next break is the new run's first."""
         self._recent.clear()
         self._beam = False
+        self._clear_since = None
 
     def store_rows(self) -> list:
         """The counts, as rows of the model file's ``posmdp_colours`` table (colour class,

@@ -61,7 +61,8 @@ def approach(loc, rng, t, colour=GOAL):
 def test_the_goals_colours_are_the_ones_ahead_before_the_break_and_placed_by_column():
     """Before a break nothing is known (the middle column); after breaks the goal's
     colour weighs, a colour ahead only longer than the horizon before a break weighs
-    nothing, and so does one never seen; the column of a frame is where the goal's colour
+    nothing, nor one ahead while the goal is pushed (the beam clearing and breaking again
+    within the horizon), nor one never seen; the column of a frame is where the goal's colour
     lies, at 3 and 5 columns, whatever large scenery or decoy patch is elsewhere."""
     rng = np.random.default_rng(1)
     loc = ColourLocaliser(horizon=1.5)
@@ -71,6 +72,13 @@ def test_the_goals_colours_are_the_ones_ahead_before_the_break_and_placed_by_col
     for _ in range(6):
         t = approach(loc, rng, t)
     assert loc.ready and loc.breaks == 6
+    mid = grid_span(2, 5)
+    loc.observe(t, floor(rng, [(GOAL, *mid)]), False)
+    loc.observe(t + 0.2, None, True)                       # an approach's break, then
+    for k in range(8):                                     # the goal pushed against a
+        loc.observe(t + 0.4 + 0.4 * k, floor(rng, [(OTHER, *mid)]), False)   # decoy:
+        loc.observe(t + 0.6 + 0.4 * k, None, True)         # the beam clears and breaks
+    assert loc.breaks == 7                                 # the pushing teaches nothing
     w = loc.weights()
     assert w[GOAL] > 1.0
     assert w[OTHER] == 0.0 and w[NEW] == 0.0
