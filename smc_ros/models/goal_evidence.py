@@ -60,9 +60,9 @@ middle third over the last ``horizon`` seconds (the goal between the paddles, ah
 averaged, are added to the goal's colour counts, one break one unit; every clear-beam
 frame's whole near floor is added to the counts of what is seen. A break teaches only if
 it ends an approach: the run's first, or one after the beam was clear for ``horizon``
-seconds. A robot pushing the goal breaks the beam again and again with whatever lies
-behind it in view; on one tuning seed those breaks outnumbered the approaches forty to one
-and taught the wall behind. A class's weight is its lift, log P(class | goal) / P(class |
+seconds: a robot that goes on pushing the goal (on the robot, where acting resumes after
+a goal) breaks the beam again and again with whatever lies behind the goal in view, and
+those breaks would teach the wall behind as the goal's. A class's weight is its lift, log P(class | goal) / P(class |
 seen), clipped at 0, with P(class | goal) shrunk toward P(class | seen) by ``prior``
 breaks' worth, so that a class seen at no break weighs nothing; a frame's column is the
 one (of B) holding most weighted pixels. It is histogram back-projection (Swain and
