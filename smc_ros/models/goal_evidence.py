@@ -62,12 +62,12 @@ frame's whole near floor is added to the counts of what is seen. A break teaches
 it ends an approach: the run's first, or one after the beam was clear for ``horizon``
 seconds: a robot that goes on pushing the goal (on the robot, where acting resumes after
 a goal) breaks the beam again and again with whatever lies behind the goal in view, and
-those breaks would teach the wall behind as the goal's. A class's weight is its lift, log P(class | goal) / P(class |
-seen), clipped at 0, with P(class | goal) shrunk toward P(class | seen) by ``prior``
-breaks' worth, so that a class seen at no break weighs nothing; a frame's column is the
-one (of B) holding most weighted pixels. It is histogram back-projection (Swain and
-Ballard's colour indexing) with the beam as the teacher; which colours are the goal's is
-learned, none is given.
+those breaks would teach the wall behind as the goal's. A class's weight is its lift,
+log P(class | goal) / P(class | seen), clipped at 0, with P(class | goal) shrunk toward
+P(class | seen) by ``prior`` breaks' worth, so that a class seen at no break weighs
+nothing; a frame's column is the one (of B) holding most weighted pixels. It is
+histogram back-projection (Swain and Ballard's colour indexing) with the beam as the
+teacher; which colours are the goal's is learned, none is given.
 """
 
 from collections import deque

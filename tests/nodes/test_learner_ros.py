@@ -242,10 +242,12 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     start_node('smc_ros.nodes.perception_node', '-p', 'perception_node:mode:=appearance',
                '-p', f'perception_node:vocabulary:={vocabulary}')
     model_path = str(tmp_path / f'{model}.sqlite')
-    # the POSMDP with its goal evidence on (in five columns): the same as without until the
-    # beam first breaks
+    # the POSMDP with its goal evidence on (in five columns, placed by the colours on
+    # smc/floor_colours): the same as without until the beam first breaks
     extra = ['-p', 'learner_node:learner.goal_evidence:=override',
-             '-p', 'learner_node:learner.evidence_bearing:=5'] if model == 'posmdp' else []
+             '-p', 'learner_node:learner.evidence_bearing:=5',
+             '-p', 'learner_node:learner.evidence_localiser:=colour'] \
+        if model == 'posmdp' else []
     start_node('smc_ros.nodes.learner_node', '-p', f'learner_node:learner.model:={model}',
                '-p', f'learner_node:vocabulary:={vocabulary}',
                '-p', f'learner_node:model_path:={model_path}', *extra)
@@ -275,6 +277,8 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
         top = f['belief_top'].split()
         assert 0.0 <= float(f['goal_evidence']) <= 1.0 and int(f['evidence_fits']) >= 0
         assert -1 <= int(f['evidence_column']) < 5
+        # each words message found its floor colours (published just before it), to 1%
+        assert int(f['colours_missing']) <= len(window) // 100, f['colours_missing']
         if f['evidence_fits'] == '0':  # no goal yet: the planner's state is the MAP state
             assert top[0].split(':')[0] == f['state'] and f['evidence_column'] == '-1'
         assert float(f['map_belief']) > 0.0

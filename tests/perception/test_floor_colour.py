@@ -1,0 +1,72 @@
+"""The near floor's colours by image column (smc_ros/perception/floor_colour.py) and their
+message on smc/floor_colours (msg_bridge/observation.py)."""
+
+import numpy as np
+import pytest
+from std_msgs.msg import Header
+
+from smc_msg_bridge.observation import cloud_to_colours, colours_to_cloud
+from smc_ros.perception.floor_colour import CLASSES, COLUMNS, colour_classes, floor_colours
+
+RED = (230, 20, 20)            # class 3 x 16 + 0 + 0 = 48
+GREY = (120, 120, 120)         # class 1 x 16 + 1 x 4 + 1 = 21
+
+
+def scene(patch_cols=None, patch_rows=(90, 120)):
+    img = np.zeros((120, 160, 3), np.uint8)
+    img[:] = GREY
+    if patch_cols is not None:
+        img[patch_rows[0]:patch_rows[1], patch_cols[0]:patch_cols[1]] = RED
+    return img
+
+
+def test_the_shares_say_which_colour_lies_in_which_column_of_the_near_floor():
+    assert colour_classes(scene()[:1, :1])[0, 0] == 21
+    c = floor_colours(scene((120, 160)))
+    assert c.shape == (COLUMNS, CLASSES) and c.dtype == np.float32
+    assert c.sum() == pytest.approx(1.0)
+    red = c[:, 48]
+    assert np.all(red[15:] > 0) and np.all(red[:15] == 0)          # the right quarter
+    assert red.sum() == pytest.approx(40 * 30 / (160 * 60))
+    above = floor_colours(scene((120, 160), patch_rows=(0, 50)))      # above the row
+    assert above[:, 48].sum() == 0 and above[:, 21].sum() == pytest.approx(1.0)
+    assert floor_colours(scene((0, 8)), columns=5)[0, 48] > 0
+
+
+def test_bad_images_and_settings_are_refused():
+    for bad in (np.zeros((120, 160), np.uint8), np.zeros((120, 160, 3), np.float32),
+                np.zeros((120, 160, 4), np.uint8)):
+        with pytest.raises(ValueError, match='H x W x 3 uint8'):
+            floor_colours(bad)
+    with pytest.raises(ValueError, match='columns'):
+        floor_colours(scene(), columns=161)
+    with pytest.raises(ValueError, match='floor row'):
+        floor_colours(scene(), lower=1.0)
+
+
+def test_the_floor_colours_message_round_trips_and_refuses_cells_off_the_grid():
+    c = floor_colours(scene((50, 90)))
+    h = Header()
+    h.stamp.sec, h.stamp.nanosec = 12, 500_000_000
+    msg = colours_to_cloud(c, h)
+    assert msg.width == np.count_nonzero(c)
+    stamp, back = cloud_to_colours(msg)
+    assert stamp == 12.5 and np.array_equal(back, c)
+    with pytest.raises(ValueError, match='must be'):
+        colours_to_cloud(c[:5], h)
+    for field, value, match in (('column', COLUMNS, 'outside'), ('colour', CLASSES, 'outside'),
+                                ('share', 1.5, 'share'), ('share', np.nan, 'non-finite')):
+        rec = np.frombuffer(bytes(msg.data), np.dtype([('column', '<u4'), ('colour', '<u4'),
+                                                       ('share', '<f4')])).copy()
+        rec[field][0] = value
+        bad = colours_to_cloud(c, h)
+        bad.data = rec.tobytes()
+        with pytest.raises(ValueError, match=match):
+            cloud_to_colours(bad)
+    rec = np.frombuffer(bytes(msg.data), np.dtype([('column', '<u4'), ('colour', '<u4'),
+                                                   ('share', '<f4')])).copy()
+    rec[1] = rec[0]
+    twice = colours_to_cloud(c, h)
+    twice.data = rec.tobytes()
+    with pytest.raises(ValueError, match='twice'):
+        cloud_to_colours(twice)
