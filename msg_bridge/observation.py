@@ -37,7 +37,8 @@ import array
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from smc_ros.perception.floor_colour import CLASSES, COLUMNS
+from smc_ros.perception.observation import COLOUR_CLASSES as CLASSES
+from smc_ros.perception.observation import COLOUR_COLUMNS as COLUMNS
 from smc_ros.perception.observation import (
     AppearanceObservation,
     ColourComponent,

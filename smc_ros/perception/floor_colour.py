@@ -15,9 +15,10 @@ same stamp (docs/topics.md); the fast path carries it on the observation.
 
 import numpy as np
 
-LEVELS = 4                     # steps per channel
-CLASSES = LEVELS ** 3          # colour classes: r x 16 + g x 4 + b, each in 0..3
-COLUMNS = 20                   # image columns (8 px each at 160 px wide)
+from .observation import COLOUR_CLASSES as CLASSES
+from .observation import COLOUR_COLUMNS as COLUMNS
+from .observation import COLOUR_LEVELS as LEVELS
+
 FLOOR_ROW = 0.5                # rows below this (0 top, 1 bottom): learner.evidence_lower's
 
 

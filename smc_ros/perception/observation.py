@@ -46,12 +46,18 @@ class ColourObservation:
         return None
 
 
+# the grid of the near floor's colours (smc_ros/perception/floor_colour.py, smc/floor_colours)
+COLOUR_LEVELS = 4                       # steps per channel
+COLOUR_CLASSES = COLOUR_LEVELS ** 3     # colour classes: r x 16 + g x 4 + b, each in 0..3
+COLOUR_COLUMNS = 20                     # image columns (8 px each at 160 px wide)
+
+
 @dataclass(frozen=True)
 class AppearanceObservation:
     """Appearance features of one image (Ch.6/7): ``words`` (int32 vocabulary words),
     positions ``u``, ``v`` in [0, 1], ``size`` (keypoint diameter / image width), stamp (s);
-    ``colours`` the near floor's colours by image column
-    (:func:`smc_ros.perception.floor_colour.floor_colours`), None when not given."""
+    ``colours`` the near floor's colours by image column (COLOUR_COLUMNS x COLOUR_CLASSES
+    shares, :func:`smc_ros.perception.floor_colour.floor_colours`), None when not given."""
 
     stamp: float
     words: np.ndarray
