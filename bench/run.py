@@ -532,7 +532,12 @@ def bench_states():
         images.append(obs['image'])
     w.close()
     t_perceive = best_of(lambda: [perc.observe(im) for im in images], 3) / len(images)
-    row('perceive one 160x120 frame (MSER, ORB, words)', t_perceive * 1e3, 'ms')
+    row('perceive one 160x120 frame (MSER, ORB, words, floor colours)', t_perceive * 1e3,
+        'ms')
+    from smc_ros.perception.floor_colour import floor_colours
+    t_floor = best_of(lambda: [floor_colours(im) for im in images], 3) / len(images)
+    row("the near floor's colours of a frame (smc/floor_colours), its part", t_floor * 1e3,
+        'ms', 'perceiving it', t_floor / t_perceive)
 
     # Ch.6: 500 states, made by forcing every built frame new, then the default rule
     cfg = AppearanceStateConfig()
@@ -630,6 +635,13 @@ def _goal_evidence(frames, t_update):
     t_col = best_of(lambda: [ev.column(o.words, o.u, o.v, 5) for o in frames], 3) / len(frames)
     row('goal evidence: the column its evidence lies in (evidence_bearing 5)', t_col * 1e3,
         'ms', 'reading the frame', t_col / t_read)
+    from smc_ros.models.goal_evidence import ColourLocaliser
+    loc = ColourLocaliser()
+    for i, o in enumerate(frames):                   # a break every 40 frames
+        loc.observe(0.1 * i, o.colours, i % 40 == 39)
+    t_loc = best_of(lambda: [loc.column(o.colours, 5) for o in frames], 3) / len(frames)
+    row('goal evidence: the column its colours give (evidence_localiser colour)',
+        t_loc * 1e3, 'ms', 'reading the frame', t_loc / t_read)
     t_fit = best_of(ev.fit, 3)
     steps, ev.iters = ev.iters, 10                   # the ratio: 10 steps of each
     t_ten = best_of(ev.fit, 3)
