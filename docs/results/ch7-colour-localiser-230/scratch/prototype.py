@@ -18,29 +18,27 @@ Outputs: ``prototype-pixel-seeds0-4.jsonl``; seed 2's frame log,
 """
 import collections
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
 sys.path.insert(0, '.')
+from localiser import LEARNER, STUDY, true_column  # noqa: E402  (this folder's)
+
 from smc_ros.models import goal_evidence  # noqa: E402
 from smc_ros.studies import fast_path  # noqa: E402
-from smc_ros.studies.protocol import Job, StudyConfig  # noqa: E402
-
-STUDY = StudyConfig(arena='natural', start='marker_ahead', start_distance=(0.45, 0.75),
-                    time_limit=60.0)
+from smc_ros.studies.protocol import Job  # noqa: E402
 
 
 def job_learner(**changes) -> tuple:
-    learner = {'goal_evidence': 'override', 'evidence_teacher': 'approach',
-               'evidence_bearing': 5, 'evidence_threshold': 0.2}
+    """The test's learner settings without the colour localiser (the reader's column,
+    which this script replaces), with ``changes``."""
+    learner = {k: v for k, v in LEARNER.items() if k != 'evidence_localiser'}
     learner.update(changes)
     return tuple(sorted(learner.items()))
 
 
-HALF_FOV = math.radians(30.0)
 K = 64
 LOWER = 0.5
 BINS = 5
@@ -131,8 +129,7 @@ def main(seeds, out, vocabulary, threshold, mode='feature'):
         if b is None:
             c_true = None
         else:
-            col = 0.5 - math.tan(b) / (2 * math.tan(HALF_FOV))
-            c_true = int(np.clip(int(col * bins), 0, bins - 1))
+            c_true = true_column(b, bins)
         c_reader = goal_evidence_column(self, words, u, v, bins)
         st['log'].append((st['run'], c_true, c_feat, c_px, c_reader))
         return {'feature': c_feat, 'pixel': c_px}[mode]
