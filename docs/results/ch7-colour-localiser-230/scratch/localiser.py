@@ -12,7 +12,7 @@ and how many of those breaks taught the localiser (approaches); and, over runs 1
 goal-evidence frames with the marker in view, the share whose column is the marker's true
 image column (from the simulator's bearing and the camera's 60 degree field; scoring
 only), for the column the learner used and for the reader's. ``NAME=VALUE`` changes a
-learner parameter (``evidence_localiser=reader``).
+learner parameter (``evidence_localiser=reader``). Output: ``localiser-seed2.jsonl``.
 """
 
 import json
