@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_goal_evidence import FLOOR, WALL, teach
+from test_goal_evidence import FLOOR, WALL, chosen_by_column, teach, turn_then_go
 from test_posmdp import OBJECTS, sample, tree, where  # noqa: F401  (tree: a fixture)
 
 from smc_ros.models.agent import LearnerConfig
@@ -120,10 +120,10 @@ def goal_in(rng, col, behind, bins=3):
 
 
 def test_with_the_colour_localiser_the_learner_turns_to_the_goal_then_goes(tree):  # noqa: F811
-    """As the reader-column test (test_goal_evidence.py), but the goal's words lie all
-    across the image: only its colour tells the column. Forward breaks the beam only
-    from the middle; turning moves the goal one third; with ``evidence_localiser`` colour
-    the learner learns to turn toward the goal and then go."""
+    """The reader-column test's world (test_goal_evidence.turn_then_go), but the goal's
+    words lie all across the image: only its colour tells the column. With
+    ``evidence_localiser`` colour the learner learns to turn toward the goal and then
+    go."""
     rng = np.random.default_rng(RNG)
     cfg = LearnerConfig(policy='smdp', epsilon=0.3, seed=2, q_untried=0.0,
                         goal_evidence='override', evidence_bearing=3,
@@ -133,43 +133,16 @@ def test_with_the_colour_localiser_the_learner_turns_to_the_goal_then_goes(tree)
     agent = posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, evidence=evidence)
     for _ in range(3):                             # taught first, as the reader is
         t = approach(agent.graph.localiser, rng, t)
-    turn = {'rotate_left': 1, 'rotate_right': -1, 'backward': 0}
 
-    def away(t):
-        for _ in range(3):
-            w = sample(rng, 4)
-            agent.step(t, AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
-                                                np.full(len(w), 0.05), floor(rng)), False)
-            t += 1.0
-        return t
-
-    def episode(t, col):
-        agent.reset_episode()
-        behind = int(rng.integers(1, 4))
-        for _ in range(6):
-            a = agent.step(t, goal_in(rng, col, behind), False).name
-            t += 1.0
-            if a == 'forward':
-                if col == 1:
-                    agent.step(t, goal_in(rng, 1, behind), True)
-                    return t + 5.0
-                return away(t) + 5.0
-            col += turn[a]
-            if not 0 <= col <= 2:
-                return away(t) + 5.0
-        return t + 5.0
-    for k in range(EPISODES):
-        t = episode(t, k % 3)
+    def away(rng):                                 # the goal out of view
+        w = sample(rng, 4)
+        return AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                     np.full(len(w), 0.05), floor(rng))
+    t = turn_then_go(agent, rng, t, goal_in, away, EPISODES)
     assert agent.graph.localiser.breaks > 0
     assert sorted(agent.graph.evident) == [0, 1, 2]
     agent.cfg = replace(cfg, epsilon=0.0)
-    chosen = {}
-    for col in (0, 1, 2):
-        agent.reset_episode()
-        chosen[col] = agent.step(t, goal_in(rng, col, 1 + col), False).name
-        assert agent.graph.column == col, (col, agent.graph.evident, agent.current_state)
-        assert agent.current_state == agent.graph.evident[col], (col, agent.graph.evident)
-        t += 10.0
+    chosen = chosen_by_column(agent, rng, t, goal_in)
     plan = agent.replan()
     assert chosen == {0: 'rotate_left', 1: 'forward', 2: 'rotate_right'}, \
         [plan.Q[agent.graph.evident[c]].round(3).tolist() for c in range(3)]

@@ -164,11 +164,56 @@ def test_the_evidence_column_is_where_the_goal_words_lie():
         ev.column([1, 2], [0.5], [0.9, 0.9], 3)
 
 
+TURN = {'rotate_left': 1, 'rotate_right': -1, 'backward': 0}   # the goal's column moves
+
+
+def turn_then_go(agent, rng, t, view, away, episodes=90):
+    """The world of the bearing tests: ``view(rng, col, behind)`` shows the goal in image
+    column ``col`` of 3, a wall of object ``behind`` above; forward breaks the beam only
+    from the middle column, drives past the goal from the side (``away(rng)``'s frames for
+    3 s); turning moves the goal one column, out of view beyond the edge. ``episodes``
+    episodes, starting in each column in turn; the time after."""
+    def gone(t):
+        for _ in range(3):
+            agent.step(t, away(rng), False)
+            t += 1.0
+        return t
+
+    def episode(t, col):
+        agent.reset_episode()
+        behind = int(rng.integers(1, 4))
+        for _ in range(6):
+            a = agent.step(t, view(rng, col, behind), False).name
+            t += 1.0
+            if a == 'forward':
+                if col == 1:
+                    agent.step(t, view(rng, 1, behind), True)
+                    return t + 5.0
+                return gone(t) + 5.0
+            col += TURN[a]
+            if not 0 <= col <= 2:
+                return gone(t) + 5.0
+        return t + 5.0
+    for k in range(episodes):
+        t = episode(t, k % 3)
+    return t
+
+
+def chosen_by_column(agent, rng, t, view) -> dict:
+    """The greedy choice from the goal in each column (its shared state checked)."""
+    chosen = {}
+    for col in (0, 1, 2):
+        agent.reset_episode()
+        chosen[col] = agent.step(t, view(rng, col, 1 + col), False).name
+        assert agent.graph.column == col
+        assert agent.current_state == agent.graph.evident[col]
+        t += 10.0
+    return chosen
+
+
 def test_with_bearing_the_learner_turns_to_the_goal_then_goes(tree):  # noqa: F811
     """The goal's floor words in the left, middle or right third of the image, a wall
-    of any object behind: forward breaks the beam only from the middle; turning left moves
-    the goal one third to the right, turning right one to the left, out of view beyond
-    the edge; forward from the side drives past it. With ``evidence_bearing`` 3 the three
+    of any object behind (:func:`turn_then_go`). With ``evidence_bearing`` 3 the three
     columns are three shared states, and the learner learns to turn toward the goal and
     then go, which one shared state could not tell apart."""
     rng = np.random.default_rng(11)
@@ -177,41 +222,15 @@ def test_with_bearing_the_learner_turns_to_the_goal_then_goes(tree):  # noqa: F8
     evidence = GoalEvidence(120)
     t = teach(evidence, rng)
     agent = posmdp_agent(default_primitives(), cfg, Goal('beam'), tree, evidence=evidence)
-    turn = {'rotate_left': 1, 'rotate_right': -1, 'backward': 0}
 
-    def away(t):                                   # the goal out of view for 3 s
-        for _ in range(3):
-            w = sample(rng, 4)
-            agent.step(t, AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
-                                                np.full(len(w), 0.05)), False)
-            t += 1.0
-        return t
-
-    def episode(t, col):
-        agent.reset_episode()
-        behind = int(rng.integers(1, 4))
-        for _ in range(6):
-            a = agent.step(t, goal_at(rng, col, behind), False).name
-            t += 1.0
-            if a == 'forward':
-                if col == 1:
-                    agent.step(t, goal_at(rng, 1, behind), True)
-                    return t + 5.0
-                return away(t) + 5.0
-            col += turn[a]
-            if not 0 <= col <= 2:
-                return away(t) + 5.0
-        return t + 5.0
-    for k in range(90):
-        t = episode(t, k % 3)
+    def away(rng):                                 # the goal out of view
+        w = sample(rng, 4)
+        return AppearanceObservation(0.0, w.astype(np.int32), *where(rng, w),
+                                     np.full(len(w), 0.05))
+    t = turn_then_go(agent, rng, t, goal_at, away)
     assert sorted(agent.graph.evident) == [0, 1, 2]
     agent.cfg = replace(cfg, epsilon=0.0)
-    chosen = {}
-    for col in (0, 1, 2):
-        agent.reset_episode()
-        chosen[col] = agent.step(t, goal_at(rng, col, 1 + col), False).name
-        assert agent.current_state == agent.graph.evident[col]
-        t += 10.0
+    chosen = chosen_by_column(agent, rng, t, goal_at)
     assert chosen == {0: 'rotate_left', 1: 'forward', 2: 'rotate_right'}
 
 
