@@ -185,6 +185,10 @@ class LearnerNode(Node):
             colours = self._colours.pop(obs.stamp, None)
             if colours is None:
                 self.colours_missing += 1
+                self.get_logger().warning(
+                    f'no smc/floor_colours for the words stamped {obs.stamp:.3f} '
+                    f"({self.colours_missing} so far): the frame takes the reader's column",
+                    throttle_duration_sec=5.0)
             obs = replace(obs, colours=colours)
         now = self._now()
         if self._stamp_refused('observation', obs.stamp, now):
