@@ -88,6 +88,24 @@ def _quiet_stdout():
         os.close(null)
 
 
+AUTO_EXPOSURE_TARGET = 128.0     # the mean brightness auto_exposure holds (of 255)
+
+
+def camera_response(rgb, channel_gain=None, auto_exposure=False) -> np.ndarray:
+    """What a camera makes of the rendered light: each channel scaled by ``channel_gain``
+    (white balance), then, with ``auto_exposure``, the whole image by AUTO_EXPOSURE_TARGET
+    over its mean brightness (the mean of the three channels), clipped to 0-255. With
+    neither, the image is returned as it is."""
+    if channel_gain is None and not auto_exposure:
+        return rgb
+    img = rgb.astype(np.float32)
+    if channel_gain is not None:
+        img *= np.asarray(channel_gain, np.float32)
+    if auto_exposure:
+        img *= AUTO_EXPOSURE_TARGET / max(float(img.mean()), 1.0)
+    return np.clip(img + 0.5, 0.0, 255.0).astype(np.uint8)
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything that shapes the world; every value is range-checked on construction."""
@@ -117,6 +135,12 @@ class WorldConfig:
     label_min_fraction: float = spec(0.08, 'share of the image an object must cover to be '
                                      'the view label (else the wall ahead)', 0.0, 1.0)
     wall_segments: int = spec(3, 'views per wall in the view label', 1, 100)
+    auto_exposure: bool = spec(False, 'scale each image so its mean brightness is '
+                               'AUTO_EXPOSURE_TARGET, as a camera left on auto-exposure does '
+                               '(the colours of a thing then shift with what else is in view)')
+    white_balance_jitter: float = spec(0.0, "each reset draws each colour channel's gain "
+                                       'from U(1 - j, 1 + j): a camera whose white balance '
+                                       'is not fixed, a new light each run', 0.0, 0.5)
 
     def __post_init__(self):
         validate_fields(self)
@@ -177,6 +201,7 @@ class PioneerWorld:
         self._wheel_angles = (0.0, 0.0)
         self._last_mask = None
         self._rng = np.random.default_rng()
+        self._channel_gain = None             # white_balance_jitter's gains of this reset
 
     # --- Gymnasium-shaped contract ---------------------------------------------------------
 
@@ -233,6 +258,9 @@ class PioneerWorld:
         for _ in range(int(0.2 * self.config.physics_hz)):      # let contacts settle
             p.stepSimulation()
         self._wheel_angles = self._read_wheel_angles()
+        j = self.config.white_balance_jitter
+        # drawn last, so a world without the jitter places everything as it always did
+        self._channel_gain = 1.0 + self._rng.uniform(-j, j, 3) if j > 0 else None
         return self._observe(), self._info()
 
     def step(self, action):
@@ -290,7 +318,8 @@ class PioneerWorld:
             cfg.image_width, cfg.image_height, view, self._projection,
             renderer=p.ER_TINY_RENDERER, shadow=0, lightDirection=[0.4, 0.3, 1.0])
         self._last_mask = np.asarray(mask, dtype=np.int32).reshape(h, w)
-        return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
+        rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
+        return camera_response(rgb, self._channel_gain, cfg.auto_exposure)
 
     def body_across_beam(self):
         """Name of the first body across the gripper's IR beam, whatever the arena's beam

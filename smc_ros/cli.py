@@ -89,6 +89,7 @@ def experiment(argv) -> int:
 
     from smc_ros.studies.protocol import (
         ARENAS,
+        CAMERAS,
         SCENES,
         STARTS,
         STUDIES,
@@ -119,6 +120,11 @@ def experiment(argv) -> int:
                     help="where each run puts the objects: anew every run (default), or "
                     "'fixed': every run of a seed in that seed's scene, only the robot's start "
                     'drawn anew')
+    ap.add_argument('--camera', choices=CAMERAS, default='fixed',
+                    help="the camera's exposure and white balance: 'fixed' (default), or "
+                    "'auto': each image brought to one mean brightness and a new white "
+                    "balance each run (every channel's gain within +-15%%), as a camera "
+                    'left on auto does')
     ap.add_argument('--workers', type=int, default=None, help='processes (all cores)')
     ap.add_argument('--scheduler', metavar='ADDRESS', default=None,
                     help='run the jobs on this dask.distributed scheduler (tcp://host:8786) '
@@ -151,7 +157,7 @@ def experiment(argv) -> int:
         policies = select_policies(args.study, args.policies)
         arena = args.arena or ARENAS.get(args.study, 'single_object')
         study = StudyConfig(runs=args.runs, time_limit=args.time_limit, arena=arena,
-                            start=args.start, scene=args.scene,
+                            start=args.start, scene=args.scene, camera=args.camera,
                             start_distance=_pair('--start-distance', args.start_distance))
         if args.seeds < 1:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')

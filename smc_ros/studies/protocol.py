@@ -80,6 +80,11 @@ ARENAS = {'ch5-distributed': 'multi_object', 'ch5-bootstrap': 'multi_object_cyan
 # arena, then the cyan one)
 STARTS = ('random', 'marker_ahead')    # the simulator's world.start (a test holds them equal)
 SCENES = ('random', 'fixed')
+# --camera auto: a camera left on auto exposure and auto white balance, as the simulator
+# models it (sim/world.py camera_response): each image brought to one mean brightness, and
+# each run a new light, each colour channel's gain drawn from U(1 - j, 1 + j)
+CAMERAS = ('fixed', 'auto')
+AUTO_WHITE_BALANCE_JITTER = 0.15
 SCENE_FAST_ONLY = ("scene 'fixed' runs on the fast path only (the sim node's reset takes "
                    'one seed)')
 SNAPSHOT_RUNS = 5          # graphs are kept after this run and the last one (seed 0)
@@ -103,6 +108,9 @@ class StudyConfig:
     scene: str = spec('random', "where each run puts the objects: 'random' (anew every run), "
                       "or 'fixed' (every run of a seed in that seed's scene, only the robot's "
                       "start drawn anew; the fast path only)", choices=SCENES)
+    camera: str = spec('fixed', "the camera's exposure and white balance: 'fixed' (as "
+                       "rendered), or 'auto' (CAMERAS above: brightness normalised per "
+                       'image, a new white balance each run)', choices=CAMERAS)
 
     def __post_init__(self):
         validate_fields(self)
@@ -115,8 +123,11 @@ def world_config(study, arena: Optional[str] = None):
     camera period, the start and the marker-ahead distance; a ValueError names a world
     parameter the study's settings make invalid."""
     from smc_sim import WorldConfig
+    auto = getattr(study, 'camera', 'fixed') == 'auto'
     return WorldConfig(arena=arena or study.arena, control_dt=1.0 / study.camera_rate,
-                       start=study.start, start_distance=study.start_distance)
+                       start=study.start, start_distance=study.start_distance,
+                       auto_exposure=auto,
+                       white_balance_jitter=AUTO_WHITE_BALANCE_JITTER if auto else 0.0)
 
 
 @dataclass(frozen=True)

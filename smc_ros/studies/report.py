@@ -78,7 +78,7 @@ def regenerate(run_dir) -> dict:
                       for k, v in c.items()} for c in csv.DictReader(f)]
         summary['table_6_1'] = table_6_1(rows, stats, policies_of(study_name, extras=True))
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
-                'start_distance', 'scene', 'wall_s', 'vocabulary', 'learner',
+                'start_distance', 'scene', 'camera', 'wall_s', 'vocabulary', 'learner',
                 'merged_from'):
         if key in old:
             summary[key] = old[key]
@@ -143,7 +143,8 @@ def merge(out_dir, sources) -> dict:
             old = json.load(f)
         first = first or old
         for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random'),
-                             ('start_distance', [0.8, 1.4]), ('scene', 'random')):
+                             ('start_distance', [0.8, 1.4]), ('scene', 'random'),
+                             ('camera', 'fixed')):
             # a summary from before a setting existed was run at its default; only an
             # arena left unsaid is unknown
             this, that = old.get(key, default), first.get(key, default)
@@ -201,6 +202,7 @@ def merge(out_dir, sources) -> dict:
     head['start'] = first.get('start', 'random')
     head['start_distance'] = first.get('start_distance', [0.8, 1.4])
     head['scene'] = first.get('scene', 'random')
+    head['camera'] = first.get('camera', 'fixed')
     if first.get('vocabulary'):
         head['vocabulary'] = first['vocabulary']
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:

@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Optional
 
-from .protocol import SCENE_FAST_ONLY, Job, Stage, run_job
+from .protocol import SCENE_FAST_ONLY, Job, Stage, run_job, world_config
 
 PREFIX = 'ros-'            # model files of this path: models/ros-study1-seed0.sqlite, ...
 
@@ -53,13 +53,16 @@ class RosPath:
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.study = study
         rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=true'])
+        world = world_config(study)
         self.sim = SimNode(parameter_overrides=[
             Parameter('use_sim_time', value=False),
             Parameter('real_time_factor', value=float(real_time_factor)),
             Parameter('camera_rate', value=float(study.camera_rate)),
             Parameter('world.arena', value=study.arena),
             Parameter('world.start', value=study.start),
-            Parameter('world.start_distance', value=list(study.start_distance))])
+            Parameter('world.start_distance', value=list(study.start_distance)),
+            Parameter('world.auto_exposure', value=world.auto_exposure),
+            Parameter('world.white_balance_jitter', value=world.white_balance_jitter)])
         self.perception = PerceptionNode()
         self.executor = SingleThreadedExecutor()
         for n in (self.sim, self.perception):

@@ -112,6 +112,7 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
     summary.update(seeds=seeds, first_seed=first_seed, runs=study.runs, path=path,
                    time_limit_s=study.time_limit, arena=study.arena, start=study.start,
                    start_distance=list(study.start_distance), scene=study.scene,
+                   camera=study.camera,
                    wall_s=round(time.monotonic() - t0, 1))
     if resumed:
         summary['resumed_jobs'] = resumed

@@ -311,6 +311,44 @@ def test_natural_arena_has_texture_for_feature_detectors():
     assert counts['natural'] > 100 and counts['natural'] > 5 * max(counts['single_object'], 1)
 
 
+def test_a_camera_on_auto_shifts_the_colours_and_leaves_the_world_as_it_was():
+    # --camera auto (docs/studies.md): the same seed puts everything where the fixed camera's
+    # world puts it; each image comes out at one mean brightness; each reset draws a white
+    # balance of its own, the same for the same seed
+    def first_images(config, seed):
+        w = PioneerWorld(config)
+        try:
+            obs, info = w.reset(seed=seed)
+            images = [obs['image']]
+            for _ in range(8):
+                obs, *_, info = w.step((0.0, 0.8))
+                images.append(obs['image'])
+            return np.array(images, np.float64), info['robot_pose'], info['objects']
+        finally:
+            w.close()
+
+    fixed = WorldConfig(arena='natural')
+    auto = WorldConfig(arena='natural', auto_exposure=True, white_balance_jitter=0.15)
+    plain, pose, objects = first_images(fixed, 4)
+    shifted, pose_auto, objects_auto = first_images(auto, 4)
+    again = first_images(auto, 4)[0]
+    other, other_plain = first_images(auto, 5)[0], first_images(fixed, 5)[0]
+    np.testing.assert_array_equal(pose, pose_auto)
+    assert objects == objects_auto
+    np.testing.assert_array_equal(shifted, again)
+    means = shifted.mean(axis=(1, 2, 3))
+    assert np.all(np.abs(means - 128.0) < 2.0), means
+    assert np.ptp(plain.mean(axis=(1, 2, 3))) > np.ptp(means)
+    ratio = lambda imgs: imgs.mean(axis=(0, 1, 2)) / imgs.mean()          # noqa: E731
+    # the channels' balance moved from the rendered one, and by another white balance for
+    # another seed
+    balance, balance_other = ratio(shifted) / ratio(plain), ratio(other) / ratio(other_plain)
+    assert np.abs(balance - 1.0).max() > 0.02
+    assert np.abs(balance - balance_other).max() > 0.02
+    with pytest.raises(ValueError, match='white_balance_jitter must be in'):
+        WorldConfig(white_balance_jitter=0.9)
+
+
 @pytest.mark.parametrize('bad, message', [
     ({'arena': 'moon'}, 'arena must be one of'),
     ({'image_width': 0}, 'image_width must be in'),
