@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from smc_ros.cli import learner_overrides
-from smc_ros.studies.protocol import COLUMNS, StudyConfig
+from smc_ros.studies.protocol import AUTO_WHITE_BALANCE_JITTER, COLUMNS, StudyConfig, world_config
 from smc_ros.studies.runner import run_study
 
 
@@ -650,8 +650,12 @@ def test_a_marker_ahead_study_starts_at_its_start_distance(tmp_path):
     assert all(0.8 <= d <= 1.4 for d in seen[(0.8, 1.4)]) and max(seen[(0.8, 1.4)]) > 0.55
     summary = run_study('ch4-study1', 1, str(tmp_path / 'close'),
                         StudyConfig(runs=1, time_limit=1.0, start='marker_ahead',
-                                    start_distance=(0.5, 0.55)), policies=['random'])
-    assert summary['start_distance'] == [0.5, 0.55]
+                                    start_distance=(0.5, 0.55), camera='auto'),
+                        policies=['random'])
+    assert summary['start_distance'] == [0.5, 0.55] and summary['camera'] == 'auto'
+    auto = world_config(StudyConfig(camera='auto'))      # what --camera auto asks the world
+    assert auto.auto_exposure and auto.white_balance_jitter == AUTO_WHITE_BALANCE_JITTER
+    assert not world_config(StudyConfig()).auto_exposure
     with pytest.raises(SystemExit) as refused:
         main(['experiment', 'ch4-study1', '--start', 'marker_ahead', '--start-distance',
               '0.5,9', '--out', str(tmp_path / 'far')])
