@@ -144,7 +144,8 @@ def experiment(argv) -> int:
     ap.add_argument('--params-file', help='take the learner_node learner.* parameters '
                     'from this ROS 2 parameter file (e.g. config/sim.yaml)')
     ap.add_argument('--set', action='append', default=[], metavar='learner.NAME=VALUE',
-                    help='override one learner parameter (after --params-file); repeatable')
+                    help='override one learner parameter (after --params-file), or one '
+                    'perception parameter as appearance.NAME=VALUE; repeatable')
     ap.add_argument('--policies', default='', metavar='A,B',
                     help="only these of the study's policies (default: all of them); "
                     "ch4-study1 also has dqn and dqn_image, the deep baseline (pip install "
@@ -163,13 +164,14 @@ def experiment(argv) -> int:
             raise ValueError(f'--seeds must be at least 1, got {args.seeds}')
         learner = learner_overrides(args.params_file, args.set)
         learner_config(learner)
+        appearance = appearance_overrides(args.set)
         check_pretrained(args.study, args.pretrained, args.seeds, args.first_seed)
     except (ValueError, OSError) as exc:
         ap.error(str(exc))
     if args.path == 'ros':
-        if learner:
+        if learner or appearance:
             ap.error('--params-file/--set apply to the fast path; for --path ros set the '
-                     'learner node parameters')
+                     'learner and perception node parameters')
         if args.scheduler:
             ap.error('--scheduler is for the fast path; --path ros runs in this process')
     if args.workers is not None and args.workers < 1:
@@ -185,7 +187,7 @@ def experiment(argv) -> int:
                                 policies=policies,
                                 scheduler_timeout=args.scheduler_timeout,
                                 pretrained=args.pretrained, vocabulary=args.vocabulary,
-                                resume=args.resume)
+                                resume=args.resume, appearance=appearance)
     except SchedulerError as exc:
         print(f'smc-ros experiment: error: {exc}', file=sys.stderr)
         return 2
@@ -235,9 +237,33 @@ def learner_overrides(params_file, settings) -> dict:
             out.pop(k, None)
     for item in settings:
         key, sep, value = item.partition('=')
+        if key.startswith('appearance.') and sep and value:
+            continue                       # appearance_overrides' (below)
         if not sep or not key.startswith('learner.') or not value:
-            raise ValueError(f'--set wants learner.NAME=VALUE, got {item!r}')
+            raise ValueError(f'--set wants learner.NAME=VALUE or appearance.NAME=VALUE, '
+                             f'got {item!r}')
         out[key[len('learner.'):]] = yaml.safe_load(value)
+    return out
+
+
+def appearance_overrides(settings) -> dict:
+    """AppearanceConfig overrides (the perception node's ``appearance.*`` parameters) from
+    ``appearance.NAME=VALUE`` strings, validated."""
+    import dataclasses
+
+    import yaml
+
+    from smc_ros.perception.appearance import AppearanceConfig
+    out = {}
+    for item in settings:
+        key, sep, value = item.partition('=')
+        if key.startswith('appearance.') and sep and value:
+            out[key[len('appearance.'):]] = yaml.safe_load(value)
+    known = {f.name for f in dataclasses.fields(AppearanceConfig)}
+    unknown = sorted(set(out) - known)
+    if unknown:
+        raise ValueError(f'unknown appearance parameter(s) {unknown}; known: {sorted(known)}')
+    AppearanceConfig(**out)
     return out
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import spec, validate_fields
 from . import bag_of_words as bow
 from .fabmap import ChowLiuTree, train_chow_liu
-from .floor_colour import COLUMNS, floor_colours
+from .floor_colour import BALANCES, COLUMNS, floor_colours
 from .observation import AppearanceObservation
 
 
@@ -40,6 +40,11 @@ class AppearanceConfig:
     mser_min_area: int = spec(10, 'MSER minimum region area (px)', 1, 10 ** 6)
     mser_max_area: int = spec(14400, 'MSER maximum region area (px)', 2, 10 ** 7)
     nprobe: int = spec(4, 'inverted-file lists searched per descriptor', 1, 64)
+    floor_colour_balance: str = spec('none', "smc/floor_colours' colour classes: of the "
+                                     "image as it comes (none), or after each channel is "
+                                     'scaled so its median is mid-grey (median: a camera '
+                                     'left on auto exposure and white balance; '
+                                     'perception/floor_colour.py)', choices=BALANCES)
 
     def __post_init__(self):
         validate_fields(self)
@@ -234,6 +239,7 @@ class AppearancePerception:
         self.cooccurrence = load_cooccurrence(vocabulary_path, data)
         self.keypoints = KeypointConfig.from_arrays(data, vocabulary_path)
         self.extractor = AppearanceExtractor(config, self.keypoints)
+        self.colour_balance = config.floor_colour_balance
 
     @property
     def vocabulary_size(self) -> int:
@@ -250,7 +256,8 @@ class AppearancePerception:
         u = np.array([k.pt[0] / w for k in kps], np.float32)
         v = np.array([k.pt[1] / h for k in kps], np.float32)
         size = np.array([k.size / w for k in kps], np.float32)
-        colours = floor_colours(rgb) if w >= COLUMNS else None   # too narrow to split
+        colours = floor_colours(rgb, balance=self.colour_balance) if w >= COLUMNS \
+            else None                                            # too narrow to split
         return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size, colours)
 
 

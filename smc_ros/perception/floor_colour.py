@@ -9,6 +9,18 @@ in that column and class, so a frame's cells sum to 1 whatever the image size. N
 it names an object: which classes mark the goal is learned from the beam
 (:class:`smc_ros.models.goal_evidence.ColourLocaliser`).
 
+**Balance** (``balance``, the perception node's ``appearance.floor_colour_balance``). A
+camera left on auto exposure and auto white balance scales each colour channel by a gain
+of its own that changes with the light and with what is in view, which moves a thing's
+pixels between classes from one run to the next. With ``median`` each channel is first
+scaled so that its median over the whole image is 128: a gain per channel then cancels
+exactly (apart from pixels it drives to 255), which is grey-world colour constancy with the
+median for the mean. The median rather than the mean because a goal filling much of the
+view pulls the mean toward its own colour and so moves its own classes (docs/studies.md,
+"Ch.7: the colour localiser under a camera left on auto", measured on rendered frames).
+The default ``none`` takes the image as it comes, which is best when the camera's exposure
+and white balance are fixed (docs/robot.md).
+
 The perception node publishes it on ``smc/floor_colours`` beside ``smc/words``, with the
 same stamp (docs/topics.md); the fast path carries it on the observation.
 """
@@ -20,24 +32,47 @@ from .observation import COLOUR_COLUMNS as COLUMNS
 from .observation import COLOUR_LEVELS as LEVELS
 
 FLOOR_ROW = 0.5                # rows below this (0 top, 1 bottom): learner.evidence_lower's
+BALANCES = ('none', 'median')
+BALANCE_GREY = 128.0           # balance median: each channel's median is brought here
 
 
-def colour_classes(rgb) -> np.ndarray:
-    """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3)."""
+def balanced(rgb, balance: str = 'none') -> np.ndarray:
+    """The image with ``balance`` applied (module doc): ``none`` returns it as it is;
+    ``median`` scales each channel so its median over the image is BALANCE_GREY (a channel
+    whose median is 0 is scaled as if it were 1), rounded and clipped to uint8."""
+    if balance not in BALANCES:
+        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
+    rgb = _image(rgb)
+    if balance == 'none':
+        return rgb
+    med = np.median(rgb.reshape(-1, 3), axis=0)
+    gain = (BALANCE_GREY / np.maximum(med, 1.0)).astype(np.float32)
+    return np.clip(rgb * gain + 0.5, 0.0, 255.0).astype(np.uint8)
+
+
+def _image(rgb) -> np.ndarray:
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f'colour classes need an H x W x 3 uint8 image, got shape '
                          f'{rgb.shape} dtype {rgb.dtype}')
+    return rgb
+
+
+def colour_classes(rgb) -> np.ndarray:
+    """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3)."""
+    rgb = _image(rgb)
     q = rgb >> 6                                  # 0..3 per channel (256 / LEVELS = 64)
     return (q[..., 0].astype(np.int32) * (LEVELS * LEVELS) + q[..., 1] * LEVELS + q[..., 2])
 
 
-def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS) -> np.ndarray:
+def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS,
+                  balance: str = 'none') -> np.ndarray:
     """``columns`` x CLASSES float32: the share of the pixels below row ``lower`` that lie
-    in each image column (0 the left) and colour class. Sums to 1."""
+    in each image column (0 the left) and colour class, after ``balance`` (module doc).
+    Sums to 1."""
     if not 0.0 <= lower < 1.0:
         raise ValueError(f'floor row must be in [0, 1), got {lower}')
-    cls = colour_classes(rgb)
+    cls = colour_classes(balanced(rgb, balance))
     h, w = cls.shape
     if not 1 <= columns <= w:
         raise ValueError(f'floor colours need 1 to {w} columns, got {columns}')

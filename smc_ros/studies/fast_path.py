@@ -46,11 +46,12 @@ class FastPath:
                                                   stage.goal), None
             return
         if stage.learner.model in WORD_MODELS:
-            from ..perception.appearance import AppearancePerception
+            from ..perception.appearance import AppearanceConfig, AppearancePerception
             if not job.vocabulary:
                 raise ValueError(f'learner.model {stage.learner.model} needs a vocabulary '
                                  f'file')
-            self._appearance = AppearancePerception(job.vocabulary)
+            self._appearance = AppearancePerception(
+                job.vocabulary, AppearanceConfig(**dict(job.appearance)))
         self.agent, self._store = open_learner(
             self.primitives, stage.learner, stage.goal, model_path,
             vocabulary=self._appearance)

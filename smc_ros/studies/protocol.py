@@ -203,6 +203,7 @@ class Job:
     pretrained: str = ''       # ch5-bootstrap: a ch5-distributed output directory whose
     #                            models/ch5-seed<s>.sqlite replace the pretraining stage
     vocabulary: str = ''       # ch6: the vocabulary file appearance perception uses
+    appearance: tuple = ()     # AppearanceConfig overrides as sorted (name, value) pairs
 
 
 @dataclass(frozen=True)

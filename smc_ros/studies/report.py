@@ -78,7 +78,8 @@ def regenerate(run_dir) -> dict:
                       for k, v in c.items()} for c in csv.DictReader(f)]
         summary['table_6_1'] = table_6_1(rows, stats, policies_of(study_name, extras=True))
     for key in ('seeds', 'first_seed', 'runs', 'path', 'time_limit_s', 'arena', 'start',
-                'start_distance', 'scene', 'camera', 'wall_s', 'vocabulary', 'learner',
+                'start_distance', 'scene', 'camera', 'wall_s', 'vocabulary', 'appearance',
+                'learner',
                 'merged_from'):
         if key in old:
             summary[key] = old[key]
@@ -144,7 +145,7 @@ def merge(out_dir, sources) -> dict:
         first = first or old
         for key, default in (('time_limit_s', 120.0), ('arena', None), ('start', 'random'),
                              ('start_distance', [0.8, 1.4]), ('scene', 'random'),
-                             ('camera', 'fixed')):
+                             ('camera', 'fixed'), ('appearance', {})):
             # a summary from before a setting existed was run at its default; only an
             # arena left unsaid is unknown
             this, that = old.get(key, default), first.get(key, default)

@@ -197,11 +197,13 @@ def check_pretrained(study_name, pretrained, seeds, first_seed):
 def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, first_seed=0,
               ros_real_time_factor=None, learner=None, scheduler=None,
               scheduler_timeout=30.0, pretrained='', vocabulary='', policies=None,
-              resume=False) -> dict:
+              resume=False, appearance=None) -> dict:
     """Run ``seeds`` whole studies; write runs.csv, plots and summary.json to ``out_dir``.
 
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
-    summary records the learner configuration used. Study 2 also writes
+    summary records the learner configuration used. ``appearance`` overrides the
+    perception's AppearanceConfig (the perception node's ``appearance.*``); the summary
+    records them. Study 2 also writes
     ``pretrain_runs.csv``: the study-1 runs that built each seed's reused model.
 
     With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_path``), one
@@ -229,9 +231,11 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
         if not available():
             raise ValueError(MISSING)
     ros = ros_real_time_factor is not None
-    if ros and learner:
-        raise ValueError('learner overrides are for the fast path; the ROS path reads the '
-                         'learner node parameters')
+    if ros and (learner or appearance):
+        raise ValueError('learner and appearance overrides are for the fast path; the ROS '
+                         'path reads the learner and perception node parameters')
+    from ..perception.appearance import AppearanceConfig
+    AppearanceConfig(**(appearance or {}))      # a bad one refused before any work
     if ros and study.scene != 'random':
         raise ValueError(SCENE_FAST_ONLY)
     if ros and scheduler:
@@ -261,7 +265,8 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
                          f'--vocabulary FILE adds them)')
     jobs = [Job(study_name, s, p, study, os.path.abspath(out_dir), overrides,
                 os.path.abspath(pretrained) if pretrained else '',
-                os.path.abspath(vocabulary) if vocabulary else '')
+                os.path.abspath(vocabulary) if vocabulary else '',
+                tuple(sorted((appearance or {}).items())))
             for s in range(first_seed, first_seed + seeds)
             for p in (policies or policies_of(study_name))]
     t0 = time.monotonic()
@@ -293,7 +298,7 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     results = [r if r is not None else next(fresh) for r in results]
     return write_study(study_name, results, out_dir, study, seeds, first_seed, t0,
                        path='ros' if ros else 'fast', learner=None if ros else cfg,
-                       resumed=len(kept), vocabulary=described)
+                       resumed=len(kept), vocabulary=described, appearance=appearance)
 
 
 def describe_vocabulary(path) -> Optional[dict]:

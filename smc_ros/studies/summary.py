@@ -84,7 +84,7 @@ def row_order(study_name):
 
 
 def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_seed, t0, path,
-                learner=None, resumed=0, vocabulary=None) -> dict:
+                learner=None, resumed=0, vocabulary=None, appearance=None) -> dict:
     """Write the study's files from its jobs' results (in any order); return the summary.
     ``resumed``: how many of the jobs were taken from an earlier, interrupted run (their
     wall time is not in ``wall_s``)."""
@@ -118,6 +118,8 @@ def write_study(study_name, results, out_dir, study: StudyConfig, seeds, first_s
         summary['resumed_jobs'] = resumed
     if vocabulary is not None:
         summary['vocabulary'] = vocabulary
+    if appearance:
+        summary['appearance'] = dict(sorted(appearance.items()))
     if learner is not None:
         summary['learner'] = {f.name: getattr(learner, f.name) for f in fields(learner)
                               if f.name not in ('policy', 'seed')}

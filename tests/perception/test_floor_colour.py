@@ -6,7 +6,13 @@ import pytest
 from std_msgs.msg import Header
 
 from smc_msg_bridge.observation import cloud_to_colours, colours_to_cloud
-from smc_ros.perception.floor_colour import CLASSES, COLUMNS, colour_classes, floor_colours
+from smc_ros.perception.floor_colour import (
+    CLASSES,
+    COLUMNS,
+    balanced,
+    colour_classes,
+    floor_colours,
+)
 
 RED = (230, 20, 20)            # class 3 x 16 + 0 + 0 = 48
 GREY = (120, 120, 120)         # class 1 x 16 + 1 x 4 + 1 = 21
@@ -31,6 +37,28 @@ def test_the_shares_say_which_colour_lies_in_which_column_of_the_near_floor():
     above = floor_colours(scene((120, 160), patch_rows=(0, 50)))      # above the row
     assert above[:, 48].sum() == 0 and above[:, 21].sum() == pytest.approx(1.0)
     assert floor_colours(scene((0, 8)), columns=5)[0, 48] > 0
+
+
+def test_a_new_white_balance_moves_the_classes_and_the_median_balance_puts_them_back():
+    # a camera on auto: a gain per channel (white balance), then one for the whole image
+    # (exposure). Without balance most pixels change class; with the median balance
+    # (appearance.floor_colour_balance: median) all but those a rounding moves across a
+    # class boundary keep theirs
+    rng = np.random.default_rng(0)
+    img = np.kron(rng.integers(20, 200, (12, 16, 3)), np.ones((10, 10, 1))).astype(np.uint8)
+    for gains, exposure in (((1.12, 0.9, 1.05), 1.1), ((0.87, 1.1, 0.95), 0.8)):
+        cam = np.clip(img * np.array(gains) * exposure + 0.5, 0, 255).astype(np.uint8)
+        raw = (colour_classes(cam) == colour_classes(img)).mean()
+        kept = (colour_classes(balanced(cam, 'median')) ==
+                colour_classes(balanced(img, 'median'))).mean()
+        assert raw < 0.6 and kept > 0.97, (raw, kept)
+        same = floor_colours(cam, balance='median') - floor_colours(img, balance='median')
+        assert np.abs(same).sum() < 0.1
+    np.testing.assert_array_equal(balanced(img, 'none'), img)
+    assert np.median(balanced(img, 'median').reshape(-1, 3), axis=0) == \
+        pytest.approx([128, 128, 128], abs=1)
+    with pytest.raises(ValueError, match='balance must be one of'):
+        floor_colours(img, balance='grey')
 
 
 def test_bad_images_and_settings_are_refused():

@@ -317,13 +317,15 @@ def test_a_bag_without_labels_is_refused_with_the_reason(tmp_path, vocabulary):
                  vocabulary, '--out', str(tmp_path / 'o')]) == 1
 
 
-def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabulary):
+def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabulary, capsys):
     from smc_ros.studies.protocol import StudyConfig
     from smc_ros.studies.runner import run_study
     out = tmp_path / 'ch7'
     summary = run_study('ch7-posmdp', 1, str(out),
                         StudyConfig(runs=2, time_limit=6.0, arena='natural'), workers=2,
-                        vocabulary=vocabulary, policies=('smdp', 'random', 'held_random'))
+                        vocabulary=vocabulary, policies=('smdp', 'random', 'held_random'),
+                        appearance={'floor_colour_balance': 'median'})
+    assert summary['appearance'] == {'floor_colour_balance': 'median'}
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
     assert {r['policy'] for r in rows} == {'smdp', 'random', 'held_random'}
@@ -332,3 +334,11 @@ def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabul
     # the baseline the states cannot pace is paired with the learner, not with random
     assert set(summary['last5_minus_held_random']) == {'smdp'}
     assert os.path.exists(out / 'learning_curves.png')
+    # a perception setting the study cannot take is refused before anything runs
+    for bad, match in (('appearance.floor_colour_balance=grey', 'must be one of'),
+                       ('appearance.colour=1', 'unknown appearance parameter')):
+        with pytest.raises(SystemExit) as refused:
+            main(['experiment', 'ch7-posmdp', '--vocabulary', vocabulary, '--set', bad,
+                  '--out', str(tmp_path / 'bad')])
+        assert refused.value.code == 2 and not (tmp_path / 'bad').exists()
+        assert match in capsys.readouterr().err
