@@ -538,6 +538,10 @@ def bench_states():
     t_floor = best_of(lambda: [floor_colours(im) for im in images], 3) / len(images)
     row("the near floor's colours of a frame (smc/floor_colours), its part", t_floor * 1e3,
         'ms', 'perceiving it', t_floor / t_perceive)
+    t_median = best_of(lambda: [floor_colours(im, balance='median') for im in images],
+                       3) / len(images)
+    row('... with appearance.floor_colour_balance: median', t_median * 1e3, 'ms',
+        'without it', t_median / t_floor)
 
     # Ch.6: 500 states, made by forcing every built frame new, then the default rule
     cfg = AppearanceStateConfig()

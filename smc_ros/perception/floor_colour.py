@@ -36,6 +36,21 @@ BALANCES = ('none', 'median')
 BALANCE_GREY = 128.0           # balance median: each channel's median is brought here
 
 
+def _median_luts(rgb) -> np.ndarray:
+    """3 x 256 uint8: each channel's balanced value of every level (module doc). The median
+    is the lowest level at which the channel's count reaches half its pixels, read off
+    its histogram (a uint8 channel has 256 levels, so no sort is needed)."""
+    flat = rgb.reshape(-1, 3)
+    levels = np.arange(256, dtype=np.float32)
+    luts = np.empty((3, 256), np.uint8)
+    for c in range(3):
+        counts = np.bincount(flat[:, c], minlength=256)
+        med = int(np.searchsorted(np.cumsum(counts), (len(flat) + 1) // 2))
+        gain = BALANCE_GREY / max(med, 1)
+        luts[c] = np.clip(levels * gain + 0.5, 0.0, 255.0).astype(np.uint8)
+    return luts
+
+
 def balanced(rgb, balance: str = 'none') -> np.ndarray:
     """The image with ``balance`` applied (module doc): ``none`` returns it as it is;
     ``median`` scales each channel so its median over the image is BALANCE_GREY (a channel
@@ -45,9 +60,8 @@ def balanced(rgb, balance: str = 'none') -> np.ndarray:
     rgb = _image(rgb)
     if balance == 'none':
         return rgb
-    med = np.median(rgb.reshape(-1, 3), axis=0)
-    gain = (BALANCE_GREY / np.maximum(med, 1.0)).astype(np.float32)
-    return np.clip(rgb * gain + 0.5, 0.0, 255.0).astype(np.uint8)
+    luts = _median_luts(rgb)
+    return np.stack([luts[c][rgb[..., c]] for c in range(3)], axis=-1)
 
 
 def _image(rgb) -> np.ndarray:
@@ -58,11 +72,18 @@ def _image(rgb) -> np.ndarray:
     return rgb
 
 
-def colour_classes(rgb) -> np.ndarray:
-    """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3)."""
+def colour_classes(rgb, balance: str = 'none') -> np.ndarray:
+    """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3), after
+    ``balance``: the classes of :func:`balanced`'s image, through a table per channel."""
+    if balance not in BALANCES:
+        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
     rgb = _image(rgb)
-    q = rgb >> 6                                  # 0..3 per channel (256 / LEVELS = 64)
-    return (q[..., 0].astype(np.int32) * (LEVELS * LEVELS) + q[..., 1] * LEVELS + q[..., 2])
+    if balance == 'none':
+        q = rgb >> 6                              # 0..3 per channel (256 / LEVELS = 64)
+        return q[..., 0].astype(np.int32) * (LEVELS * LEVELS) + q[..., 1] * LEVELS + q[..., 2]
+    step = (_median_luts(rgb) >> 6).astype(np.int32) * \
+        np.array([[LEVELS * LEVELS], [LEVELS], [1]], np.int32)
+    return step[0][rgb[..., 0]] + step[1][rgb[..., 1]] + step[2][rgb[..., 2]]
 
 
 def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS,
@@ -72,7 +93,7 @@ def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS,
     Sums to 1."""
     if not 0.0 <= lower < 1.0:
         raise ValueError(f'floor row must be in [0, 1), got {lower}')
-    cls = colour_classes(balanced(rgb, balance))
+    cls = colour_classes(rgb, balance)
     h, w = cls.shape
     if not 1 <= columns <= w:
         raise ValueError(f'floor colours need 1 to {w} columns, got {columns}')
