@@ -19,7 +19,10 @@ median for the mean. The median rather than the mean because a goal filling much
 view pulls the mean toward its own colour and so moves its own classes (docs/studies.md,
 "Ch.7: the colour localiser under a camera left on auto", measured on rendered frames).
 The default ``none`` takes the image as it comes, which is best when the camera's exposure
-and white balance are fixed (docs/robot.md).
+and white balance are fixed (docs/robot.md). Online, under the simulator's camera on auto,
+``median`` gave back what the states tell of the marker's bearing but not the goal, and with
+the camera fixed it cost the learner about 7 s. The medians follow the frame's content, as
+auto exposure does (docs/studies.md, same section).
 
 The perception node publishes it on ``smc/floor_colours`` beside ``smc/words``, with the
 same stamp (docs/topics.md); the fast path carries it on the observation.
