@@ -542,6 +542,10 @@ def bench_states():
                        3) / len(images)
     row('... with appearance.floor_colour_balance: median', t_median * 1e3, 'ms',
         'without it', t_median / t_floor)
+    t_chroma = best_of(lambda: [floor_colours(im, balance='median', space='chroma')
+                                for im in images], 3) / len(images)
+    row('... and appearance.floor_colour_classes: chroma', t_chroma * 1e3, 'ms',
+        'perceiving the frame', t_chroma / t_perceive)
 
     # Ch.6: 500 states, made by forcing every built frame new, then the default rule
     cfg = AppearanceStateConfig()

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import spec, validate_fields
 from . import bag_of_words as bow
 from .fabmap import ChowLiuTree, train_chow_liu
-from .floor_colour import BALANCES, COLUMNS, floor_colours
+from .floor_colour import BALANCES, COLUMNS, SPACES, floor_colours
 from .observation import AppearanceObservation
 
 
@@ -45,6 +45,11 @@ class AppearanceConfig:
                                      'scaled so its median is mid-grey (median: a camera '
                                      'left on auto exposure and white balance; '
                                      'perception/floor_colour.py)', choices=BALANCES)
+    floor_colour_classes: str = spec('rgb', "smc/floor_colours' colour classes: 4 steps "
+                                     'of each channel (rgb), or 8 x 8 bins of the '
+                                     "pixel's chromaticity, which exposure cannot move "
+                                     '(chroma; meant with floor_colour_balance: median; '
+                                     'perception/floor_colour.py)', choices=SPACES)
 
     def __post_init__(self):
         validate_fields(self)
@@ -240,6 +245,7 @@ class AppearancePerception:
         self.keypoints = KeypointConfig.from_arrays(data, vocabulary_path)
         self.extractor = AppearanceExtractor(config, self.keypoints)
         self.colour_balance = config.floor_colour_balance
+        self.colour_space = config.floor_colour_classes
 
     @property
     def vocabulary_size(self) -> int:
@@ -256,8 +262,8 @@ class AppearancePerception:
         u = np.array([k.pt[0] / w for k in kps], np.float32)
         v = np.array([k.pt[1] / h for k in kps], np.float32)
         size = np.array([k.size / w for k in kps], np.float32)
-        colours = floor_colours(rgb, balance=self.colour_balance) if w >= COLUMNS \
-            else None                                            # too narrow to split
+        colours = floor_colours(rgb, balance=self.colour_balance, space=self.colour_space) \
+            if w >= COLUMNS else None                            # too narrow to split
         return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size, colours)
 
 

@@ -24,6 +24,17 @@ and white balance are fixed (docs/robot.md). Online, under the simulator's camer
 the camera fixed it cost the learner about 7 s. The medians follow the frame's content, as
 auto exposure does (docs/studies.md, same section).
 
+**Classes** (``space``, the perception node's ``appearance.floor_colour_classes``). ``rgb``
+(the default): each channel cut into ``LEVELS`` steps, class ``r * 16 + g * 4 + b``.
+``chroma``: the pixel's chromaticity, ``CHROMA_BINS`` x ``CHROMA_BINS`` equal bins of
+(R, G) / (R + G + B), class ``r * 8 + g``, which a change of exposure cannot move (it
+scales the three channels alike); a pixel whose brightest channel is below
+``CHROMA_DARK`` has no chromaticity to speak of and is class ``DARK_CLASS`` (63, a bin
+no chromaticity can reach, as r + g <= 1). Chromaticity does move with the white balance,
+so it is meant with ``median`` (docs/studies.md, "Ch.7: the colour localiser under a
+camera left on auto", where both were scored on rendered frames and then online). Both
+spaces have ``CLASSES`` classes, so the message is the same.
+
 The perception node publishes it on ``smc/floor_colours`` beside ``smc/words``, with the
 same stamp (docs/topics.md); the fast path carries it on the observation.
 """
@@ -37,6 +48,11 @@ from .observation import COLOUR_LEVELS as LEVELS
 FLOOR_ROW = 0.5                # rows below this (0 top, 1 bottom): learner.evidence_lower's
 BALANCES = ('none', 'median')
 BALANCE_GREY = 128.0           # balance median: each channel's median is brought here
+SPACES = ('rgb', 'chroma')
+CHROMA_BINS = 8                # chroma: bins of r = R / (R + G + B) and of g likewise
+CHROMA_DARK = 24               # chroma: a pixel whose brightest channel is below this ...
+DARK_CLASS = CHROMA_BINS * CHROMA_BINS - 1      # ... is this class (r and g both >= 7/8)
+assert CHROMA_BINS * CHROMA_BINS == CLASSES
 
 
 def _median_luts(rgb) -> np.ndarray:
@@ -54,12 +70,18 @@ def _median_luts(rgb) -> np.ndarray:
     return luts
 
 
+def _check(balance, space='rgb') -> None:
+    if balance not in BALANCES:
+        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
+    if space not in SPACES:
+        raise ValueError(f'floor colour classes must be one of {SPACES}, got {space!r}')
+
+
 def balanced(rgb, balance: str = 'none') -> np.ndarray:
     """The image with ``balance`` applied (module doc): ``none`` returns it as it is;
     ``median`` scales each channel so its median over the image is BALANCE_GREY (a channel
     whose median is 0 is scaled as if it were 1), rounded and clipped to uint8."""
-    if balance not in BALANCES:
-        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
+    _check(balance)
     rgb = _image(rgb)
     if balance == 'none':
         return rgb
@@ -75,32 +97,47 @@ def _image(rgb) -> np.ndarray:
     return rgb
 
 
-def colour_classes(rgb, balance: str = 'none') -> np.ndarray:
+def colour_classes(rgb, balance: str = 'none', space: str = 'rgb') -> np.ndarray:
     """Each pixel's colour class (0 .. CLASSES-1) of an RGB uint8 image (H x W x 3), after
-    ``balance``: the classes of :func:`balanced`'s image, through a table per channel."""
-    if balance not in BALANCES:
-        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
+    ``balance``, in ``space`` (module doc): the classes of :func:`balanced`'s image."""
+    _check(balance, space)
     rgb = _image(rgb)
-    if balance == 'none':
+    return _classes(rgb, _median_luts(rgb) if balance == 'median' else None, space)
+
+
+def _classes(rgb, luts, space) -> np.ndarray:
+    """The classes of ``rgb`` (checked), each channel first through ``luts`` (None: as
+    it is)."""
+    if space == 'chroma':
+        x = (rgb if luts is None else
+             np.stack([luts[c][rgb[..., c]] for c in range(3)], axis=-1)).astype(np.int32)
+        total = np.maximum(x.sum(axis=2), 1)
+        r = np.minimum(x[..., 0] * CHROMA_BINS // total, CHROMA_BINS - 1)
+        g = np.minimum(x[..., 1] * CHROMA_BINS // total, CHROMA_BINS - 1)
+        cls = r * CHROMA_BINS + g
+        cls[x.max(axis=2) < CHROMA_DARK] = DARK_CLASS
+        return cls
+    if luts is None:
         q = rgb >> 6                              # 0..3 per channel (256 / LEVELS = 64)
         return q[..., 0].astype(np.int32) * (LEVELS * LEVELS) + q[..., 1] * LEVELS + q[..., 2]
-    step = (_median_luts(rgb) >> 6).astype(np.int32) * \
-        np.array([[LEVELS * LEVELS], [LEVELS], [1]], np.int32)
+    step = (luts >> 6).astype(np.int32) * np.array([[LEVELS * LEVELS], [LEVELS], [1]], np.int32)
     return step[0][rgb[..., 0]] + step[1][rgb[..., 1]] + step[2][rgb[..., 2]]
 
 
 def floor_colours(rgb, lower: float = FLOOR_ROW, columns: int = COLUMNS,
-                  balance: str = 'none') -> np.ndarray:
+                  balance: str = 'none', space: str = 'rgb') -> np.ndarray:
     """``columns`` x CLASSES float32: the share of the pixels below row ``lower`` that lie
-    in each image column (0 the left) and colour class, after ``balance`` (module doc).
-    Sums to 1."""
+    in each image column (0 the left) and colour class, after ``balance`` (over the whole
+    image), in ``space`` (module doc). Sums to 1."""
     if not 0.0 <= lower < 1.0:
         raise ValueError(f'floor row must be in [0, 1), got {lower}')
-    cls = colour_classes(rgb, balance)
-    h, w = cls.shape
+    _check(balance, space)
+    rgb = _image(rgb)
+    h, w = rgb.shape[:2]
     if not 1 <= columns <= w:
         raise ValueError(f'floor colours need 1 to {w} columns, got {columns}')
-    low = cls[min(int(lower * h), h - 1):]
+    luts = _median_luts(rgb) if balance == 'median' else None
+    low = _classes(rgb[min(int(lower * h), h - 1):], luts, space)
     col = (np.arange(w) * columns) // w                       # each pixel column's column
     cells = col[None, :] * CLASSES + low
     counts = np.bincount(cells.ravel(), minlength=columns * CLASSES)

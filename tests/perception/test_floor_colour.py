@@ -9,6 +9,7 @@ from smc_msg_bridge.observation import cloud_to_colours, colours_to_cloud
 from smc_ros.perception.floor_colour import (
     CLASSES,
     COLUMNS,
+    DARK_CLASS,
     balanced,
     colour_classes,
     floor_colours,
@@ -59,6 +60,33 @@ def test_a_new_white_balance_moves_the_classes_and_the_median_balance_puts_them_
         pytest.approx([128, 128, 128], abs=1)
     with pytest.raises(ValueError, match='balance must be one of'):
         floor_colours(img, balance='grey')
+
+
+def test_chromaticity_classes_keep_through_exposure_and_with_the_median_through_white_balance():
+    # appearance.floor_colour_classes: chroma. A pixel's class is its bin of (R, G) / sum,
+    # so an exposure (one gain for all three channels) keeps it; a white balance moves it,
+    # and the median balance puts it back. The RGB classes lose most pixels to either.
+    assert colour_classes(scene()[:1, :1], space='chroma')[0, 0] == 2 * 8 + 2
+    assert colour_classes(np.full((1, 1, 3), RED, np.uint8), space='chroma')[0, 0] == 6 * 8
+    assert colour_classes(np.full((1, 1, 3), 10, np.uint8), space='chroma')[0, 0] == DARK_CLASS
+    rng = np.random.default_rng(1)
+    img = np.kron(rng.integers(30, 200, (12, 16, 3)), np.ones((10, 10, 1))).astype(np.uint8)
+    x = img.reshape(-1, 3).astype(float)        # the definition, in floats
+    r, g = (np.minimum(np.floor(x[:, k] / x.sum(axis=1) * 8), 7) for k in (0, 1))
+    np.testing.assert_array_equal(colour_classes(img, space='chroma').ravel(), r * 8 + g)
+
+    def kept(a, b, **kw):
+        return (colour_classes(a, **kw) == colour_classes(b, **kw)).mean()
+    for exposure in (0.7, 1.25):
+        cam = np.clip(img * exposure + 0.5, 0, 255).astype(np.uint8)
+        assert kept(cam, img, space='chroma') > 0.9 > 0.6 > kept(cam, img)
+    cam = np.clip(img * np.array((1.12, 0.88, 1.0)) + 0.5, 0, 255).astype(np.uint8)
+    assert kept(cam, img, space='chroma') < 0.7
+    assert kept(cam, img, space='chroma', balance='median') > 0.95
+    f = floor_colours(cam, balance='median', space='chroma')
+    assert f.shape == (COLUMNS, CLASSES) and f.sum() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match='classes must be one of'):
+        floor_colours(img, space='hsv')
 
 
 def test_bad_images_and_settings_are_refused():
