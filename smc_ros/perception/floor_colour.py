@@ -20,9 +20,9 @@ view pulls the mean toward its own colour and so moves its own classes (docs/stu
 "Ch.7: the colour localiser under a camera left on auto", measured on rendered frames).
 The default ``none`` takes the image as it comes, which is best when the camera's exposure
 and white balance are fixed (docs/robot.md). Online, under the simulator's camera on auto,
-``median`` gave back what the states tell of the marker's bearing but not the goal, and with
-the camera fixed it cost the learner about 7 s. The medians follow the frame's content, as
-auto exposure does (docs/studies.md, same section).
+``median`` alone gave back what the states tell of the marker's bearing but not the goal,
+and with the camera fixed it cost the learner about 7 s. ``median`` with ``chroma`` classes
+(below) gave back the goal (docs/studies.md, same section; docs/robot.md).
 
 **Classes** (``space``, the perception node's ``appearance.floor_colour_classes``). ``rgb``
 (the default): each channel cut into ``LEVELS`` steps, class ``r * 16 + g * 4 + b``.
