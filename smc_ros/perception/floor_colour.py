@@ -85,7 +85,11 @@ def balanced(rgb, balance: str = 'none') -> np.ndarray:
     rgb = _image(rgb)
     if balance == 'none':
         return rgb
-    luts = _median_luts(rgb)
+    return _through(rgb, _median_luts(rgb))
+
+
+def _through(rgb, luts) -> np.ndarray:
+    """``rgb`` with each channel c mapped through ``luts[c]``."""
     return np.stack([luts[c][rgb[..., c]] for c in range(3)], axis=-1)
 
 
@@ -109,8 +113,7 @@ def _classes(rgb, luts, space) -> np.ndarray:
     """The classes of ``rgb`` (checked), each channel first through ``luts`` (None: as
     it is)."""
     if space == 'chroma':
-        x = (rgb if luts is None else
-             np.stack([luts[c][rgb[..., c]] for c in range(3)], axis=-1)).astype(np.int32)
+        x = (rgb if luts is None else _through(rgb, luts)).astype(np.int32)
         total = np.maximum(x.sum(axis=2), 1)
         r = np.minimum(x[..., 0] * CHROMA_BINS // total, CHROMA_BINS - 1)
         g = np.minimum(x[..., 1] * CHROMA_BINS // total, CHROMA_BINS - 1)
