@@ -27,9 +27,12 @@ float32, and ``word`` (uint32, the vocabulary word).
 
 Beside them, on ``smc/floor_colours`` with the words' header, the near floor's colours
 (:mod:`smc_ros.perception.floor_colour`): one point per non-empty cell, with ``column``
-(uint32, 0 the left of ``COLUMNS``), ``colour`` (uint32, the colour class, r x 16 + g x 4
-+ b with each channel in four steps) and ``share`` (float32, the share of the near floor's
-pixels in that cell; a frame's shares sum to 1).
+(uint32, 0 the left of ``COLUMNS``), the colour class (uint32) and ``share`` (float32, the
+share of the near floor's pixels in that cell; a frame's shares sum to 1). The colour
+field's name says which classes it holds: ``colour`` for the default ``rgb/none`` (r x 16
++ g x 4 + b, each channel in four steps), ``colour_SPACE_BALANCE`` for the others (e.g.
+``colour_chroma_median``; :func:`smc_ros.perception.floor_colour.classes_name`), so a
+reader never takes one space's classes for another's.
 """
 
 import array
@@ -40,9 +43,12 @@ from sensor_msgs.msg import PointCloud2, PointField
 from smc_ros.perception.observation import COLOUR_CLASSES as CLASSES
 from smc_ros.perception.observation import COLOUR_COLUMNS as COLUMNS
 from smc_ros.perception.observation import (
+    DEFAULT_COLOUR_CLASSES,
     AppearanceObservation,
     ColourComponent,
     ColourObservation,
+    classes_name,
+    parse_classes,
     stamp_seconds,
 )
 
@@ -51,7 +57,6 @@ FIELDS = (('u', np.float32), ('v', np.float32), ('area', np.float32), ('hue', np
           ('bbox_h', np.float32), ('label', np.uint32))
 WORD_FIELDS = (('u', np.float32), ('v', np.float32), ('size', np.float32),
                ('word', np.uint32))
-COLOUR_FIELDS = (('column', np.uint32), ('colour', np.uint32), ('share', np.float32))
 _ROS_TYPE = {np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.uint32): PointField.UINT32}
 _NP_TYPE = {PointField.FLOAT32: '<f4', PointField.UINT32: '<u4', PointField.FLOAT64: '<f8',
             PointField.INT32: '<i4', PointField.UINT8: 'u1', PointField.INT8: 'i1',
@@ -163,23 +168,51 @@ def cloud_to_appearance(msg: PointCloud2) -> AppearanceObservation:
                                  rec['v'].astype(np.float32), rec['size'].astype(np.float32))
 
 
-def colours_to_cloud(colours, header) -> PointCloud2:
-    """The floor colours (``COLUMNS`` x ``CLASSES`` shares) on ``smc/floor_colours``: one
-    point per non-empty cell."""
+def colour_field(classes: str = DEFAULT_COLOUR_CLASSES) -> str:
+    """The name of the colour field for floor colours in ``classes`` (module doc)."""
+    space, balance = parse_classes(classes)
+    return 'colour' if classes == DEFAULT_COLOUR_CLASSES else f'colour_{space}_{balance}'
+
+
+def _field_classes(msg: PointCloud2) -> tuple:
+    """(field name, classes) of a floor-colours cloud's one colour field."""
+    names = [f.name for f in msg.fields if f.name == 'colour' or f.name.startswith('colour_')]
+    if len(names) != 1:
+        raise ValueError(f'floor colours need one colour field (colour or '
+                         f'colour_SPACE_BALANCE), got {names}')
+    if names[0] == 'colour':
+        return 'colour', DEFAULT_COLOUR_CLASSES
+    space, _, balance = names[0][len('colour_'):].partition('_')
+    try:
+        return names[0], classes_name(space, balance)
+    except ValueError as exc:
+        raise ValueError(f'floor colour field {names[0]!r}: {exc}') from None
+
+
+def colours_to_cloud(colours, header, classes: str = DEFAULT_COLOUR_CLASSES) -> PointCloud2:
+    """The floor colours (``COLUMNS`` x ``CLASSES`` shares, in ``classes``) on
+    ``smc/floor_colours``: one point per non-empty cell."""
     colours = np.asarray(colours)
     if colours.shape != (COLUMNS, CLASSES):
         raise ValueError(f'floor colours must be {COLUMNS} x {CLASSES}, got {colours.shape}')
+    field = colour_field(classes)
     col, cls = np.nonzero(colours)
-    rec = np.zeros(len(col), dtype=_dtype(COLOUR_FIELDS))
-    rec['column'], rec['colour'], rec['share'] = col, cls, colours[col, cls]
+    rec = np.zeros(len(col), dtype=_dtype(_colour_fields(field)))
+    rec['column'], rec[field], rec['share'] = col, cls, colours[col, cls]
     return records_to_cloud(rec, header)
 
 
+def _colour_fields(field: str) -> tuple:
+    return (('column', np.uint32), (field, np.uint32), ('share', np.float32))
+
+
 def cloud_to_colours(msg: PointCloud2) -> tuple:
-    """(stamp, ``COLUMNS`` x ``CLASSES`` float32 shares) of a cloud written by
-    :func:`colours_to_cloud`; a cell outside the grid or named twice is refused."""
-    rec = cloud_to_records(msg, COLOUR_FIELDS)
-    col, cls = rec['column'].astype(np.int64), rec['colour'].astype(np.int64)
+    """(stamp, ``COLUMNS`` x ``CLASSES`` float32 shares, classes) of a cloud written by
+    :func:`colours_to_cloud`; a cell outside the grid or named twice is refused, and so is
+    a colour field that names no classes."""
+    field, classes = _field_classes(msg)
+    rec = cloud_to_records(msg, _colour_fields(field))
+    col, cls = rec['column'].astype(np.int64), rec[field].astype(np.int64)
     if len(rec) and (col.max() >= COLUMNS or cls.max() >= CLASSES):
         raise ValueError(f'floor colour cell outside the {COLUMNS} x {CLASSES} grid')
     cells = col * CLASSES + cls
@@ -188,4 +221,4 @@ def cloud_to_colours(msg: PointCloud2) -> tuple:
     out = np.zeros(COLUMNS * CLASSES, np.float32)
     out[cells] = rec['share']
     stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
-    return stamp, out.reshape(COLUMNS, CLASSES)
+    return stamp, out.reshape(COLUMNS, CLASSES), classes

@@ -68,13 +68,22 @@ P(class | seen) by ``prior`` breaks' worth, so that a class seen at no break wei
 nothing; a frame's column is the one (of B) holding most weighted pixels. It is
 histogram back-projection (Swain and Ballard's colour indexing) with the beam as the
 teacher; which colours are the goal's is learned, none is given.
+
+The counts are of one set of colour classes (``classes``, e.g. ``rgb/none`` or
+``chroma/median``: the perception node's ``appearance.floor_colour_classes`` and
+``floor_colour_balance``), taken from the first frame whose colours it admits
+(:meth:`ColourLocaliser.admit`) and kept in the model file beside them. A frame whose
+colours are in other classes is refused and counted (``refused``): its class numbers
+name other colours, so reading them would place the goal wherever the old goal's class
+numbers happen to fall; such a frame takes the reader's column, as one with no colours
+does.
 """
 
 from collections import deque
 
 import numpy as np
 
-from ..perception.floor_colour import CLASSES
+from ..perception.floor_colour import CLASSES, parse_classes
 
 TEACHERS = ('horizon', 'approach')
 
@@ -265,6 +274,21 @@ class ColourLocaliser:
         self._clear_since = None           # when the beam last cleared (None: a new run)
         self._changed = False
         self.breaks = 0
+        self.classes = None                # the classes the counts are in (None: not yet)
+        self._classes_stored = False
+        self.refused = 0                   # frames whose colours were in other classes
+
+    def admit(self, classes: str) -> bool:
+        """Whether a frame's colours in ``classes`` may be read (module doc): the first
+        frame's classes are taken as the counts'; a frame in others is counted in
+        ``refused``."""
+        if self.classes is None:
+            parse_classes(classes)
+            self.classes = classes
+        if classes == self.classes:
+            return True
+        self.refused += 1
+        return False
 
     @property
     def ready(self) -> bool:
@@ -329,18 +353,32 @@ class ColourLocaliser:
         self._beam = False
         self._clear_since = None
 
-    def store_rows(self) -> list:
-        """The counts, as rows of the model file's ``posmdp_colours`` table (colour class,
-        goal, seen), when they changed since :meth:`stored`."""
-        if not self._changed:
-            return []
-        return [(k, float(self.goal[k]), float(self.seen[k])) for k in range(CLASSES)]
+    def store_rows(self) -> dict:
+        """What changed since :meth:`stored`, as {table: rows} of the model file: the
+        counts in ``posmdp_colours`` (colour class, goal, seen), the classes they are in
+        in ``posmdp_colour_classes`` (one row, 0 and the name)."""
+        rows = {}
+        if self._changed:
+            rows['posmdp_colours'] = [(k, float(self.goal[k]), float(self.seen[k]))
+                                      for k in range(CLASSES)]
+        if self.classes is not None and not self._classes_stored:
+            rows['posmdp_colour_classes'] = [(0, self.classes)]
+        return rows
 
     def stored(self):
         self._changed = False
+        self._classes_stored = self.classes is not None
 
-    def restore(self, rows):
-        """The counts of a model file (rows of ``posmdp_colours``)."""
+    def restore(self, rows, classes=()):
+        """The counts of a model file (rows of ``posmdp_colours``) and the classes they
+        are in (rows of ``posmdp_colour_classes``; none in a file written before the
+        classes were kept, whose counts are then taken to be in the first frame's)."""
+        for _, name in classes:
+            try:
+                parse_classes(name)
+            except ValueError as exc:
+                raise ValueError(f'colour localiser classes: {exc}') from None
+            self.classes, self._classes_stored = name, True
         for k, goal, seen in rows:
             if not 0 <= k < CLASSES:
                 raise ValueError(f'colour localiser row {k} is not a colour class (0 to '

@@ -79,8 +79,9 @@ MODEL_TABLES = {
 # tables a model adds to its file when it is opened, made if missing (so files written before
 # them open as they were): the POSMDP's goal evidence (smc_ros/models/goal_evidence.py),
 # its examples (k in order of labelling; y 1 when the beam followed; the near-floor words as
-# int32 bytes), the planner states shared by the frames it rates (a row per level made) and
-# the colour localiser's counts (a row per colour class: goal and seen pixel shares)
+# int32 bytes), the planner states shared by the frames it rates (a row per level made),
+# the colour localiser's counts (a row per colour class: goal and seen pixel shares) and
+# the colour classes they are in (one row: id 0 and e.g. 'chroma/median')
 ADDED_TABLES = {
     'posmdp': {
         'posmdp_evidence': 'CREATE TABLE IF NOT EXISTS posmdp_evidence(k INTEGER PRIMARY '
@@ -89,6 +90,9 @@ ADDED_TABLES = {
                           'PRIMARY KEY, state INTEGER NOT NULL UNIQUE)',
         'posmdp_colours': 'CREATE TABLE IF NOT EXISTS posmdp_colours(colour INTEGER '
                           'PRIMARY KEY, goal REAL NOT NULL, seen REAL NOT NULL)',
+        'posmdp_colour_classes': 'CREATE TABLE IF NOT EXISTS posmdp_colour_classes(id '
+                                 'INTEGER PRIMARY KEY CHECK (id = 0), classes TEXT NOT '
+                                 'NULL)',
     },
 }
 SINGLE_GRAPH = ('single', 'appearance', 'posmdp')   # one graph, component ''

@@ -91,6 +91,7 @@ from ..perception.fabmap import (
     new_place_sampled,
     query_terms,
 )
+from ..perception.observation import DEFAULT_COLOUR_CLASSES
 from .experience_graph import ExperienceGraph
 from .model_store import ModelFileError
 
@@ -567,6 +568,9 @@ class PosmdpGraph(ExperienceGraph):
             p = self.evidence.observe(t, words, v, h, action)
             colours = getattr(observation, 'colours', None)
             if self.localiser is not None:
+                if colours is not None and not self.localiser.admit(
+                        getattr(observation, 'colour_classes', DEFAULT_COLOUR_CLASSES)):
+                    colours = None        # in other classes than the counts: refused
                 self.localiser.observe(t, colours, h)
             level = int(np.searchsorted(self.thresholds, p, side='right')) - 1
             self.column = -1
@@ -611,7 +615,7 @@ class PosmdpGraph(ExperienceGraph):
             rows['posmdp_evident'] = [(k, s) for k, s in sorted(self.evident.items())
                                       if k not in self._evident_stored]
         if self.localiser is not None:
-            rows['posmdp_colours'] = self.localiser.store_rows()
+            rows.update(self.localiser.store_rows())
         return rows
 
     def stored(self):
@@ -650,7 +654,8 @@ class PosmdpGraph(ExperienceGraph):
             evidence.restore(store.read_table('posmdp_evidence', 'k'))
         g = cls(actions, estimator, evidence, threshold, levels, bearing, localiser)
         if g.localiser is not None:
-            g.localiser.restore(store.read_table('posmdp_colours', 'colour'))
+            g.localiser.restore(store.read_table('posmdp_colours', 'colour'),
+                                store.read_table('posmdp_colour_classes', 'id'))
         shared = {s: k for k, s in evident.items()}
         for s, p in enumerate(graph.prototypes):
             if s in shared:

@@ -52,7 +52,7 @@ from smc_ros.models.exploration import (
     StaleGate,
 )
 from smc_ros.models.planner import Goal
-from smc_ros.perception.observation import stamp_seconds
+from smc_ros.perception.observation import DEFAULT_COLOUR_CLASSES, stamp_seconds
 
 GRAPH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -169,10 +169,10 @@ class LearnerNode(Node):
 
     def _on_colours(self, msg: PointCloud2):
         try:
-            stamp, colours = cloud_to_colours(msg)
+            stamp, colours, classes = cloud_to_colours(msg)
         except ValueError as exc:
             return self._drop('floor colours', exc)
-        self._colours[stamp] = colours
+        self._colours[stamp] = colours, classes
         while len(self._colours) > COLOUR_CACHE:
             self._colours.popitem(last=False)
 
@@ -182,20 +182,36 @@ class LearnerNode(Node):
         except ValueError as exc:
             return self._drop('observation', exc)
         if self._colours is not None:
-            colours = self._colours.pop(obs.stamp, None)
+            colours, classes = self._colours.pop(obs.stamp, (None, DEFAULT_COLOUR_CLASSES))
             if colours is None:
                 self.colours_missing += 1
                 self.get_logger().warning(
                     f'no smc/floor_colours for the words stamped {obs.stamp:.3f} '
                     f"({self.colours_missing} so far): the frame takes the reader's column",
                     throttle_duration_sec=5.0)
-            obs = replace(obs, colours=colours)
+            else:
+                self._check_classes(classes)
+            obs = replace(obs, colours=colours, colour_classes=classes)
         now = self._now()
         if self._stamp_refused('observation', obs.stamp, now):
             return
         self.watchdog.seen('observation', now)
         for t, o, beam in self.sync.add_observation(obs.stamp, obs):
             self._decide(t, o, beam)
+
+    def _check_classes(self, classes):
+        """Log, as an error, floor colours in other classes than the model's goal colours
+        were learned in: the localiser refuses them (counted in ``colours_refused``), and
+        the robot places the goal by the reader's column until the settings agree."""
+        learned = self.agent.graph.localiser.classes
+        if learned is not None and classes != learned:
+            where = f'the model file {self.ncfg.model_path}' if self.store else 'this run'
+            self.get_logger().error(
+                f'smc/floor_colours are in the classes {classes}, but {where} learned the '
+                f"goal's colours in {learned}: they are refused and the frame takes the "
+                f"reader's column; set the perception node's appearance.floor_colour_classes"
+                f' and floor_colour_balance back to {learned}, or start a new model_path',
+                throttle_duration_sec=10.0)
 
     def _on_beam(self, msg: Range):
         try:
@@ -268,8 +284,11 @@ class LearnerNode(Node):
                 if a.graph.bearing:                     # evidence_bearing: its column
                     fields.update(evidence_column=a.graph.column)
                 if self._colours is not None:           # evidence_localiser: colour
-                    fields.update(colour_breaks=a.graph.localiser.breaks,
-                                  colours_missing=self.colours_missing)
+                    loc = a.graph.localiser
+                    fields.update(colour_breaks=loc.breaks,
+                                  colours_missing=self.colours_missing,
+                                  colour_classes=loc.classes or '-',
+                                  colours_refused=loc.refused)
             fields.update(state=s if s is not None else '-', states=n_states,
                           links=n_links, epochs=a.epochs,
                           value=f'{value:.4f}' if value is not None else '-',

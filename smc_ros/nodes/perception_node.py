@@ -115,7 +115,8 @@ class PerceptionNode(Node):
         if self.appearance is not None:
             words = self.appearance.observe(rgb, stamp)
             if words.colours is not None:     # first: the learner pairs words with them
-                self.pub_colours.publish(colours_to_cloud(words.colours, msg.header))
+                self.pub_colours.publish(colours_to_cloud(words.colours, msg.header,
+                                                          words.colour_classes))
             self.pub_words.publish(appearance_to_cloud(words, msg.header))
         self.frames += 1
         self.frame_ms = (time.perf_counter() - t0) * 1e3

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import spec, validate_fields
 from . import bag_of_words as bow
 from .fabmap import ChowLiuTree, train_chow_liu
-from .floor_colour import BALANCES, COLUMNS, SPACES, floor_colours
+from .floor_colour import BALANCES, COLUMNS, SPACES, classes_name, floor_colours
 from .observation import AppearanceObservation
 
 
@@ -246,6 +246,7 @@ class AppearancePerception:
         self.extractor = AppearanceExtractor(config, self.keypoints)
         self.colour_balance = config.floor_colour_balance
         self.colour_space = config.floor_colour_classes
+        self.colour_classes = classes_name(self.colour_space, self.colour_balance)
 
     @property
     def vocabulary_size(self) -> int:
@@ -264,7 +265,8 @@ class AppearancePerception:
         size = np.array([k.size / w for k in kps], np.float32)
         colours = floor_colours(rgb, balance=self.colour_balance, space=self.colour_space) \
             if w >= COLUMNS else None                            # too narrow to split
-        return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size, colours)
+        return AppearanceObservation(stamp, idx.astype(np.int32), u, v, size, colours,
+                                     self.colour_classes)
 
 
 def train_vocabulary(out_path, images, n_words=1000, config=AppearanceConfig(),

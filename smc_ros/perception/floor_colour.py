@@ -36,19 +36,25 @@ camera left on auto", where both were scored on rendered frames and then online)
 spaces have ``CLASSES`` classes, so the message is the same.
 
 The perception node publishes it on ``smc/floor_colours`` beside ``smc/words``, with the
-same stamp (docs/topics.md); the fast path carries it on the observation.
+same stamp (docs/topics.md); the fast path carries it on the observation. Which classes a
+frame is in travels with it (:func:`classes_name`: ``'space/balance'``; on the message,
+in the name of its colour field), so a learner whose model file learned its goal's
+colours in other classes refuses the frame's colours rather than reading them as its own
+(:meth:`smc_ros.models.goal_evidence.ColourLocaliser.admit`).
 """
 
 import numpy as np
 
+from .observation import COLOUR_BALANCES as BALANCES  # noqa: F401  (the node's choices)
 from .observation import COLOUR_CLASSES as CLASSES
 from .observation import COLOUR_COLUMNS as COLUMNS
 from .observation import COLOUR_LEVELS as LEVELS
+from .observation import COLOUR_SPACES as SPACES  # noqa: F401
+from .observation import check_classes as _check
+from .observation import classes_name, parse_classes  # noqa: F401
 
 FLOOR_ROW = 0.5                # rows below this (0 top, 1 bottom): learner.evidence_lower's
-BALANCES = ('none', 'median')
 BALANCE_GREY = 128.0           # balance median: each channel's median is brought here
-SPACES = ('rgb', 'chroma')
 CHROMA_BINS = 8                # chroma: bins of r = R / (R + G + B) and of g likewise
 CHROMA_DARK = 24               # chroma: a pixel whose brightest channel is below this ...
 DARK_CLASS = CHROMA_BINS * CHROMA_BINS - 1      # ... is this class (r and g both >= 7/8)
@@ -68,13 +74,6 @@ def _median_luts(rgb) -> np.ndarray:
         gain = BALANCE_GREY / max(med, 1)
         luts[c] = np.clip(levels * gain + 0.5, 0.0, 255.0).astype(np.uint8)
     return luts
-
-
-def _check(balance, space='rgb') -> None:
-    if balance not in BALANCES:
-        raise ValueError(f'floor colour balance must be one of {BALANCES}, got {balance!r}')
-    if space not in SPACES:
-        raise ValueError(f'floor colour classes must be one of {SPACES}, got {space!r}')
 
 
 def balanced(rgb, balance: str = 'none') -> np.ndarray:

@@ -50,6 +50,36 @@ class ColourObservation:
 COLOUR_LEVELS = 4                       # steps per channel
 COLOUR_CLASSES = COLOUR_LEVELS ** 3     # colour classes: r x 16 + g x 4 + b, each in 0..3
 COLOUR_COLUMNS = 20                     # image columns (8 px each at 160 px wide)
+# which classes a frame's floor colours are in: 'space/balance', the perception node's
+# appearance.floor_colour_classes and floor_colour_balance (floor_colour.py's module doc)
+COLOUR_SPACES = ('rgb', 'chroma')
+COLOUR_BALANCES = ('none', 'median')
+DEFAULT_COLOUR_CLASSES = 'rgb/none'
+
+
+def check_classes(balance, space='rgb') -> None:
+    if balance not in COLOUR_BALANCES:
+        raise ValueError(f'floor colour balance must be one of {COLOUR_BALANCES}, got '
+                         f'{balance!r}')
+    if space not in COLOUR_SPACES:
+        raise ValueError(f'floor colour classes must be one of {COLOUR_SPACES}, got '
+                         f'{space!r}')
+
+
+def classes_name(space: str = 'rgb', balance: str = 'none') -> str:
+    """The name of the floor-colour classes ``space`` after ``balance`` give:
+    ``'space/balance'`` (the default is DEFAULT_COLOUR_CLASSES)."""
+    check_classes(balance, space)
+    return f'{space}/{balance}'
+
+
+def parse_classes(name: str) -> tuple:
+    """(space, balance) of a :func:`classes_name`; ValueError for any other string."""
+    space, _, balance = str(name).partition('/')
+    if not balance:
+        raise ValueError(f"floor colour classes are named 'space/balance', got {name!r}")
+    check_classes(balance, space)
+    return space, balance
 
 
 @dataclass(frozen=True)
@@ -57,7 +87,9 @@ class AppearanceObservation:
     """Appearance features of one image (Ch.6/7): ``words`` (int32 vocabulary words),
     positions ``u``, ``v`` in [0, 1], ``size`` (keypoint diameter / image width), stamp (s);
     ``colours`` the near floor's colours by image column (COLOUR_COLUMNS x COLOUR_CLASSES
-    shares, :func:`smc_ros.perception.floor_colour.floor_colours`), None when not given."""
+    shares, :func:`smc_ros.perception.floor_colour.floor_colours`), None when not given;
+    ``colour_classes`` which classes they are in (``'space/balance'``,
+    :func:`smc_ros.perception.floor_colour.classes_name`)."""
 
     stamp: float
     words: np.ndarray
@@ -65,6 +97,7 @@ class AppearanceObservation:
     v: np.ndarray
     size: np.ndarray
     colours: Optional[np.ndarray] = None
+    colour_classes: str = DEFAULT_COLOUR_CLASSES
 
     def bag(self, vocabulary_size: int) -> np.ndarray:
         """FAB-MAP's binary observation Z: which words are present."""

@@ -148,17 +148,16 @@ def test_with_the_colour_localiser_the_learner_turns_to_the_goal_then_goes(tree)
         [plan.Q[agent.graph.evident[c]].round(3).tolist() for c in range(3)]
 
 
-def test_the_colours_go_on_from_the_model_file(tmp_path, tree):  # noqa: F811
-    """The localiser's counts are kept in the model file and come back with it; a file
-    learned with the reader's column refuses the colour localiser and the other way round,
-    and a corrupt count is refused with the file left as it was."""
+def learned_file(path, tree):  # noqa: F811
+    """A POSMDP learner with the colour localiser, on a model file at ``path``, that has
+    learned the goal's colour in column 1 of 3 from four approaches; (agent, store, time
+    after, rng, the vocabulary and config to open the file with)."""
     rng = np.random.default_rng(8)
     vocab = SimpleNamespace(tree=tree, training_bows=None,
                             words=rng.integers(0, 256, (120, 32), dtype=np.uint8))
     cfg = LearnerConfig(model='posmdp', policy='smdp', seed=3, epsilon=0.0, q_untried=0.0,
                         goal_evidence='override', evidence_bearing=3,
                         evidence_localiser='colour')
-    path = str(tmp_path / 'posmdp.sqlite')
     agent, store = open_learner(default_primitives(), cfg, Goal('beam'), path,
                                 vocabulary=vocab)
     t = teach(agent.graph.evidence, rng)
@@ -168,6 +167,15 @@ def test_the_colours_go_on_from_the_model_file(tmp_path, tree):  # noqa: F811
         agent.step(t + 1.0, goal_in(rng, 1, 2), True)
         agent.step(t + 5.0, goal_in(rng, 0, 2), False)
         t += 10.0
+    return agent, store, t, rng, vocab, cfg
+
+
+def test_the_colours_go_on_from_the_model_file(tmp_path, tree):  # noqa: F811
+    """The localiser's counts are kept in the model file and come back with it; a file
+    learned with the reader's column refuses the colour localiser and the other way round,
+    and a corrupt count is refused with the file left as it was."""
+    path = str(tmp_path / 'posmdp.sqlite')
+    agent, store, t, rng, vocab, cfg = learned_file(path, tree)
     loc = agent.graph.localiser
     assert loc.ready
     probe = goal_in(rng, 2, 1)
@@ -196,3 +204,53 @@ def test_the_colours_go_on_from_the_model_file(tmp_path, tree):  # noqa: F811
     store.close()
     with pytest.raises(ModelFileError, match='goal evidence'):
         open_learner(default_primitives(), cfg, Goal('beam'), other, vocabulary=vocab)
+
+
+def test_colours_in_other_classes_than_the_models_are_refused_and_counted(tmp_path,
+                                                                        tree):  # noqa: F811
+    """The classes the counts were learned in go into the model file beside them. Frames
+    whose colours are in other classes (the perception node's floor_colour_classes or
+    balance changed under an old model) are refused and counted: the counts stay as they
+    were and the column is the reader's, and so after the file is reopened. A file naming
+    classes no perception makes is refused whole and left as it was; one written before
+    the classes were kept takes the first frame's."""
+    path = str(tmp_path / 'posmdp.sqlite')
+    agent, store, t, rng, vocab, cfg = learned_file(path, tree)
+
+    def reopen():
+        return open_learner(default_primitives(), cfg, Goal('beam'), path, vocabulary=vocab)
+
+    assert agent.graph.localiser.classes == 'rgb/none' and agent.graph.localiser.refused == 0
+    store.close()
+    with sqlite3.connect(path) as db:
+        assert db.execute('SELECT * FROM posmdp_colour_classes').fetchall() == [(0, 'rgb/none')]
+
+    again, store = reopen()
+    loc = again.graph.localiser
+    goal, seen = loc.goal.copy(), loc.seen.copy()
+    view = goal_in(rng, 0, 1)
+    reader = again.graph.evidence.column(view.words, view.u, view.v, 3)
+    col = (reader + 1) % 3                          # the goal's colour in another column
+    view = replace(view, colours=floor(rng, [(GOAL, *grid_span(col, 3))]))
+    again.reset_episode()
+    again.step(t, replace(view, colour_classes='chroma/median'), False)
+    assert loc.refused == 1 and again.graph.column == reader
+    assert np.array_equal(loc.goal, goal) and np.array_equal(loc.seen, seen)
+    again.step(t + 0.2, view, False)                # in the model's classes: read
+    assert loc.refused == 1 and again.graph.column == col and loc.seen.sum() > seen.sum()
+    store.close()
+
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE posmdp_colour_classes SET classes = 'hsv/none'")
+    with pytest.raises(ModelFileError, match="colour localiser classes.*'hsv'"):
+        reopen()
+    with sqlite3.connect(path) as db:
+        assert db.execute('SELECT classes FROM posmdp_colour_classes').fetchone() == \
+            ('hsv/none',)
+        db.execute('DELETE FROM posmdp_colour_classes')
+    older, store = reopen()
+    assert older.graph.localiser.classes is None
+    older.step(t + 10.0, replace(view, colour_classes='chroma/median'), False)
+    assert older.graph.localiser.classes == 'chroma/median'
+    assert older.graph.localiser.refused == 0
+    store.close()

@@ -298,3 +298,63 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
     # the whole suite on a second run): held to 5%, so a perception node that falls behind
     # (one that keeps 12 of 15 frames a second loses 20%) still fails here
     assert p['dropped'] == '0' and lost <= len(window) // 20, f'{lost} frames lost'
+
+
+def test_floor_colours_in_other_classes_than_the_model_file_learned_are_refused(
+        start_node, probe, tmp_path):
+    """A POSMDP learner with the colour localiser learns on the perception node's default
+    colour classes and keeps them in its model file. Perception is then restarted with
+    ``appearance.floor_colour_classes: chroma`` and ``floor_colour_balance: median``, and
+    the learner on the same file: it goes on deciding, refuses every frame's colours
+    (``colours_refused`` in smc/status, ``colour_classes`` naming the file's), says why and
+    what to do in its log, and leaves the colours the file learned as they were."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from smc_msg_bridge import qos
+    from smc_ros.studies.vocabulary import train_from_arena
+    vocabulary = str(tmp_path / 'vocabulary.npz')
+    train_from_arena(vocabulary, n_images=20, n_words=300)
+    model_path = str(tmp_path / 'posmdp.sqlite')
+    statuses = []
+    probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append,
+                              qos.image_sub('reliable', 50))
+    learner_args = ('-p', 'learner_node:learner.model:=posmdp',
+                    '-p', f'learner_node:vocabulary:={vocabulary}',
+                    '-p', f'learner_node:model_path:={model_path}',
+                    '-p', 'learner_node:learner.goal_evidence:=override',
+                    '-p', 'learner_node:learner.evidence_bearing:=5',
+                    '-p', 'learner_node:learner.evidence_localiser:=colour')
+    perception_args = ('-p', 'perception_node:mode:=appearance',
+                       '-p', f'perception_node:vocabulary:={vocabulary}')
+    start_node('smc_sim.node', '-p', 'sim_node:world.arena:=natural',
+               '-p', 'sim_node:camera_rate:=10.0', '-p', 'sim_node:real_time_factor:=1.0')
+    first_eyes = start_node('smc_ros.nodes.perception_node', *perception_args, name='rgb')
+    first = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_rgb')
+
+    def last():
+        return _fields(statuses[-1]) if statuses else {}
+
+    probe.spin_until(lambda: int(last().get('epochs', 0)) >= 5, 90, 'five epochs')
+    assert last()['colour_classes'] == 'rgb/none' and last()['colours_refused'] == '0'
+    assert first.stop() == 0 and first_eyes.stop() == 0
+    with sqlite3.connect(model_path) as db:
+        assert db.execute('SELECT * FROM posmdp_colour_classes').fetchall() == [(0, 'rgb/none')]
+        learned = db.execute('SELECT * FROM posmdp_colours ORDER BY colour').fetchall()
+    assert sum(seen for *_, seen in learned) > 0
+
+    statuses.clear()
+    start_node('smc_ros.nodes.perception_node', *perception_args,
+               '-p', 'perception_node:appearance.floor_colour_classes:=chroma',
+               '-p', 'perception_node:appearance.floor_colour_balance:=median', name='chroma')
+    again = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_chroma')
+    probe.spin_until(lambda: int(last().get('colours_refused', 0)) >= 20, 60,
+                     'twenty frames refused')
+    f = last()
+    assert f['colour_classes'] == 'rgb/none' and f['dropped'] == '0'
+    assert f['colours_missing'] == '0' and f['action'] != 'none'
+    log = again.log()
+    assert 'smc/floor_colours are in the classes chroma/median' in log
+    assert 'start a new model_path' in log and 'Traceback' not in log
+    assert again.stop() == 0
+    with sqlite3.connect(model_path) as db:
+        assert db.execute('SELECT * FROM posmdp_colours ORDER BY colour').fetchall() == learned

@@ -3,6 +3,7 @@ message on smc/floor_colours (msg_bridge/observation.py)."""
 
 import numpy as np
 import pytest
+from sensor_msgs.msg import PointField
 from std_msgs.msg import Header
 
 from smc_msg_bridge.observation import cloud_to_colours, colours_to_cloud
@@ -106,8 +107,26 @@ def test_the_floor_colours_message_round_trips_and_refuses_cells_off_the_grid():
     h.stamp.sec, h.stamp.nanosec = 12, 500_000_000
     msg = colours_to_cloud(c, h)
     assert msg.width == np.count_nonzero(c)
-    stamp, back = cloud_to_colours(msg)
-    assert stamp == 12.5 and np.array_equal(back, c)
+    stamp, back, classes = cloud_to_colours(msg)
+    assert stamp == 12.5 and np.array_equal(back, c) and classes == 'rgb/none'
+    # the colour field's name says which classes it holds (the default's as before)
+    for name, field in (('rgb/none', 'colour'), ('rgb/median', 'colour_rgb_median'),
+                        ('chroma/median', 'colour_chroma_median'),
+                        ('chroma/none', 'colour_chroma_none')):
+        named = colours_to_cloud(c, h, name)
+        assert [f.name for f in named.fields] == ['column', field, 'share']
+        assert cloud_to_colours(named)[2] == name
+        assert np.array_equal(cloud_to_colours(named)[1], c)
+    with pytest.raises(ValueError, match='balance must be one of'):
+        colours_to_cloud(c, h, 'rgb/grey')
+    for fields, match in ((('colour_hsv_none',), "'colour_hsv_none'.*one of"),
+                          (('colour', 'colour_chroma_median'), 'one colour field'),
+                          ((), 'one colour field')):
+        odd = colours_to_cloud(c, h)
+        odd.fields = [odd.fields[0], *[PointField(name=n, offset=4, datatype=PointField.UINT32,
+                                                  count=1) for n in fields], odd.fields[2]]
+        with pytest.raises(ValueError, match=match):
+            cloud_to_colours(odd)
     with pytest.raises(ValueError, match='must be'):
         colours_to_cloud(c[:5], h)
     for field, value, match in (('column', COLUMNS, 'outside'), ('colour', CLASSES, 'outside'),
