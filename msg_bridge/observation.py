@@ -43,7 +43,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 from smc_ros.perception.observation import COLOUR_CLASSES as CLASSES
 from smc_ros.perception.observation import COLOUR_COLUMNS as COLUMNS
 from smc_ros.perception.observation import (
-    DEFAULT_COLOUR_CLASSES,
+    RAW_COLOUR_CLASSES,
     AppearanceObservation,
     ColourComponent,
     ColourObservation,
@@ -168,10 +168,10 @@ def cloud_to_appearance(msg: PointCloud2) -> AppearanceObservation:
                                  rec['v'].astype(np.float32), rec['size'].astype(np.float32))
 
 
-def colour_field(classes: str = DEFAULT_COLOUR_CLASSES) -> str:
+def colour_field(classes: str = RAW_COLOUR_CLASSES) -> str:
     """The name of the colour field for floor colours in ``classes`` (module doc)."""
     space, balance = parse_classes(classes)
-    return 'colour' if classes == DEFAULT_COLOUR_CLASSES else f'colour_{space}_{balance}'
+    return 'colour' if classes == RAW_COLOUR_CLASSES else f'colour_{space}_{balance}'
 
 
 def _field_classes(msg: PointCloud2) -> tuple:
@@ -181,7 +181,7 @@ def _field_classes(msg: PointCloud2) -> tuple:
         raise ValueError(f'floor colours need one colour field (colour or '
                          f'colour_SPACE_BALANCE), got {names}')
     if names[0] == 'colour':
-        return 'colour', DEFAULT_COLOUR_CLASSES
+        return 'colour', RAW_COLOUR_CLASSES
     space, _, balance = names[0][len('colour_'):].partition('_')
     try:
         return names[0], classes_name(space, balance)
@@ -189,7 +189,7 @@ def _field_classes(msg: PointCloud2) -> tuple:
         raise ValueError(f'floor colour field {names[0]!r}: {exc}') from None
 
 
-def colours_to_cloud(colours, header, classes: str = DEFAULT_COLOUR_CLASSES) -> PointCloud2:
+def colours_to_cloud(colours, header, classes: str = RAW_COLOUR_CLASSES) -> PointCloud2:
     """The floor colours (``COLUMNS`` x ``CLASSES`` shares, in ``classes``) on
     ``smc/floor_colours``: one point per non-empty cell."""
     colours = np.asarray(colours)

@@ -84,6 +84,7 @@ from collections import deque
 import numpy as np
 
 from ..perception.floor_colour import CLASSES, parse_classes
+from ..perception.observation import RAW_COLOUR_CLASSES
 
 TEACHERS = ('horizon', 'approach')
 
@@ -371,8 +372,11 @@ class ColourLocaliser:
 
     def restore(self, rows, classes=()):
         """The counts of a model file (rows of ``posmdp_colours``) and the classes they
-        are in (rows of ``posmdp_colour_classes``; none in a file written before the
-        classes were kept, whose counts are then taken to be in the first frame's)."""
+        are in (rows of ``posmdp_colour_classes``). A file written before the classes were
+        kept holds counts and no classes: they were learned in RAW_COLOUR_CLASSES, the
+        perception node's only classes until 2026-12-25, and are taken to be in them."""
+        if rows and not classes:
+            self.classes, self._classes_stored = RAW_COLOUR_CLASSES, False
         for _, name in classes:
             try:
                 parse_classes(name)

@@ -91,7 +91,7 @@ from ..perception.fabmap import (
     new_place_sampled,
     query_terms,
 )
-from ..perception.observation import DEFAULT_COLOUR_CLASSES
+from ..perception.observation import RAW_COLOUR_CLASSES
 from .experience_graph import ExperienceGraph
 from .model_store import ModelFileError
 
@@ -569,7 +569,7 @@ class PosmdpGraph(ExperienceGraph):
             colours = getattr(observation, 'colours', None)
             if self.localiser is not None:
                 if colours is not None and not self.localiser.admit(
-                        getattr(observation, 'colour_classes', DEFAULT_COLOUR_CLASSES)):
+                        getattr(observation, 'colour_classes', RAW_COLOUR_CLASSES)):
                     colours = None        # in other classes than the counts: refused
                 self.localiser.observe(t, colours, h)
             level = int(np.searchsorted(self.thresholds, p, side='right')) - 1

@@ -52,7 +52,7 @@ from smc_ros.models.exploration import (
     StaleGate,
 )
 from smc_ros.models.planner import Goal
-from smc_ros.perception.observation import DEFAULT_COLOUR_CLASSES, stamp_seconds
+from smc_ros.perception.observation import RAW_COLOUR_CLASSES, stamp_seconds
 
 GRAPH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -182,7 +182,7 @@ class LearnerNode(Node):
         except ValueError as exc:
             return self._drop('observation', exc)
         if self._colours is not None:
-            colours, classes = self._colours.pop(obs.stamp, (None, DEFAULT_COLOUR_CLASSES))
+            colours, classes = self._colours.pop(obs.stamp, (None, RAW_COLOUR_CLASSES))
             if colours is None:
                 self.colours_missing += 1
                 self.get_logger().warning(

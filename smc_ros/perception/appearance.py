@@ -40,16 +40,17 @@ class AppearanceConfig:
     mser_min_area: int = spec(10, 'MSER minimum region area (px)', 1, 10 ** 6)
     mser_max_area: int = spec(14400, 'MSER maximum region area (px)', 2, 10 ** 7)
     nprobe: int = spec(4, 'inverted-file lists searched per descriptor', 1, 64)
-    floor_colour_balance: str = spec('none', "smc/floor_colours' colour classes: of the "
-                                     "image as it comes (none), or after each channel is "
-                                     'scaled so its median is mid-grey (median: a camera '
-                                     'left on auto exposure and white balance; '
-                                     'perception/floor_colour.py)', choices=BALANCES)
-    floor_colour_classes: str = spec('rgb', "smc/floor_colours' colour classes: 4 steps "
-                                     'of each channel (rgb), or 8 x 8 bins of the '
-                                     "pixel's chromaticity, which exposure cannot move "
-                                     '(chroma; meant with floor_colour_balance: median; '
-                                     'perception/floor_colour.py)', choices=SPACES)
+    floor_colour_balance: str = spec('median', "smc/floor_colours' colour classes: after "
+                                     'each channel is scaled so its median is mid-grey '
+                                     "(median, which takes out a camera's white balance), "
+                                     'or of the image as it comes (none); '
+                                     'perception/floor_colour.py', choices=BALANCES)
+    floor_colour_classes: str = spec('chroma', "smc/floor_colours' colour classes: 8 x 8 "
+                                     "bins of the pixel's chromaticity, which exposure "
+                                     'cannot move (chroma, meant with the median balance), '
+                                     'or 4 steps of each channel (rgb); a model file keeps '
+                                     'the classes it learned in; '
+                                     'perception/floor_colour.py', choices=SPACES)
 
     def __post_init__(self):
         validate_fields(self)

@@ -18,14 +18,20 @@ exactly (apart from pixels it drives to 255), which is grey-world colour constan
 median for the mean. The median rather than the mean because a goal filling much of the
 view pulls the mean toward its own colour and so moves its own classes (docs/studies.md,
 "Ch.7: the colour localiser under a camera left on auto", measured on rendered frames).
-The default ``none`` takes the image as it comes, which is best when the camera's exposure
-and white balance are fixed (docs/robot.md). Online, under the simulator's camera on auto,
-``median`` alone gave back what the states tell of the marker's bearing but not the goal,
-and with the camera fixed it cost the learner about 7 s. ``median`` with ``chroma`` classes
-(below) gave back the goal (docs/studies.md, same section; docs/robot.md).
+``none`` takes the image as it comes. Online, under the simulator's camera on auto,
+``median`` alone gave back what the states tell of the marker's bearing but not the goal;
+``median`` with ``chroma`` classes (below) gave back the goal (docs/studies.md, same
+section; docs/robot.md).
 
-**Classes** (``space``, the perception node's ``appearance.floor_colour_classes``). ``rgb``
-(the default): each channel cut into ``LEVELS`` steps, class ``r * 16 + g * 4 + b``.
+**The perception node's defaults** are ``chroma`` after ``median`` (since 2026-12-25;
+before, ``rgb`` and ``none``). With the camera fixed the two did as well as each other
+over thirty seeds (chroma minus rgb +2.2 s [-6.6, +10.9] in the late runs' mean time);
+under a camera on auto only chroma beat random (docs/studies.md, "Which classes should be
+the default"). The functions below keep ``rgb`` and ``none`` as their own defaults: the
+image's own channels, with nothing done to them.
+
+**Classes** (``space``, the perception node's ``appearance.floor_colour_classes``). ``rgb``:
+each channel cut into ``LEVELS`` steps, class ``r * 16 + g * 4 + b``.
 ``chroma``: the pixel's chromaticity, ``CHROMA_BINS`` x ``CHROMA_BINS`` equal bins of
 (R, G) / (R + G + B), class ``r * 8 + g``, which a change of exposure cannot move (it
 scales the three channels alike); a pixel whose brightest channel is below

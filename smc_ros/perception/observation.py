@@ -54,7 +54,9 @@ COLOUR_COLUMNS = 20                     # image columns (8 px each at 160 px wid
 # appearance.floor_colour_classes and floor_colour_balance (floor_colour.py's module doc)
 COLOUR_SPACES = ('rgb', 'chroma')
 COLOUR_BALANCES = ('none', 'median')
-DEFAULT_COLOUR_CLASSES = 'rgb/none'
+RAW_COLOUR_CLASSES = 'rgb/none'     # the image's own channels, no balance: the message's
+                                    # plain 'colour' field, and the perception node's
+                                    # default until 2026-12-25 (now chroma/median)
 
 
 def check_classes(balance, space='rgb') -> None:
@@ -68,7 +70,7 @@ def check_classes(balance, space='rgb') -> None:
 
 def classes_name(space: str = 'rgb', balance: str = 'none') -> str:
     """The name of the floor-colour classes ``space`` after ``balance`` give:
-    ``'space/balance'`` (the default is DEFAULT_COLOUR_CLASSES)."""
+    ``'space/balance'`` (by default RAW_COLOUR_CLASSES)."""
     check_classes(balance, space)
     return f'{space}/{balance}'
 
@@ -97,7 +99,7 @@ class AppearanceObservation:
     v: np.ndarray
     size: np.ndarray
     colours: Optional[np.ndarray] = None
-    colour_classes: str = DEFAULT_COLOUR_CLASSES
+    colour_classes: str = RAW_COLOUR_CLASSES
 
     def bag(self, vocabulary_size: int) -> np.ndarray:
         """FAB-MAP's binary observation Z: which words are present."""

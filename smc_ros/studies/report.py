@@ -119,6 +119,21 @@ def _source(spec: str):
     return spec, None
 
 
+# the floor-colour settings before 2026-12-25, when a summary recorded them only if set
+# (smc_ros/perception/floor_colour.py: the perception node's defaults then)
+OLD_FLOOR_COLOURS = {'floor_colour_balance': 'none', 'floor_colour_classes': 'rgb'}
+
+
+def _setting(summary: dict, key: str, default):
+    """A summary's ``key``, or the ``default`` it was run at when it names none; for
+    ``appearance`` the floor-colour settings a study with a vocabulary left unsaid were
+    OLD_FLOOR_COLOURS."""
+    value = summary.get(key, default)
+    if key == 'appearance' and summary.get('vocabulary') is not None:
+        value = {**OLD_FLOOR_COLOURS, **(value or {})}
+    return value
+
+
 def merge(out_dir, sources) -> dict:
     """The rows of several study directories in ``out_dir`` (each source ``DIR`` or
     ``DIR:POLICY,...`` for only those policies, ``POLICY=NAME`` renaming one), its summary
@@ -148,7 +163,7 @@ def merge(out_dir, sources) -> dict:
                              ('camera', 'fixed'), ('appearance', {})):
             # a summary from before a setting existed was run at its default; only an
             # arena left unsaid is unknown
-            this, that = old.get(key, default), first.get(key, default)
+            this, that = _setting(old, key, default), _setting(first, key, default)
             if this != that and None not in (this, that):
                 raise ReportError(f'{d} was run with {key} {this}, {sources[0]} with '
                                   f'{that}: their times do not compare')

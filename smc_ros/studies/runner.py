@@ -203,7 +203,8 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
     ``learner`` overrides LearnerConfig defaults (see :func:`.protocol.learner_config`); the
     summary records the learner configuration used. ``appearance`` overrides the
     perception's AppearanceConfig (the perception node's ``appearance.*``); the summary
-    records them. Study 2 also writes
+    records them, and with a vocabulary the floor-colour settings whether overridden or
+    not. Study 2 also writes
     ``pretrain_runs.csv``: the study-1 runs that built each seed's reused model.
 
     With ``ros_real_time_factor`` the runs go through the ROS nodes (``ros_path``), one
@@ -258,6 +259,14 @@ def run_study(study_name, seeds, out_dir, study=StudyConfig(), workers=None, fir
             train_from_arena(vocabulary, n_images=150, n_words=500, arena=study.arena,
                              cooccurrence_drives=COOCCURRENCE_DRIVES)
     described = describe_vocabulary(vocabulary)      # a broken file refused before any job
+    if described is not None:
+        # the floor-colour settings the learners see, defaults included: the defaults
+        # changed on 2026-12-25 (floor_colour.py), so a summary or a kept job that left
+        # them unsaid would not say which it ran with
+        effective = AppearanceConfig(**(appearance or {}))
+        appearance = {'floor_colour_balance': effective.floor_colour_balance,
+                      'floor_colour_classes': effective.floor_colour_classes,
+                      **(appearance or {})}
     if study_name.startswith(('ch6', 'ch7')) and cfg.similarity == 'cooccurrence' and \
             cfg.t_i < 1.0 and (described or {}).get('cooccurrence_frame_pairs') is None:
         raise ValueError(f'learner.similarity cooccurrence: the vocabulary {vocabulary} '

@@ -213,7 +213,7 @@ def test_colours_in_other_classes_than_the_models_are_refused_and_counted(tmp_pa
     balance changed under an old model) are refused and counted: the counts stay as they
     were and the column is the reader's, and so after the file is reopened. A file naming
     classes no perception makes is refused whole and left as it was; one written before
-    the classes were kept takes the first frame's."""
+    the classes were kept holds counts of the classes perception had then, rgb/none."""
     path = str(tmp_path / 'posmdp.sqlite')
     agent, store, t, rng, vocab, cfg = learned_file(path, tree)
 
@@ -249,8 +249,7 @@ def test_colours_in_other_classes_than_the_models_are_refused_and_counted(tmp_pa
             ('hsv/none',)
         db.execute('DELETE FROM posmdp_colour_classes')
     older, store = reopen()
-    assert older.graph.localiser.classes is None
+    assert older.graph.localiser.classes == 'rgb/none'
     older.step(t + 10.0, replace(view, colour_classes='chroma/median'), False)
-    assert older.graph.localiser.classes == 'chroma/median'
-    assert older.graph.localiser.refused == 0
+    assert older.graph.localiser.refused == 1
     store.close()

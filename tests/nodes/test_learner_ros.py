@@ -303,9 +303,10 @@ def test_perception_and_the_learner_keep_up_with_the_camera_at_15_hz(start_node,
 def test_floor_colours_in_other_classes_than_the_model_file_learned_are_refused(
         start_node, probe, tmp_path):
     """A POSMDP learner with the colour localiser learns on the perception node's default
-    colour classes and keeps them in its model file. Perception is then restarted with
-    ``appearance.floor_colour_classes: chroma`` and ``floor_colour_balance: median``, and
-    the learner on the same file: it goes on deciding, refuses every frame's colours
+    colour classes (chroma after the median balance) and keeps them in its model file.
+    Perception is then restarted with ``appearance.floor_colour_classes: rgb`` and
+    ``floor_colour_balance: none`` (the defaults before 2026-12-25), and the learner on
+    the same file: it goes on deciding, refuses every frame's colours
     (``colours_refused`` in smc/status, ``colour_classes`` naming the file's), says why and
     what to do in its log, and leaves the colours the file learned as they were."""
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -328,32 +329,33 @@ def test_floor_colours_in_other_classes_than_the_model_file_learned_are_refused(
                        '-p', f'perception_node:vocabulary:={vocabulary}')
     start_node('smc_sim.node', '-p', 'sim_node:world.arena:=natural',
                '-p', 'sim_node:camera_rate:=10.0', '-p', 'sim_node:real_time_factor:=1.0')
-    first_eyes = start_node('smc_ros.nodes.perception_node', *perception_args, name='rgb')
-    first = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_rgb')
+    first_eyes = start_node('smc_ros.nodes.perception_node', *perception_args, name='chroma')
+    first = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_chroma')
 
     def last():
         return _fields(statuses[-1]) if statuses else {}
 
     probe.spin_until(lambda: int(last().get('epochs', 0)) >= 5, 90, 'five epochs')
-    assert last()['colour_classes'] == 'rgb/none' and last()['colours_refused'] == '0'
+    assert last()['colour_classes'] == 'chroma/median' and last()['colours_refused'] == '0'
     assert first.stop() == 0 and first_eyes.stop() == 0
     with sqlite3.connect(model_path) as db:
-        assert db.execute('SELECT * FROM posmdp_colour_classes').fetchall() == [(0, 'rgb/none')]
+        assert db.execute('SELECT * FROM posmdp_colour_classes').fetchall() == \
+            [(0, 'chroma/median')]
         learned = db.execute('SELECT * FROM posmdp_colours ORDER BY colour').fetchall()
     assert sum(seen for *_, seen in learned) > 0
 
     statuses.clear()
     start_node('smc_ros.nodes.perception_node', *perception_args,
-               '-p', 'perception_node:appearance.floor_colour_classes:=chroma',
-               '-p', 'perception_node:appearance.floor_colour_balance:=median', name='chroma')
-    again = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_chroma')
+               '-p', 'perception_node:appearance.floor_colour_classes:=rgb',
+               '-p', 'perception_node:appearance.floor_colour_balance:=none', name='rgb')
+    again = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_rgb')
     probe.spin_until(lambda: int(last().get('colours_refused', 0)) >= 20, 60,
                      'twenty frames refused')
     f = last()
-    assert f['colour_classes'] == 'rgb/none' and f['dropped'] == '0'
+    assert f['colour_classes'] == 'chroma/median' and f['dropped'] == '0'
     assert f['colours_missing'] == '0' and f['action'] != 'none'
     log = again.log()
-    assert 'smc/floor_colours are in the classes chroma/median' in log
+    assert 'smc/floor_colours are in the classes rgb/none' in log
     assert 'start a new model_path' in log and 'Traceback' not in log
     assert again.stop() == 0
     with sqlite3.connect(model_path) as db:

@@ -727,6 +727,19 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
         summary = json.loads((tmp_path / name / 'summary.json').read_text())
         summary['vocabulary'] = {'words': words}
         (tmp_path / name / 'summary.json').write_text(json.dumps(summary))
+    # voc_a names no floor colours, as summaries did before the perception node's defaults
+    # became chroma and median (2026-12-25): it ran at rgb and none, so it merges with a
+    # study that says so and not with one at the new defaults
+    for name, classes, balance in (('voc_rgb', 'rgb', 'none'), ('voc_chroma', 'chroma',
+                                                               'median')):
+        shutil.copytree(tmp_path / 'seed1', tmp_path / name)
+        summary = json.loads((tmp_path / name / 'summary.json').read_text())
+        summary.update(vocabulary={'words': '64x32:aaaa'},
+                       appearance={'floor_colour_balance': balance,
+                                   'floor_colour_classes': classes})
+        (tmp_path / name / 'summary.json').write_text(json.dumps(summary))
+    assert main(['report', '--merge', str(tmp_path / 'voc_ok'), str(tmp_path / 'voc_a'),
+                 str(tmp_path / 'voc_rgb')]) == 0
     run_study('ch4-study1', 1, str(tmp_path / 'close'),
               StudyConfig(runs=3, time_limit=4.0, start='marker_ahead',
                           start_distance=(0.5, 0.6)), first_seed=4, policies=['random'])
@@ -742,6 +755,8 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                           ([tmp_path / 'fixed', tmp_path / 'older'], 'scene'),
                           ([tmp_path / 'voc_a', tmp_path / 'voc_b'],
                            'different vocabularies'),
+                          ([tmp_path / 'voc_a', tmp_path / 'voc_chroma'],
+                           "'floor_colour_classes': 'chroma'"),
                           ([tmp_path / 'seed0'], 'at least two'),
                           ([f'{tmp_path / "seed0"}:dqn', tmp_path / 'seed1'], 'no runs of'),
                           ([f'{tmp_path / "seed0"}:smdp=a b', tmp_path / 'seed1'],

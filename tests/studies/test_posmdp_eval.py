@@ -324,8 +324,11 @@ def test_the_ch7_study_acts_on_the_posmdp_in_the_natural_arena(tmp_path, vocabul
     summary = run_study('ch7-posmdp', 1, str(out),
                         StudyConfig(runs=2, time_limit=6.0, arena='natural'), workers=2,
                         vocabulary=vocabulary, policies=('smdp', 'random', 'held_random'),
-                        appearance={'floor_colour_balance': 'median'})
-    assert summary['appearance'] == {'floor_colour_balance': 'median'}
+                        appearance={'floor_colour_balance': 'none'})
+    # what was set, and the floor-colour setting left at its default (chroma since
+    # 2026-12-25), so the summary says what the learners saw
+    assert summary['appearance'] == {'floor_colour_balance': 'none',
+                                     'floor_colour_classes': 'chroma'}
     with open(out / 'runs.csv') as f:
         rows = list(csv.DictReader(f))
     assert {r['policy'] for r in rows} == {'smdp', 'random', 'held_random'}
