@@ -286,10 +286,14 @@ class ColourLocaliser:
         if self.classes is None:
             parse_classes(classes)
             self.classes = classes
-        if classes == self.classes:
+        if not self.refuses(classes):
             return True
         self.refused += 1
         return False
+
+    def refuses(self, classes: str) -> bool:
+        """Whether a frame's colours in ``classes`` would be refused (no count kept)."""
+        return self.classes is not None and classes != self.classes
 
     @property
     def ready(self) -> bool:

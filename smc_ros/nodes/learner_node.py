@@ -203,8 +203,9 @@ class LearnerNode(Node):
         """Log, as an error, floor colours in other classes than the model's goal colours
         were learned in: the localiser refuses them (counted in ``colours_refused``), and
         the robot places the goal by the reader's column until the settings agree."""
-        learned = self.agent.graph.localiser.classes
-        if learned is not None and classes != learned:
+        localiser = self.agent.graph.localiser
+        if localiser.refuses(classes):
+            learned = localiser.classes
             where = f'the model file {self.ncfg.model_path}' if self.store else 'this run'
             self.get_logger().error(
                 f'smc/floor_colours are in the classes {classes}, but {where} learned the '
