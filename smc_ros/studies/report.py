@@ -22,6 +22,7 @@ import json
 import os
 import re
 
+from ..perception.observation import RAW_COLOUR_CLASSES, parse_classes
 from .protocol import ARENAS, COLUMNS, RunRecord, StudyConfig
 
 POLICY_NAME = re.compile(r'[A-Za-z0-9_-]+')     # a policy's name in a merged study
@@ -121,7 +122,8 @@ def _source(spec: str):
 
 # the floor-colour settings before 2026-12-25, when a summary recorded them only if set
 # (smc_ros/perception/floor_colour.py: the perception node's defaults then)
-OLD_FLOOR_COLOURS = {'floor_colour_balance': 'none', 'floor_colour_classes': 'rgb'}
+_SPACE, _BALANCE = parse_classes(RAW_COLOUR_CLASSES)
+OLD_FLOOR_COLOURS = {'floor_colour_balance': _BALANCE, 'floor_colour_classes': _SPACE}
 
 
 def _setting(summary: dict, key: str, default):
