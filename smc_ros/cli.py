@@ -363,6 +363,10 @@ def posmdp(argv) -> int:
                     'perceived with')
     ev.add_argument('--out', required=True, help='output directory')
     ev.add_argument('--workers', type=int, default=None, help='processes (all cores)')
+    ev.add_argument('--conditions', default='', metavar='PATTERNS',
+                    help='score only the conditions whose names match these comma-separated '
+                    "shell patterns, e.g. 'standard+loc-mean_field-*,recursive+loc-mean_field-*' "
+                    '(all of them)')
     cmp_ = sub.add_parser('compare', help='two evaluations of the same bags (say, with two '
                           'vocabularies): new minus base, bag by bag, per condition')
     cmp_.add_argument('--base', nargs='+', required=True, help='evaluation folders (pooled)')
@@ -407,8 +411,9 @@ def posmdp(argv) -> int:
                                              args.duration, args.policy, args.arena,
                                              args.camera_rate, progress=tick)
         else:
+            patterns = [p.strip() for p in args.conditions.split(',') if p.strip()]
             out = posmdp_eval.evaluate_bags(args.bags, args.vocabulary, args.out,
-                                            args.workers)
+                                            args.workers, patterns=patterns)
             out = {'conditions': out['conditions'], 'criteria': out['criteria'],
                    'objects': out['objects']}
     except (BagError, ValueError, OSError) as exc:

@@ -28,6 +28,7 @@ standard, since five bags' means move by more than the conditions differ.
 from collections import Counter
 import csv
 from dataclasses import dataclass, replace
+import fnmatch
 import json
 import math
 import os
@@ -356,6 +357,21 @@ def conditions(p_new_sweep=P_NEW_SWEEP) -> list:
     return out
 
 
+def select_conditions(patterns, p_new_sweep=P_NEW_SWEEP) -> list:
+    """The :func:`conditions` whose names match any of the shell-style ``patterns`` (all of
+    them for none), in their usual order. A pattern that matches no condition is refused
+    with the names it could have matched, so a typo does not silently score less."""
+    every = conditions(p_new_sweep)
+    if not patterns:
+        return every
+    names = [n for n, _ in every]
+    for pat in patterns:
+        if not fnmatch.filter(names, pat):
+            raise ValueError(f'--conditions {pat!r} matches no condition; they are: '
+                             + ', '.join(names))
+    return [(n, o) for n, o in every if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
+
+
 def default_condition() -> str:
     """The name of the condition the learner node runs by default (PosmdpConfig's)."""
     from ..models.posmdp import PosmdpConfig
@@ -507,8 +523,9 @@ def plot_states(name, frames, by_condition, out_dir):
 
 
 def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWEEP,
-                  log=print) -> dict:
-    """Every condition on every bag; writes ``conditions.csv`` (a row per bag and
+                  log=print, patterns=()) -> dict:
+    """Every condition (or those ``patterns`` select: :func:`select_conditions`) on every
+    bag; writes ``conditions.csv`` (a row per bag and
     condition), ``summary.json`` (means over bags per condition, and the criteria),
     ``assignments.csv`` (the state of every frame under :func:`per_state_conditions`) and the
     plots, with a ``states_<bag>.png`` per bag, into ``out_dir``; the summary records the
@@ -520,6 +537,7 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
 
     from .runner import describe_vocabulary
     described = describe_vocabulary(vocabulary)      # a broken file refused before any bag
+    chosen = select_conditions(patterns, p_new_sweep)  # and a selection matching nothing
     os.makedirs(out_dir, exist_ok=True)
     files = []
     for k, bag in enumerate(bags):
@@ -533,7 +551,7 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
         files.append(path)
     jobs = [EvalJob(f, os.path.abspath(b), name, tuple(sorted(o.items())),
                     os.path.abspath(vocabulary))
-            for f, b in zip(files, bags) for name, o in conditions(p_new_sweep)]
+            for f, b in zip(files, bags) for name, o in chosen]
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     with tqdm(total=len(jobs), desc='posmdp conditions', unit='job', file=sys.stderr) as bar:
         if workers == 1:

@@ -308,6 +308,35 @@ def test_evaluations_of_different_bags_pool_into_one(tmp_path, capsys):
     assert 'different vocabularies' in capsys.readouterr().err
 
 
+def test_an_evaluation_can_score_only_the_conditions_it_is_asked_for(tmp_path, vocabulary,
+                                                                     capsys):
+    bag = str(tmp_path / 'bag')
+    assert main(['posmdp', 'record', '--out', bag, '--vocabulary', vocabulary, '--seed', '3',
+                 '--duration', '5']) == 0
+    out = tmp_path / 'eval'
+    capsys.readouterr()
+    assert main(['posmdp', 'evaluate', bag, '--vocabulary', vocabulary, '--out', str(out),
+                 '--workers', '1', '--conditions',
+                 'standard+loc-mean_field-*, recursive+loc-mean_field-*']) == 0
+    with open(out / 'conditions.csv') as f:
+        names = [r['condition'] for r in csv.DictReader(f)]
+    # the sweep with the location term, both priors, and nothing else (no duration, no tags)
+    assert sorted(names) == sorted(
+        [f'standard+loc-mean_field-p{p:g}' for p in (0.05, 0.1, 0.5, 0.9)]
+        + [f'recursive+loc-mean_field-p{p:g}' for p in (0.05, 0.1, 0.5, 0.9, 0.99, 0.999)])
+    criteria = json.loads((out / 'summary.json').read_text())['criteria']
+    assert 'recursive_precision_at_equal_recall_loc' in criteria
+    assert 'recursive_ge_standard_loc_mean_field' in criteria
+    assert 'duration_minus_recursive_loc' not in criteria
+    # a pattern that matches nothing is refused before any bag is perceived
+    capsys.readouterr()
+    assert main(['posmdp', 'evaluate', bag, '--vocabulary', vocabulary, '--out',
+                 str(tmp_path / 'typo'), '--conditions', 'recursive+lco-*']) == 1
+    err = capsys.readouterr().err
+    assert "'recursive+lco-*' matches no condition" in err and 'standard-mean_field-p0.1' in err
+    assert not (tmp_path / 'typo').exists()
+
+
 def test_a_bag_without_labels_is_refused_with_the_reason(tmp_path, vocabulary):
     from smc_msg_bridge.bag import BagError
     from smc_ros.studies.posmdp_eval import read_frames
