@@ -421,6 +421,13 @@ def load_frames(path) -> Frames:
                   np.split(d['v'], cut), d['beam'], d['action'], d['labels'].tolist())
 
 
+def _perceive_job(args) -> str:
+    """A pool's job: perceive one bag (``(bag, vocabulary, frames file)``) into its file."""
+    bag, vocabulary, path = args
+    save_frames(read_frames(bag, vocabulary), path)
+    return path
+
+
 def run_eval_job(job: EvalJob) -> dict:
     from ..models.posmdp import PosmdpConfig
     from ..perception import bag_of_words as bow
@@ -539,33 +546,34 @@ def evaluate_bags(bags, vocabulary, out_dir, workers=None, p_new_sweep=P_NEW_SWE
     described = describe_vocabulary(vocabulary)      # a broken file refused before any bag
     chosen = select_conditions(patterns, p_new_sweep)  # and a selection matching nothing
     os.makedirs(out_dir, exist_ok=True)
-    files = []
-    for k, bag in enumerate(bags):
-        path = os.path.join(out_dir, f'frames_{k}.npz')
-        with tqdm(desc=f'perceiving {os.path.basename(os.path.normpath(bag))}', unit='frame',
-                  file=sys.stderr) as bar:
-            def tick(i, n):
-                bar.total = n
-                bar.update(i - bar.n)
-            save_frames(read_frames(bag, vocabulary, tick), path)
-        files.append(path)
+    files = [os.path.join(out_dir, f'frames_{k}.npz') for k in range(len(bags))]
     jobs = [EvalJob(f, os.path.abspath(b), name, tuple(sorted(o.items())),
                     os.path.abspath(vocabulary))
             for f, b in zip(files, bags) for name, o in chosen]
-    workers = workers or min(len(jobs), os.cpu_count() or 1)
-    with tqdm(total=len(jobs), desc='posmdp conditions', unit='job', file=sys.stderr) as bar:
-        if workers == 1:
-            rows = []
-            for j in jobs:
-                rows.append(run_eval_job(j))
-                bar.update(1)
-        else:
-            from .runner import die_with_parent
-            with mp.get_context('spawn').Pool(workers, initializer=die_with_parent) as pool:
-                rows = []
-                for r in pool.imap(run_eval_job, jobs):
-                    rows.append(r)
-                    bar.update(1)
+    workers = min(workers or os.cpu_count() or 1, len(jobs))
+    side_by_side = workers > 1 and len(bags) > 1
+    if not side_by_side:
+        for bag, path in zip(bags, files):      # one at a time, with a bar over its frames
+            with tqdm(desc=f'perceiving {os.path.basename(os.path.normpath(bag))}',
+                      unit='frame', file=sys.stderr) as bar:
+                def tick(i, n):
+                    bar.total = n
+                    bar.update(i - bar.n)
+                save_frames(read_frames(bag, vocabulary, tick), path)
+    if workers == 1:
+        rows = []
+        for j in tqdm(jobs, desc='posmdp conditions', unit='job', file=sys.stderr):
+            rows.append(run_eval_job(j))
+    else:
+        from .runner import die_with_parent
+        with mp.get_context('spawn').Pool(workers, initializer=die_with_parent) as pool:
+            if side_by_side:
+                perceive = [(b, vocabulary, f) for b, f in zip(bags, files)]
+                for _ in tqdm(pool.imap_unordered(_perceive_job, perceive), total=len(bags),
+                              desc='perceiving bags', unit='bag', file=sys.stderr):
+                    pass
+            rows = list(tqdm(pool.imap(run_eval_job, jobs), total=len(jobs),
+                             desc='posmdp conditions', unit='job', file=sys.stderr))
     write_assignments(rows, [(os.path.abspath(b), f) for b, f in zip(bags, files)],
                       out_dir, log)
     return write_results(rows, out_dir, log, vocabulary=described)
