@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
 .PHONY: all demo test test-baselines bench faults experiments experiments-appearance \
-	experiments-ch7-close experiments-baselines venv clean
+	experiments-ch7-close experiments-ch7-colour experiments-baselines venv clean
 
 all: test
 
@@ -107,6 +107,14 @@ experiments-ch7-close: $(VENV)/.installed results/vocabulary.npz
 	    --start-distance 0.45,0.75 --time-limit 60 \
 	    --policies smdp,random,held_random,label_smdp,label_random \
 	    --vocabulary results/vocabulary.npz --out results/ch7-close
+
+# The same start with the Ch.7 learner of config/posmdp.yaml (the goal placed by its
+# colours) against random on its states: the README's online Ch.7 figure (~25 min on 2 cores).
+experiments-ch7-colour: $(VENV)/.installed results/vocabulary.npz
+	$(VENV)/bin/smc-ros experiment ch7-posmdp --seeds 10 --start marker_ahead \
+	    --start-distance 0.45,0.75 --time-limit 60 --policies smdp,random \
+	    --params-file config/posmdp.yaml \
+	    --vocabulary results/vocabulary.npz --out results/ch7-colour
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,12 +1,15 @@
 """The SMDP learner node across processes: crash safety, and the same decisions as the
 fast path for the same observation stream."""
 
+import os
 import signal
 import sqlite3
 
 import pytest
 
 from smc_ros.models.model_store import read_links
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 pytestmark = pytest.mark.ros
 
@@ -319,16 +322,12 @@ def test_floor_colours_in_other_classes_than_the_model_file_learned_are_refused(
     statuses = []
     probe.create_subscription(DiagnosticStatus, 'smc/status', statuses.append,
                               qos.image_sub('reliable', 50))
-    learner_args = ('-p', 'learner_node:learner.model:=posmdp',
-                    '-p', f'learner_node:vocabulary:={vocabulary}',
-                    '-p', f'learner_node:model_path:={model_path}',
-                    '-p', 'learner_node:learner.goal_evidence:=override',
-                    '-p', 'learner_node:learner.evidence_bearing:=5',
-                    '-p', 'learner_node:learner.evidence_localiser:=colour')
-    perception_args = ('-p', 'perception_node:mode:=appearance',
-                       '-p', f'perception_node:vocabulary:={vocabulary}')
-    start_node('smc_sim.node', '-p', 'sim_node:world.arena:=natural',
-               '-p', 'sim_node:camera_rate:=10.0', '-p', 'sim_node:real_time_factor:=1.0')
+    # the shipped Ch.7 overlay (config/posmdp.yaml) after sim.yaml, with this vocabulary
+    overlay = ('--params-file', os.path.join(REPO, 'config', 'posmdp.yaml'))
+    learner_args = (*overlay, '-p', f'learner_node:vocabulary:={vocabulary}',
+                    '-p', f'learner_node:model_path:={model_path}')
+    perception_args = (*overlay, '-p', f'perception_node:vocabulary:={vocabulary}')
+    start_node('smc_sim.node', *overlay, '-p', 'sim_node:real_time_factor:=1.0')
     first_eyes = start_node('smc_ros.nodes.perception_node', *perception_args, name='chroma')
     first = start_node('smc_ros.nodes.learner_node', *learner_args, name='learner_chroma')
 

@@ -767,3 +767,21 @@ def test_seeds_run_apart_and_merged_report_as_one_study(tmp_path):
                               str(tmp_path / 'x'), *map(str, sources)],
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 2 and says in res.stderr, res.stderr
+
+
+def test_the_posmdp_params_file_gives_a_study_the_settings_of_the_readmes_ch7_figure():
+    """config/posmdp.yaml is what the README's online Ch.7 figure ran: every learner setting
+    that study ran with away from the defaults, at its value (the study sets the model per
+    policy itself), read from the results folder the figure comes from."""
+    from dataclasses import asdict
+
+    from smc_ros.models.agent import LearnerConfig
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    given = learner_overrides(os.path.join(repo, 'config', 'posmdp.yaml'), [])
+    assert given.pop('model') == 'posmdp'           # for the nodes; a study sets its own
+    with open(os.path.join(repo, 'docs', 'results',
+                           'ch7-colour-localiser-defaults-fixed-295', 'summary.json')) as f:
+        ran = json.load(f)['learner']
+    defaults = asdict(LearnerConfig())
+    away = {k: v for k, v in ran.items() if k != 'model' and v != defaults[k]}
+    assert given == away
