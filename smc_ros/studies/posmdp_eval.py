@@ -366,7 +366,7 @@ def select_conditions(patterns, p_new_sweep=P_NEW_SWEEP) -> list:
         return every
     names = [n for n, _ in every]
     for pat in patterns:
-        if not fnmatch.filter(names, pat):
+        if not any(fnmatch.fnmatchcase(n, pat) for n in names):
             raise ValueError(f'--conditions {pat!r} matches no condition; they are: '
                              + ', '.join(names))
     return [(n, o) for n, o in every if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
